@@ -1,0 +1,149 @@
+"""SMPL-format linear blend skinning in PyTorch: one small forward call, as smplx.
+
+    body = BodyModel()                       # embedded open model, or BodyModel.from_file(path)
+    out = body(pose, betas, transl)          # pose (B, 24, 3) axis-angle, (B, 24, 6) or (B, 24, 3, 3)
+    out.vertices, out.joints, out.joint_rotations
+
+Frames: the model's canonical frame is SMPL's (Y up, the body faces +Z, its left is +X),
+metres. A world frame with Z up (AMASS) is reached through the global orientation.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from livehps.body.io import BodyModelData, load_body_model_data
+from livehps.rotations import to_matrix
+
+
+@dataclass
+class BodyOutput:
+    """Result of a forward pass (all in metres, world frame = model frame + transl).
+
+    vertices (B, V, 3); joints (B, J, 3); joint_rotations (B, J, 3, 3) global rotation of each
+    joint's frame relative to the rest pose; rest_joints (B, J, 3) shaped, unposed, untranslated.
+    """
+
+    vertices: torch.Tensor
+    joints: torch.Tensor
+    joint_rotations: torch.Tensor
+    rest_joints: torch.Tensor
+
+
+class BodyModel(nn.Module):
+    """Batched, differentiable SMPL-format body model (float32/float64, CPU/CUDA)."""
+
+    def __init__(
+        self, data: BodyModelData | None = None, n_betas: int | None = None, dtype: torch.dtype = torch.float32
+    ):
+        super().__init__()
+        data = data or load_body_model_data()
+        self.data_path = data.path
+        self.meta = dict(data.meta)
+        self.digest = data.digest()
+        self.n_betas = n_betas or data.n_betas
+        if self.n_betas > data.n_betas:
+            raise ValueError(f"{data.path}: n_betas={self.n_betas} but the file has {data.n_betas} shape components")
+        self.parents: list[int] = [int(p) for p in data.parents]
+
+        def buffer(name: str, array) -> None:
+            self.register_buffer(name, torch.as_tensor(array, dtype=dtype), persistent=False)
+
+        buffer("v_template", data.v_template)
+        buffer("shapedirs", data.shapedirs[:, :, : self.n_betas])
+        buffer("J_regressor", data.J_regressor)
+        buffer("weights", data.weights)
+        self.register_buffer("faces", torch.as_tensor(data.faces, dtype=torch.long), persistent=False)
+        if data.posedirs is not None:
+            # (9 (J-1), V * 3), the layout used for one matmul per batch
+            buffer("posedirs", data.posedirs.reshape(-1, data.posedirs.shape[2]).T)
+        else:
+            self.posedirs = None
+        # joints regressed from the shape blend shapes: J(beta) = J_template + J_shapedirs @ beta
+        self.register_buffer("J_template", self.J_regressor @ self.v_template, persistent=False)
+        self.register_buffer(
+            "J_shapedirs", torch.einsum("jv,vcs->jcs", self.J_regressor, self.shapedirs), persistent=False
+        )
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike | None = None, **kwargs) -> BodyModel:
+        """Load an SMPL-format ``.npz``/``.pkl`` (None: ``$LIVEHPS_BODY_MODEL`` or the embedded model)."""
+        return cls(load_body_model_data(path), **kwargs)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.parents)
+
+    @property
+    def n_vertices(self) -> int:
+        return self.v_template.shape[0]
+
+    def _check_betas(self, betas: torch.Tensor | None, batch: int) -> torch.Tensor:
+        if betas is None:
+            return self.v_template.new_zeros(batch, self.n_betas)
+        if betas.dim() != 2 or betas.shape[0] not in (1, batch) or betas.shape[1] > self.n_betas:
+            raise ValueError(
+                f"betas has shape {tuple(betas.shape)}; expected ({batch}, <= {self.n_betas}) or (1, <= {self.n_betas})"
+            )
+        betas = betas.to(self.v_template.dtype)
+        if betas.shape[1] < self.n_betas:
+            betas = torch.cat([betas, betas.new_zeros(betas.shape[0], self.n_betas - betas.shape[1])], dim=1)
+        return betas.expand(batch, -1)
+
+    def rest_joints(self, betas: torch.Tensor) -> torch.Tensor:
+        """(B, S) betas -> (B, J, 3) unposed joint positions."""
+        return self.J_template + torch.einsum("jcs,bs->bjc", self.J_shapedirs, betas)
+
+    def shaped_vertices(self, betas: torch.Tensor) -> torch.Tensor:
+        """(B, S) betas -> (B, V, 3) unposed vertices."""
+        return self.v_template + torch.einsum("vcs,bs->bvc", self.shapedirs, betas)
+
+    def forward_kinematics(
+        self, rotations: torch.Tensor, rest_joints: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Local rotations (B, J, 3, 3) + rest joints (B, J, 3) -> global rotations, posed joints."""
+        global_rotations = [rotations[:, 0]]
+        posed_joints = [rest_joints[:, 0]]
+        for joint in range(1, self.n_joints):
+            parent = self.parents[joint]
+            offset = rest_joints[:, joint] - rest_joints[:, parent]
+            global_rotations.append(global_rotations[parent] @ rotations[:, joint])
+            posed_joints.append(posed_joints[parent] + (global_rotations[parent] @ offset.unsqueeze(-1)).squeeze(-1))
+        return torch.stack(global_rotations, dim=1), torch.stack(posed_joints, dim=1)
+
+    def forward(
+        self, pose: torch.Tensor, betas: torch.Tensor | None = None, transl: torch.Tensor | None = None
+    ) -> BodyOutput:
+        """Pose the body.
+
+        pose: (B, J, 3) / (B, 3J) axis-angle radians, (B, J, 6) / (B, 6J) 6D or (B, J, 3, 3),
+        global orientation first; betas: (B, S) or (1, S), S <= n_betas, zero-padded;
+        transl: (B, 3) metres.
+        """
+        dtype = self.v_template.dtype
+        rotations = to_matrix(pose.to(dtype), self.n_joints)
+        batch = rotations.shape[0]
+        betas = self._check_betas(betas, batch)
+        if transl is not None and tuple(transl.shape) != (batch, 3):
+            raise ValueError(f"transl has shape {tuple(transl.shape)}; expected ({batch}, 3)")
+        rest_joints = self.rest_joints(betas)
+        vertices = self.shaped_vertices(betas)
+        if self.posedirs is not None:
+            eye = torch.eye(3, dtype=dtype, device=rotations.device)
+            pose_feature = (rotations[:, 1:] - eye).reshape(batch, -1)
+            vertices = vertices + (pose_feature @ self.posedirs).reshape(batch, -1, 3)
+        global_rotations, joints = self.forward_kinematics(rotations, rest_joints)
+        # rigid transform of each joint relative to the rest pose: x -> R x + (J_posed - R J_rest)
+        offsets = joints - (global_rotations @ rest_joints.unsqueeze(-1)).squeeze(-1)
+        transforms = torch.cat([global_rotations, offsets.unsqueeze(-1)], dim=-1)  # (B, J, 3, 4)
+        blended = (self.weights @ transforms.reshape(batch, self.n_joints, 12)).reshape(batch, -1, 3, 4)
+        vertices = (blended[..., :3] @ vertices.unsqueeze(-1)).squeeze(-1) + blended[..., 3]
+        if transl is not None:
+            transl = transl.to(dtype)
+            vertices = vertices + transl[:, None]
+            joints = joints + transl[:, None]
+        return BodyOutput(vertices, joints, global_rotations, rest_joints)
