@@ -133,3 +133,10 @@ def import_deepmimic(path: str | os.PathLike, body: BodyModel) -> MotionClip:
     path = Path(path)
     name = path.stem.removeprefix("humanoid3d_")
     return retarget(source_motion(path), MAPPING, body, f"deepmimic_{name}", "DeepMimic (pybullet_data)", LICENCE)
+
+
+def pybullet_available() -> bool:
+    """Whether the optional ``pybullet`` package (which ships the clips) is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("pybullet_data") is not None

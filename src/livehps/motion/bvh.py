@@ -1,0 +1,192 @@
+"""BVH importer: any skeleton through a joint-name mapping table (CMU cgspeed and Mixamo built in).
+
+Euler orders come from each joint's CHANNELS line; BVH files are taken as Y up (as CMU and
+Mixamo export) and turned into the Z-up world. Units are detected from the rest skeleton's height
+(metres, centimetres, inches, or CMU's 1/0.45-inch units); ``scale`` overrides.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from livehps.body import BodyModel
+from livehps.motion.clip import MotionClip, MotionFileError
+from livehps.motion.retarget import SourceMotion, retarget
+
+Y_UP_TO_Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()
+
+CMU_MAPPING = {0: "Hips", 1: "LeftUpLeg", 2: "RightUpLeg", 3: "LowerBack", 4: "LeftLeg", 5: "RightLeg",
+               6: "Spine", 7: "LeftFoot", 8: "RightFoot", 9: "Spine1", 10: "LeftToeBase", 11: "RightToeBase",
+               12: "Neck", 13: "LeftShoulder", 14: "RightShoulder", 15: "Head", 16: "LeftArm", 17: "RightArm",
+               18: "LeftForeArm", 19: "RightForeArm", 20: "LeftHand", 21: "RightHand"}  # fmt: skip
+MIXAMO_MAPPING = {0: "Hips", 1: "LeftUpLeg", 2: "RightUpLeg", 3: "Spine", 4: "LeftLeg", 5: "RightLeg",
+                  6: "Spine1", 7: "LeftFoot", 8: "RightFoot", 9: "Spine2", 10: "LeftToeBase", 11: "RightToeBase",
+                  12: "Neck", 13: "LeftShoulder", 14: "RightShoulder", 15: "Head", 16: "LeftArm", 17: "RightArm",
+                  18: "LeftForeArm", 19: "RightForeArm", 20: "LeftHand", 21: "RightHand"}  # fmt: skip
+MAPPINGS = {"cmu": CMU_MAPPING, "mixamo": MIXAMO_MAPPING}
+REQUIRED = (0, 1, 2, 4, 5, 7, 8, 12)  # SMPL joints a mapping must name (pelvis, legs, neck)
+
+
+@dataclass
+class BvhJoint:
+    name: str
+    parent: int
+    offset: np.ndarray
+    channels: list[str] = field(default_factory=list)
+
+
+def _strip_prefix(name: str) -> str:
+    return name.split(":")[-1]  # "mixamorig:Hips" -> "Hips"
+
+
+def parse_bvh(path: Path) -> tuple[list[BvhJoint], np.ndarray, float]:
+    """Joints (with End Sites as channel-less joints), motion (T, C) and frame time (s)."""
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as error:
+        raise MotionFileError(f"{path}: cannot read BVH ({error})") from error
+    joints: list[BvhJoint] = []
+    stack: list[int] = []
+    line_no = 0
+
+    def fail(message: str):
+        raise MotionFileError(f"{path}:{line_no + 1}: {message}")
+
+    while line_no < len(lines):
+        tokens = lines[line_no].split()
+        if not tokens:
+            line_no += 1
+            continue
+        key = tokens[0].upper()
+        if key in ("ROOT", "JOINT"):
+            if len(tokens) < 2:
+                fail(f"{key} without a name")
+            joints.append(BvhJoint(_strip_prefix(tokens[1]), stack[-1] if stack else -1, np.zeros(3)))
+        elif key == "END":
+            joints.append(BvhJoint(f"{joints[stack[-1]].name}_end", stack[-1], np.zeros(3)))
+        elif key == "{":
+            stack.append(len(joints) - 1)
+        elif key == "}":
+            if not stack:
+                fail("unbalanced '}'")
+            stack.pop()
+        elif key == "OFFSET":
+            try:
+                joints[stack[-1]].offset = np.array([float(v) for v in tokens[1:4]])
+            except (ValueError, IndexError):
+                fail("OFFSET needs 3 numbers")
+        elif key == "CHANNELS":
+            try:
+                count = int(tokens[1])
+            except (ValueError, IndexError):
+                fail("CHANNELS needs a count")
+            joints[stack[-1]].channels = [c.lower() for c in tokens[2 : 2 + count]]
+            if len(joints[stack[-1]].channels) != count:
+                fail(f"CHANNELS announces {count} channels, lists {len(tokens) - 2}")
+        elif key == "MOTION":
+            break
+        line_no += 1
+    if stack:
+        fail("the HIERARCHY ends inside a joint (truncated file?)")
+    if not joints:
+        raise MotionFileError(f"{path}: no HIERARCHY found")
+    header = {}
+    line_no += 1
+    for _ in range(2):
+        if line_no >= len(lines):
+            fail("MOTION section truncated before 'Frames:' / 'Frame Time:'")
+        name, _, value = lines[line_no].partition(":")
+        header[name.strip().lower()] = value.strip()
+        line_no += 1
+    try:
+        n_frames, frame_time = int(header["frames"]), float(header["frame time"])
+    except (KeyError, ValueError):
+        fail("expected 'Frames: N' and 'Frame Time: S'")
+    n_channels = sum(len(j.channels) for j in joints)
+    rows = [line.split() for line in lines[line_no:] if line.strip()]
+    if len(rows) < n_frames:
+        raise MotionFileError(f"{path}: header says {n_frames} frames, file has {len(rows)} (truncated?)")
+    motion = np.zeros((n_frames, n_channels))
+    for frame, row in enumerate(rows[:n_frames]):
+        if len(row) != n_channels:
+            raise MotionFileError(
+                f"{path}:{line_no + frame + 1}: frame {frame} has {len(row)} values, expected {n_channels}"
+            )
+        try:
+            motion[frame] = [float(v) for v in row]
+        except ValueError as error:
+            raise MotionFileError(f"{path}:{line_no + frame + 1}: frame {frame}: {error}") from error
+    bad = ~np.isfinite(motion).all(1)
+    if bad.any():
+        raise MotionFileError(f"{path}: frame {int(np.flatnonzero(bad)[0])} holds non-finite values")
+    return joints, motion, frame_time
+
+
+def detect_scale(height: float) -> float:
+    """Metres per file unit from the rest skeleton's height (head to feet)."""
+    for scale in (1.0, 0.01, 0.0254):  # metres, centimetres, inches
+        if 1.0 <= height * scale <= 2.3:
+            return scale
+    if 1.0 <= height * 0.0254 / 0.45 <= 2.3:  # CMU cgspeed: inches scaled by 0.45
+        return 0.0254 / 0.45
+    return 1.7 / height  # unknown unit: assume a 1.7 m tall skeleton
+
+
+def source_motion(path: Path, scale: float | None = None) -> tuple[SourceMotion, dict[str, int]]:
+    joints, motion, frame_time = parse_bvh(path)
+    n_frames = motion.shape[0]
+    parents = [j.parent for j in joints]
+    rest = np.zeros((len(joints), 3))
+    for index, joint in enumerate(joints):
+        rest[index] = joint.offset + (rest[joint.parent] if joint.parent >= 0 else 0.0)
+    scale = scale or detect_scale(float(np.ptp(rest[:, 1])))
+    local = np.tile(np.eye(3), (n_frames, len(joints), 1, 1))
+    root_positions = np.zeros((n_frames, 3))
+    column = 0
+    for index, joint in enumerate(joints):
+        rotation_channels = [c for c in joint.channels if c.endswith("rotation")]
+        for c_index, channel in enumerate(joint.channels):
+            if channel.endswith("position") and index == 0:
+                root_positions[:, "xyz".index(channel[0])] = motion[:, column + c_index]
+        if rotation_channels:
+            order = "".join(c[0].upper() for c in rotation_channels)  # intrinsic, as written
+            angles = np.stack([motion[:, column + joint.channels.index(c)] for c in rotation_channels], 1)
+            local[:, index] = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        column += len(joint.channels)
+    if not any(c.endswith("position") for c in joints[0].channels):
+        root_positions[:] = rest[0]
+    world = np.zeros_like(local)
+    for index, parent in enumerate(parents):
+        world[:, index] = local[:, index] if parent < 0 else world[:, parent] @ local[:, index]
+    source = SourceMotion(
+        names=[j.name for j in joints],
+        parents=parents,
+        rest_positions=(rest * scale) @ Y_UP_TO_Z_UP.T,
+        rotations=Y_UP_TO_Z_UP @ world @ Y_UP_TO_Z_UP.T,
+        root_positions=(root_positions * scale) @ Y_UP_TO_Z_UP.T,
+        fps=1.0 / frame_time,
+    )
+    return source, {j.name: i for i, j in enumerate(joints)}
+
+
+def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int, str] = "cmu",
+               scale: float | None = None) -> MotionClip:  # fmt: skip
+    """A BVH clip retargeted onto ``body``; ``mapping`` is 'cmu', 'mixamo' or {SMPL joint: BVH name}."""
+    path = Path(path)
+    table = dict(MAPPINGS[mapping]) if isinstance(mapping, str) else dict(mapping)
+    source, index = source_motion(path, scale)
+    unknown = sorted(name for name in table.values() if name not in index)
+    missing_required = [j for j in REQUIRED if j not in table or table[j] not in index]
+    if missing_required:
+        raise MotionFileError(
+            f"{path}: joint name(s) {unknown} not in the file; known joints: {sorted(index)}"
+            if unknown
+            else f"{path}: the mapping must name SMPL joints {list(REQUIRED)}"
+        )
+    table = {j: name for j, name in table.items() if name in index}
+    return retarget(source, table, body, path.stem, f"BVH ({path.name})", "as the BVH file's licence")

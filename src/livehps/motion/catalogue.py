@@ -1,0 +1,50 @@
+"""The motion catalogue: every shipped real clip plus a seeded procedural set, with an index."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from livehps.body import BodyModel
+from livehps.motion import deepmimic, procedural
+from livehps.motion.clip import MotionClip, save_clip
+from livehps.motion.ops import mirror, resample
+
+
+def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 12, seed: int = 0,
+                    with_mirrors: bool = True) -> dict:  # fmt: skip
+    """Write clips (resampled to ``fps``) and ``index.json`` under ``out``; returns the totals."""
+    clips: list[MotionClip] = []
+    if deepmimic.pybullet_available():
+        for path in deepmimic.clip_paths():
+            clip = deepmimic.import_deepmimic(path, body)
+            clips.append(clip)
+            if with_mirrors:
+                clips.append(mirror(clip, body))
+    for index in range(n_procedural):
+        kind = index % 3
+        clip_seed = seed * 1000 + index
+        if kind == 0:
+            clips.append(procedural.locomotion(clip_seed, body, gait="walk"))
+        elif kind == 1:
+            clips.append(procedural.locomotion(clip_seed, body, gait="run"))
+        else:
+            clips.append(procedural.random_joint_motion(clip_seed, body))
+    out.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for clip in clips:
+        clip = resample(clip, fps)
+        path = save_clip(clip, out / f"{clip.name}.npz")
+        entries.append(dict(file=path.name, name=clip.name, source=clip.source, licence=clip.licence,
+                            frames=clip.n_frames, seconds=round(clip.duration, 3), fps=clip.fps))  # fmt: skip
+    totals: dict = {
+        "clips": len(entries),
+        "minutes": round(sum(e["seconds"] for e in entries) / 60, 2),
+        "by_source": {},
+    }
+    for entry in entries:
+        source = totals["by_source"].setdefault(entry["source"], {"clips": 0, "minutes": 0.0})
+        source["clips"] += 1
+        source["minutes"] = round(source["minutes"] + entry["seconds"] / 60, 3)
+    (out / "index.json").write_text(json.dumps({"fps": fps, "totals": totals, "clips": entries}, indent=1))
+    return totals

@@ -1,0 +1,221 @@
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from livehps.body import BodyModel
+from livehps.motion import MotionClip, MotionFileError, load_clip, save_clip
+from livehps.motion.bvh import CMU_MAPPING, import_bvh
+from livehps.motion.limits import violations
+from livehps.motion.ops import mirror, resample, rotate_heading, speed_warp
+from livehps.motion.procedural import locomotion, random_joint_motion
+from livehps.motion.quality import global_joints, jitter, measure
+from livehps.motion.retarget import MAIN_CHILD, SourceMotion
+
+
+@pytest.fixture(scope="module")
+def body32() -> BodyModel:
+    return BodyModel()
+
+
+def bone_angle_error_deg(clip: MotionClip, body: BodyModel, source: SourceMotion, mapping: dict) -> float:
+    """Mean angle between retargeted SMPL bones and the source bones they map to."""
+    joints = global_joints(clip, body)
+    positions = source.positions()
+    index = {n: i for i, n in enumerate(source.names)}
+    errors = []
+    for joint, child in MAIN_CHILD.items():
+        if joint in mapping and child in mapping:
+            ours = joints[:, child] - joints[:, joint]
+            theirs = positions[:, index[mapping[child]]] - positions[:, index[mapping[joint]]]
+            cos = (ours * theirs).sum(-1) / np.linalg.norm(ours, axis=-1) / np.linalg.norm(theirs, axis=-1)
+            errors.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return float(np.mean(errors))
+
+
+def test_all_deepmimic_clips_import_with_matching_bones(body32):
+    deepmimic = pytest.importorskip("livehps.motion.deepmimic")
+    pytest.importorskip("pybullet_data")
+    paths = deepmimic.clip_paths()
+    assert len(paths) == 15
+    for path in paths:
+        clip = deepmimic.import_deepmimic(path, body32)
+        assert clip.n_frames >= 20 and 10 <= clip.fps <= 70
+        error = bone_angle_error_deg(clip, body32, deepmimic.source_motion(path), deepmimic.MAPPING)
+        assert error <= 5.0, (path.name, error)
+        heights = global_joints(clip, body32)[..., 2]
+        assert heights.min() > -0.05  # grounded, not below the floor
+
+
+def write_cmu_bvh(path, body: BodyModel, n_frames: int = 12, truncate: bool = False, nan_frame: int | None = None):
+    """A CMU-named BVH whose T-pose rest is our body's (cm, Y up), random ZXY Euler motion."""
+    rest = body.J_template.double().numpy() * 100.0  # model frame is Y up already
+    names = {j: n for j, n in CMU_MAPPING.items()}
+    parents = {1: 0, 2: 0, 3: 0, 4: 1, 5: 2, 6: 3, 7: 4, 8: 5, 9: 6, 10: 7, 11: 8, 12: 9, 13: 9, 14: 9, 15: 12,
+               16: 13, 17: 14, 18: 16, 19: 17, 20: 18, 21: 19}  # fmt: skip
+    children = {j: [c for c, p in parents.items() if p == j] for j in range(22)}
+    lines, order = ["HIERARCHY"], []
+
+    def emit(joint: int, depth: int):
+        pad = "  " * depth
+        offset = rest[joint] - (rest[parents[joint]] if joint in parents else 0.0)
+        lines.append(f"{pad}{'ROOT' if joint == 0 else 'JOINT'} {names[joint]}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}  OFFSET {offset[0]:.5f} {offset[1]:.5f} {offset[2]:.5f}")
+        channels = (
+            "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+            if joint == 0
+            else "3 Zrotation Xrotation Yrotation"
+        )
+        lines.append(f"{pad}  CHANNELS {channels}")
+        order.append(joint)
+        for child in children[joint]:
+            emit(child, depth + 1)
+        if not children[joint]:
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET 0 5 0", f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    rng = np.random.default_rng(0)
+    lines += ["MOTION", f"Frames: {n_frames}", "Frame Time: 0.0333333"]
+    for frame in range(n_frames):
+        values = [frame * 2.0, 95.0, 0.0]
+        values += list(rng.normal(0, 25, 3 * len(order)))
+        if frame == nan_frame:
+            values[5] = float("nan")
+        lines.append(" ".join(f"{v:.4f}" for v in values))
+    text = "\n".join(lines)
+    if truncate:
+        text = text[: len(text) // 3]
+    path.write_text(text)
+    return path
+
+
+def test_bvh_imports_with_matching_bones(tmp_path, body32):
+    from livehps.motion.bvh import source_motion
+
+    path = write_cmu_bvh(tmp_path / "walk.bvh", body32)
+    clip = import_bvh(path, body32, "cmu")
+    assert clip.n_frames == 12 and abs(clip.fps - 30.0) < 0.01
+    source, _ = source_motion(path)
+    assert bone_angle_error_deg(clip, body32, source, CMU_MAPPING) <= 5.0
+
+
+def test_bvh_bad_input_names_file_line_or_frame(tmp_path, body32):
+    with pytest.raises(MotionFileError, match=r"truncated\.bvh.*(truncated|inside a joint)"):
+        import_bvh(write_cmu_bvh(tmp_path / "truncated.bvh", body32, truncate=True), body32)
+    with pytest.raises(MotionFileError, match=r"nan\.bvh.*frame 3"):
+        import_bvh(write_cmu_bvh(tmp_path / "nan.bvh", body32, nan_frame=3), body32)
+    mapping = dict(CMU_MAPPING) | {1: "LeftThigh"}
+    with pytest.raises(MotionFileError, match=r"'LeftThigh'"):
+        import_bvh(write_cmu_bvh(tmp_path / "named.bvh", body32), body32, mapping)
+
+
+def random_clip(n_frames: int = 40, fps: float = 30.0, seed: int = 0) -> MotionClip:
+    rng = np.random.default_rng(seed)
+    return MotionClip(rng.normal(0, 0.3, (n_frames, 24, 3)), rng.normal(0, 1, (n_frames, 3)), fps,
+                      betas=rng.normal(size=10), name="random")  # fmt: skip
+
+
+def test_mirror_twice_is_identity_and_mirror_reflects_joints(body32):
+    clip = random_clip()
+    twice = mirror(mirror(clip, body32), body32)
+    assert np.allclose(twice.poses, clip.poses) and np.allclose(twice.trans, clip.trans)
+    clip.betas[:] = 0
+    mirrored = mirror(clip, body32)
+    joints, joints_m = global_joints(clip, body32), global_joints(mirrored, body32)
+    from livehps.body.skeleton import MIRROR
+
+    reflected = joints_m[:, list(MIRROR)] * np.array([-1.0, 1.0, 1.0])
+    assert np.abs(reflected - joints).max() < 0.01  # the body model is left-right symmetric to ~mm
+
+
+def test_resample_analytic_motion_is_exact():
+    fps, n_frames = 30.0, 61
+    t = np.arange(n_frames) / fps
+    poses = np.zeros((n_frames, 24, 3))
+    poses[:, 5, 2] = 0.8 * t  # constant angular velocity about z (below pi)
+    trans = np.stack([1.5 * t, -0.5 * t, 0.1 + 0 * t], 1)
+    out = resample(MotionClip(poses, trans, fps), 10.0)
+    t10 = np.arange(out.n_frames) / 10.0
+    assert out.n_frames == 21 and out.fps == 10.0
+    assert np.allclose(out.poses[:, 5, 2], 0.8 * t10, atol=1e-9)
+    assert np.allclose(out.trans[:, 0], 1.5 * t10, atol=1e-9)
+    upsampled = resample(MotionClip(poses, trans, fps), 45.0)  # between samples: slerp is exact too
+    assert np.allclose(upsampled.poses[:, 5, 2], 0.8 * np.arange(upsampled.n_frames) / 45.0, atol=1e-9)
+
+
+def test_speed_warp_and_heading(body32):
+    clip = random_clip(60)
+    fast = speed_warp(clip, 2.0)
+    assert fast.n_frames == 30 and np.allclose(fast.poses[10], clip.poses[20], atol=1e-9)
+    turned = rotate_heading(clip, body32, np.pi / 2)
+    a, b = global_joints(clip, body32), global_joints(turned, body32)
+    assert np.allclose(Rotation.from_euler("z", np.pi / 2).apply(a.reshape(-1, 3)), b.reshape(-1, 3), atol=1e-4)
+
+
+def test_clip_round_trip_and_amass_fixture(tmp_path):
+    clip = random_clip()
+    loaded = load_clip(save_clip(clip, tmp_path / "clip.npz"))
+    assert np.array_equal(loaded.poses, clip.poses) and np.array_equal(loaded.trans, clip.trans)
+    assert loaded.fps == clip.fps and np.array_equal(loaded.betas, clip.betas)
+    # an AMASS SMPL-H file: 52 joints x 3, 16 betas
+    rng = np.random.default_rng(1)
+    smplh = rng.normal(0, 0.2, (15, 156))
+    np.savez(tmp_path / "amass.npz", poses=smplh, trans=rng.normal(size=(15, 3)), betas=rng.normal(size=16),
+             mocap_framerate=120.0, gender="female")  # fmt: skip
+    amass = load_clip(tmp_path / "amass.npz")
+    assert amass.fps == 120.0 and amass.gender == "female"
+    assert np.array_equal(amass.poses[:, :22].reshape(15, -1), smplh[:, :66])
+    assert not amass.poses[:, 22:].any()
+
+
+def test_surreal_fixture_is_upright(tmp_path, body32):
+    from scipy.io import savemat
+
+    from livehps.motion.amass import import_surreal
+
+    n_frames = 6
+    savemat(tmp_path / "run0_c0001_info.mat", {"pose": np.zeros((72, n_frames)), "shape": np.zeros((10, n_frames)),
+            "trans": np.zeros((3, n_frames)), "zrot": np.array([[0.3]])})  # fmt: skip
+    clip = import_surreal(tmp_path / "run0_c0001_info.mat")
+    joints = global_joints(clip, body32)
+    assert clip.fps == 30.0
+    assert joints[0, 15, 2] - joints[0, 7, 2] > 1.0  # head well above the ankle: standing along +Z
+
+
+def test_bad_clip_values_name_the_frame(tmp_path):
+    clip = random_clip()
+    clip.trans[7, 1] = np.inf
+    with pytest.raises(MotionFileError, match="trans is non-finite at frame 7"):
+        clip.validate()
+    np.savez(tmp_path / "broken.npz", poses=np.zeros((5, 72)), mocap_framerate=10.0)
+    with pytest.raises(MotionFileError, match=r"broken\.npz: missing key 'trans'"):
+        load_clip(tmp_path / "broken.npz")
+
+
+def test_procedural_motion_within_limits_with_realistic_jitter(body32):
+    generated = [random_joint_motion(3, body32, seconds=6), locomotion(4, body32, seconds=6),
+                 locomotion(5, body32, seconds=6, gait="run")]  # fmt: skip
+    assert random_joint_motion(3, body32, seconds=6).poses.tobytes() == generated[0].poses.tobytes()  # seeded
+    for clip in generated:
+        assert violations(clip.poses, margin_deg=0.5).mean() == 0.0, clip.name
+        assert measure(clip, body32).penetration_max < 1e-6
+    real = []
+    deepmimic = pytest.importorskip("livehps.motion.deepmimic")
+    if not deepmimic.pybullet_available():
+        pytest.skip("pybullet not installed")
+    for path in deepmimic.clip_paths():
+        clip = resample(deepmimic.import_deepmimic(path, body32), 10.0)
+        real.append(jitter(global_joints(clip, body32), 10.0))
+    for clip in generated:
+        value = jitter(global_joints(resample(clip, 10.0), body32), 10.0)
+        assert 0.25 * min(real) <= value <= max(real), (clip.name, value, min(real), max(real))
+
+
+def test_body_model_float64_used_for_quality_is_consistent(body):
+    clip = random_clip(10)
+    a = global_joints(clip, body)
+    b = global_joints(clip, BodyModel())
+    assert np.abs(a - b).max() < 1e-4
+    assert torch.is_tensor(body.J_template)
