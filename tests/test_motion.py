@@ -219,3 +219,17 @@ def test_body_model_float64_used_for_quality_is_consistent(body):
     b = global_joints(clip, BodyModel())
     assert np.abs(a - b).max() < 1e-4
     assert torch.is_tensor(body.J_template)
+
+
+def test_blend_continues_the_first_clip_and_shape_regrounds(body32):
+    from livehps.motion.ops import blend, with_shape
+
+    walk, run = locomotion(7, body32, seconds=3), locomotion(8, body32, seconds=3, gait="run")
+    joined = blend(walk, run, body32, frames=10)
+    assert joined.n_frames == walk.n_frames + run.n_frames - 10
+    pelvis = global_joints(joined, body32)[:, 0]
+    step = np.linalg.norm(np.diff(pelvis[:, :2], axis=0), axis=1) * joined.fps
+    assert step.max() < 5.0  # no jump at the seam (runs are ~3 m/s)
+    tall = with_shape(walk, body32, np.array([2.5]))
+    lowest = measure(tall, body32)
+    assert lowest.penetration_max < 1e-6 and tall.betas[0] == 2.5
