@@ -16,9 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
 from livehps.motion.clip import MotionClip, MotionFileError
-from livehps.motion.retarget import SourceMotion, retarget
-
-Y_UP_TO_Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()
+from livehps.motion.retarget import Y_UP_TO_Z_UP, SourceMotion, retarget
 
 CMU_MAPPING = {0: "Hips", 1: "LeftUpLeg", 2: "RightUpLeg", 3: "LowerBack", 4: "LeftLeg", 5: "RightLeg",
                6: "Spine", 7: "LeftFoot", 8: "RightFoot", 9: "Spine1", 10: "LeftToeBase", 11: "RightToeBase",

@@ -23,10 +23,9 @@ from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
 from livehps.motion.clip import MotionClip, MotionFileError
-from livehps.motion.retarget import SourceMotion, retarget
+from livehps.motion.retarget import Y_UP_TO_Z_UP, SourceMotion, retarget
 
 URDF_SCALE = 0.25
-Y_UP_TO_Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()
 # (name, parent, number of values in a frame: 4 = quaternion, 1 = revolute angle)
 JOINTS = [
     ("chest", "root", 4), ("neck", "chest", 4), ("right_hip", "root", 4), ("right_knee", "right_hip", 1),

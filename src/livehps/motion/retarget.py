@@ -25,7 +25,7 @@ from livehps.motion.clip import MotionClip
 MAIN_CHILD = {0: 3, 3: 6, 6: 9, 9: 12, 12: 15, 1: 4, 4: 7, 7: 10, 2: 5, 5: 8, 8: 11,
               13: 16, 16: 18, 18: 20, 20: 22, 14: 17, 17: 19, 19: 21, 21: 23}  # fmt: skip
 SPINE = (3, 6, 9)
-# SMPL canonical (Y up, face +Z) -> Z-up world facing -Y: +90 degrees about X.
+# Y-up frames (SMPL canonical, DeepMimic, BVH) -> the Z-up world: +90 degrees about X.
 Y_UP_TO_Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()
 
 
