@@ -233,3 +233,20 @@ def test_blend_continues_the_first_clip_and_shape_regrounds(body32):
     tall = with_shape(walk, body32, np.array([2.5]))
     lowest = measure(tall, body32)
     assert lowest.penetration_max < 1e-6 and tall.betas[0] == 2.5
+
+
+def test_render_clip_writes_an_animated_gif(tmp_path, body32):
+    from PIL import Image
+
+    from livehps.viz.motion import render_clip
+
+    clip = locomotion(9, body32, seconds=1)
+    for mode in ("skeleton", "mesh"):
+        path = render_clip(clip, body32, tmp_path / f"{mode}.gif", mode=mode, fps=10.0, max_frames=4)
+        with Image.open(path) as image:
+            assert image.n_frames == 4
+            image.seek(2)
+            pixels = np.asarray(image.convert("L"))
+            assert pixels.min() < 200  # something was drawn on the white page
+    with pytest.raises(ValueError, match=r"\.avi"):
+        render_clip(clip, body32, tmp_path / "x.avi")
