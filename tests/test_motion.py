@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-import torch
 from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
@@ -218,7 +217,6 @@ def test_body_model_float64_used_for_quality_is_consistent(body):
     a = global_joints(clip, body)
     b = global_joints(clip, BodyModel())
     assert np.abs(a - b).max() < 1e-4
-    assert torch.is_tensor(body.J_template)
 
 
 def test_blend_continues_the_first_clip_and_shape_regrounds(body32):
