@@ -246,5 +246,10 @@ def test_render_clip_writes_an_animated_gif(tmp_path, body32):
             image.seek(2)
             pixels = np.asarray(image.convert("L"))
             assert pixels.min() < 200  # something was drawn on the white page
+    import imageio_ffmpeg
+
+    video = render_clip(clip, body32, tmp_path / "clip.mp4", mode="skeleton", fps=10.0, max_frames=5)
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
+    assert frames == 5
     with pytest.raises(ValueError, match=r"\.avi"):
         render_clip(clip, body32, tmp_path / "x.avi")

@@ -2,9 +2,11 @@
 
 - ``random_joint_motion``: smooth random trajectories of every joint's XYZ Euler angles, each
   squashed into its range of motion (``limits.LIMITS_DEG``), so poses never leave it;
-- ``locomotion``: walk/run cycles along a random root path with speed and heading changes; the
-  stride length follows speed and leg length so that stance feet move little (measured as foot
-  skating by ``quality.measure``);
+- ``locomotion``: walk/run cycles along a random path with speed and heading changes. In stance
+  the straight leg sweeps the foot back at exactly the body's speed (the foot's offset from the
+  hip falls linearly, the hip angle is its arcsine) and the pelvis rides on that leg, so stance
+  feet stay planted up to the path's turning; swing returns the foot with an eased curve and a
+  bent knee;
 Transitions between clips are ``ops.blend``.
 """
 
@@ -54,7 +56,7 @@ def random_joint_motion(seed: int, body: BodyModel, seconds: float = 8.0, fps: f
     poses[:, 0] = _upright_root(yaw)
     trans = np.zeros((n_frames, 3))
     clip = MotionClip(poses, trans, fps, name=f"procedural_joints_{seed}", source="procedural", licence=LICENCE)
-    return ground(clip, body)
+    return ground(clip, body)  # standing in place: planting a flailing foot would make the body travel
 
 
 def locomotion(seed: int, body: BodyModel, seconds: float = 10.0, fps: float = 30.0, gait: str = "walk") -> MotionClip:
@@ -69,19 +71,24 @@ def locomotion(seed: int, body: BodyModel, seconds: float = 10.0, fps: float = 3
     leg = np.linalg.norm(rest[1] - rest[4]) + np.linalg.norm(rest[4] - rest[7])
     cadence = (0.95 if gait == "walk" else 1.45) * np.sqrt(speed / base_speed)  # strides per second
     phase = 2 * np.pi * np.cumsum(cadence) / fps
-    stride = speed / cadence  # metres per stride (two steps)
-    swing = np.arcsin(np.clip(stride / 4 / leg, 0, 0.9))  # hip amplitude so the foot sweeps half a step
+    reach = np.minimum(speed / cadence / 4, 0.45 * leg)  # foot excursion +-reach in front of / behind the hip
     poses = np.zeros((n_frames, 24, 3))
     names = {name: JOINT_NAMES.index(name) for name in JOINT_NAMES}
-    knee_gain = 0.9 if gait == "walk" else 1.6
+    knee_swing = 1.0 if gait == "walk" else 1.6  # peak knee flexion in swing (rad): the foot clears the ground
+    pelvis_height = np.zeros(n_frames)
     for side, offset in (("left", 0.0), ("right", np.pi)):
-        s = np.sin(phase + offset)
-        hip_angle = -swing * s  # negative x: leg forward
-        knee_angle = knee_gain * swing * np.clip(np.sin(phase + offset + np.pi / 2), 0, None) + 0.05
+        local_phase = np.mod(phase + offset, 2 * np.pi)
+        stance = local_phase < np.pi
+        # stance: the foot moves back at constant speed (= body speed) under a straight leg; swing: eased return
+        forward = np.where(stance, reach * (1 - 2 * local_phase / np.pi),
+                           -reach + reach * (1 - np.cos(local_phase - np.pi)))  # fmt: skip
+        hip_angle = -np.arcsin(forward / leg)  # negative x: leg forward
+        knee_angle = np.where(stance, 0.05, knee_swing * np.sin(local_phase - np.pi))
         poses[:, names[f"{side}_hip"], 0] = hip_angle
         poses[:, names[f"{side}_knee"], 0] = knee_angle
-        poses[:, names[f"{side}_ankle"], 0] = 0.3 * swing * np.sin(phase + offset + 0.5)
-        arm = 0.6 * swing * s  # arms swing against the legs
+        poses[:, names[f"{side}_ankle"], 0] = -(hip_angle + knee_angle) * np.where(stance, 1.0, 0.5)  # foot flat
+        pelvis_height = np.where(stance, leg * np.cos(hip_angle), pelvis_height)
+        arm = 0.8 * np.arcsin(reach / leg) * np.sin(phase + offset + np.pi / 2)  # arms swing against the legs
         sign = 1.0 if side == "left" else -1.0
         poses[:, names[f"{side}_shoulder"], 2] = -sign * (1.25 if gait == "walk" else 1.1)
         poses[:, names[f"{side}_shoulder"], 1] = sign * arm
@@ -93,6 +100,6 @@ def locomotion(seed: int, body: BodyModel, seconds: float = 10.0, fps: float = 3
     poses[:, 0] = _upright_root(yaw)
     facing = Rotation.from_euler("z", yaw[:, None]).apply(np.array([0.0, -1.0, 0.0]))
     trans = np.cumsum(facing * speed[:, None], axis=0) / fps
-    trans[:, 2] = 0.02 * np.cos(2 * phase)  # vertical bob, twice per stride
+    trans[:, 2] = pelvis_height - pelvis_height.max()  # the pelvis rides on the straight stance leg
     clip = MotionClip(poses, trans, fps, name=f"procedural_{gait}_{seed}", source="procedural", licence=LICENCE)
     return ground(clip, body)

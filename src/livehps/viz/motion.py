@@ -1,8 +1,7 @@
-"""Animated pictures of motion clips: skeleton or mesh, GIF (Pillow) or MP4 (needs ffmpeg)."""
+"""Animated pictures of motion clips: skeleton or mesh, GIF (Pillow) or MP4 (imageio-ffmpeg's ffmpeg)."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import matplotlib
@@ -34,9 +33,10 @@ def _writer(path: Path, fps: float):
     if path.suffix == ".gif":
         return animation.PillowWriter(fps=fps)
     if path.suffix == ".mp4":
-        if shutil.which("ffmpeg") is None:
-            raise RuntimeError(f"{path}: writing .mp4 needs ffmpeg (apt-get install ffmpeg); use .gif instead")
-        return animation.FFMpegWriter(fps=fps)
+        import imageio_ffmpeg  # ships its own ffmpeg binary: no system package needed
+
+        matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+        return animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
     raise ValueError(f"{path}: unsupported video format {path.suffix!r} (use .gif or .mp4)")
 
 
