@@ -1,6 +1,6 @@
 # Two entry points on a fresh machine (see README): `make demo` and `make test`.
 # Both create .venv, install torch 2.13.0 (CPU, the wheel on disk) before anything can pull
-# a CUDA build, then the package.
+# a CUDA build, then the package; Debian packages a dependency needs come first.
 VENV := .venv
 PY := $(VENV)/bin/python
 BASE := $(VENV)/.stamp-base
@@ -12,7 +12,8 @@ $(PY):
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
-$(BASE): pyproject.toml | $(PY)
+$(BASE): pyproject.toml scripts/system_deps.sh | $(PY)
+	bash scripts/system_deps.sh
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e .
 	touch $@

@@ -15,6 +15,8 @@ body_app = typer.Typer(help="The SMPL-format body model.", no_args_is_help=True)
 app.add_typer(body_app, name="body")
 motion_app = typer.Typer(help="Motion clips: import, inspect, render, catalogue.", no_args_is_help=True)
 app.add_typer(motion_app, name="motion")
+synth_app = typer.Typer(help="NoiseMotion-style synthesis: simulated LiDAR scans of people among objects.")
+app.add_typer(synth_app, name="synth")
 
 BodyModelOption = Annotated[
     Path | None,
@@ -139,6 +141,91 @@ def motion_build(
     typer.echo(f"{totals['clips']} clips, {totals['minutes']} minutes at {fps:g} Hz in {out}")
     for source, figures in totals["by_source"].items():
         typer.echo(f"  {source}: {figures['clips']} clips, {figures['minutes']:.2f} min")
+
+
+@synth_app.callback(invoke_without_command=True)
+def synth(
+    ctx: typer.Context,
+    config: Annotated[str | None, typer.Option(help="noisemotion, clean, freemotion-like or a YAML path.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Output folder (parts/, <split>.h5, manifest.json).")] = None,
+    workers: Annotated[int, typer.Option(help="Worker processes (one core each).")] = 1,
+    shard: Annotated[str, typer.Option(help="i/n: generate only this slice of the sequences.")] = "0/1",
+    sequences: Annotated[str, typer.Option(help="Override sequence counts, e.g. train=8,val=2,test=2.")] = "",
+    body_model: BodyModelOption = None,
+) -> None:
+    """Generate (or resume) the splits of a synthesis config; merge each complete split."""
+    if ctx.invoked_subcommand is not None:
+        return
+    if config is None or out is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit(2)
+    from livehps.data.synth import load_synth_config, run
+
+    overrides = {}
+    if sequences:
+        overrides["sequences"] = {k: int(v) for k, v in (item.split("=") for item in sequences.split(","))}
+    try:
+        index, count = (int(v) for v in shard.split("/"))
+        cfg = load_synth_config(config, overrides)
+    except ValueError as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
+    merged = run(cfg, out, workers=workers, shard=(index, count), body_path=str(body_model) if body_model else None)
+    for split, frames in merged.items():
+        typer.echo(f"{split}: {frames} frames -> {out / (split + '.h5')}")
+    if not merged:
+        typer.echo("parts written; splits merge once every shard has finished (livehps synth merge DIR)")
+
+
+@synth_app.command("merge")
+def synth_merge(out: Path) -> None:
+    """Join the parts written by all shards into <split>.h5 files."""
+    from livehps.data.synth import config_of, merge
+
+    for split, frames in merge(out, config_of(out)).items():
+        typer.echo(f"{split}: {frames} frames -> {out / (split + '.h5')}")
+
+
+@synth_app.command("stats")
+def synth_stats(out: Path, plot: Annotated[Path | None, typer.Option(help="PNG of the statistics.")] = None) -> None:
+    """Points per person vs distance, noise ratio and label shares of each split."""
+    import numpy as np
+
+    from livehps.data.storage import SynthSplit
+    from livehps.lidar.raycast import LABEL_NAMES
+    from livehps.viz.scan import plot_statistics, split_statistics
+
+    stats = {}
+    for path in sorted(out.glob("*.h5")):
+        split = SynthSplit(path)
+        s = stats[path.stem] = split_statistics(split)
+        typer.echo(f"{path.stem}: {split.n_sequences} sequences, {len(s['distance'])} frames, "
+                   f"human points median {np.median(s['n_human']):.0f}, empty frames {(s['n_human'] == 0).mean():.1%}, "
+                   f"noise ratio mean {s['noise_ratio'].mean():.2f}")  # fmt: skip
+        for bucket in range(5, 30, 5):
+            near = (s["distance"] >= bucket) & (s["distance"] < bucket + 5)
+            if near.any():
+                typer.echo(
+                    f"  {bucket:2d}-{bucket + 5:2d} m: {np.median(s['n_human'][near]):6.0f} human points (median)"
+                )
+        shares = s["label_counts"] / max(s["label_counts"].sum(), 1)
+        typer.echo("  labels: " + ", ".join(f"{LABEL_NAMES[i]} {shares[i]:.1%}" for i in range(len(shares))))
+    if plot is not None and stats:
+        typer.echo(f"wrote {plot_statistics(stats, plot)}")
+
+
+@synth_app.command("render")
+def synth_render(
+    out: Path,
+    output: Annotated[Path, typer.Option("--to", help="Output .gif.")],
+    split: str = "test",
+    sequence: int = 0,
+) -> None:
+    """Draw one sequence's labelled crops (GIF)."""
+    from livehps.data.storage import SynthSplit
+    from livehps.viz.scan import render_sequence
+
+    typer.echo(f"wrote {render_sequence(SynthSplit(out / f'{split}.h5'), sequence, output)}")
 
 
 @app.command("demo")

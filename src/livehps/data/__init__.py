@@ -1,0 +1,1 @@
+"""Datasets: the paper's preprocessing, synthesis runs and their HDF5 storage, windowed reads."""

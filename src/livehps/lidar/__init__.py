@@ -1,0 +1,1 @@
+"""Simulated LiDAR: sensor models (YAML), ray patterns and labelled ray casting with Open3D."""

@@ -1,0 +1,1 @@
+"""Scenes around a person: object sources (primitives, pybullet meshes, ShapeNet) and composition."""
