@@ -243,3 +243,7 @@ def demo(
 def main() -> None:  # pragma: no cover - console entry
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     app()
+
+
+if __name__ == "__main__":  # python -m livehps.cli
+    main()

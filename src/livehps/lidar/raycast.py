@@ -72,6 +72,24 @@ def cast_rays(meshes: list[MeshInstance], origin: np.ndarray, directions: np.nda
     return Scan(points, clean, label_of[geometry], instance_of[geometry], noisy_distance)
 
 
+def front_facing(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """(T, F) bool: which faces of (T, V, 3) closed meshes face ``origin`` (outward normals).
+
+    A ray's first hit on a closed surface is always a front face, so the others can be left out
+    of the scene: the bounding-volume build, most of the casting time, halves.
+    """
+    import torch
+
+    with torch.no_grad():
+        points = torch.as_tensor(vertices, dtype=torch.float32)
+        index = torch.as_tensor(faces, dtype=torch.long)
+        first = points.index_select(1, index[:, 0])
+        normals = torch.linalg.cross(
+            points.index_select(1, index[:, 1]) - first, points.index_select(1, index[:, 2]) - first
+        )
+        return torch.einsum("tfc,tfc->tf", normals, first - torch.as_tensor(origin, dtype=torch.float32)).numpy() < 0
+
+
 def ground_quad(centre: np.ndarray, half_size: float = 40.0, height: float = 0.0) -> MeshInstance:
     """A square ground plane (two triangles) at z = ``height`` around ``centre`` (x, y)."""
     x, y = float(centre[0]), float(centre[1])
@@ -80,9 +98,9 @@ def ground_quad(centre: np.ndarray, half_size: float = 40.0, height: float = 0.0
     return MeshInstance(vertices, np.array([[0, 1, 2], [0, 2, 3]]), GROUND, -1)
 
 
-def in_azimuth_window(vertices: np.ndarray, origin: np.ndarray, window: tuple[float, float]) -> bool:
-    """Whether a mesh's horizontal bounding circle, seen from ``origin``, overlaps the azimuth window."""
-    low, high = vertices[:, :2].min(0), vertices[:, :2].max(0)
+def in_azimuth_window(low: np.ndarray, high: np.ndarray, origin: np.ndarray, window: tuple[float, float]) -> bool:
+    """Whether a horizontal box (low, high: (2,) x-y corners), as a circle seen from ``origin``,
+    overlaps the azimuth window (low, high) radians."""
     centre = (low + high) / 2 - origin[:2]
     radius = float(np.linalg.norm(high - low)) / 2
     distance = float(np.linalg.norm(centre))

@@ -38,12 +38,17 @@ class Sensor:
     points_per_second: float = 0.0
     rosette_hz: tuple[float, float] = (0.0, 0.0)
 
-    def ray_directions(self, azimuth_window: tuple[float, float] | None = None,
-                       frame_index: int = 0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    def ray_directions(
+        self,
+        azimuth_window: tuple[float, float] | None = None,
+        frame_index: int = 0,
+        elevation_window: tuple[float, float] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Unit ray directions (N, 3) in the sensor frame and each ray's time within the frame (N,) s.
 
         ``azimuth_window`` (low, high) radians keeps only rays whose azimuth lies inside (the window
-        may wrap past pi). Rosette patterns depend on ``frame_index`` (non-repetitive).
+        may wrap past pi), ``elevation_window`` (low, high) radians likewise. Rosette patterns
+        depend on ``frame_index`` (non-repetitive).
         """
         if self.kind == "spinning":
             azimuths = 2 * np.pi * np.arange(self.columns) / self.columns
@@ -52,7 +57,10 @@ class Sensor:
             if azimuth_window is not None:
                 keep = _in_window(azimuths, azimuth_window)
                 azimuths, times = azimuths[keep], times[keep]
-            elevation, azimuth = np.meshgrid(self.elevations, azimuths, indexing="ij")
+            elevations = self.elevations
+            if elevation_window is not None:
+                elevations = elevations[(elevations >= elevation_window[0]) & (elevations <= elevation_window[1])]
+            elevation, azimuth = np.meshgrid(elevations, azimuths, indexing="ij")
             times = np.broadcast_to(times, elevation.shape)
         else:
             n_points = int(self.points_per_second / self.rate_hz)
@@ -63,9 +71,12 @@ class Sensor:
             v = 0.5 * (np.sin(2 * np.pi * fast * times) - np.sin(2 * np.pi * slow * times))
             azimuth = u * np.radians(self.fov_deg[0]) / 2
             elevation = v * np.radians(self.fov_deg[1]) / 2
+            keep = np.ones(len(azimuth), dtype=bool)
             if azimuth_window is not None:
-                keep = _in_window(azimuth, azimuth_window)
-                azimuth, elevation, times = azimuth[keep], elevation[keep], times[keep]
+                keep &= _in_window(azimuth, azimuth_window)
+            if elevation_window is not None:
+                keep &= (elevation >= elevation_window[0]) & (elevation <= elevation_window[1])
+            azimuth, elevation, times = azimuth[keep], elevation[keep], times[keep]
         azimuth, elevation, times = azimuth.ravel(), elevation.ravel(), np.asarray(times).ravel()
         directions = np.stack(
             [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)], axis=1

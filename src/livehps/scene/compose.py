@@ -18,11 +18,13 @@ from livehps.body import BodyModel
 from livehps.data.preprocess import normalise_frame, sample_indices
 from livehps.lidar.raycast import (
     DYNAMIC,
+    GROUND,
     HUMAN,
     PERSON,
     STATIC,
     MeshInstance,
     cast_rays,
+    front_facing,
     ground_quad,
     in_azimuth_window,
 )
@@ -42,9 +44,23 @@ class Mover:
     vertices: np.ndarray
     faces: np.ndarray
     label: int
+    visible_faces: np.ndarray | None = None  # (T, F) front faces of a closed mesh, None: all
+    _bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     def at(self, frame: int) -> np.ndarray:
         return self.vertices[min(frame, len(self.vertices) - 1)]
+
+    def bounds_at(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """Horizontal bounding box (low, high) of the mesh at ``frame``."""
+        if self._bounds is None:
+            self._bounds = (self.vertices[..., :2].min(-2), self.vertices[..., :2].max(-2))
+        frame = min(frame, len(self.vertices) - 1)
+        return self._bounds[0][frame], self._bounds[1][frame]
+
+    def faces_at(self, frame: int) -> np.ndarray:
+        if self.visible_faces is None:
+            return self.faces
+        return self.faces[self.visible_faces[min(frame, len(self.visible_faces) - 1)]]
 
 
 def chain_clips(clips: list[MotionClip], body: BodyModel, n_frames: int, fps: float,
@@ -123,7 +139,7 @@ def dynamic_objects(config: SynthConfig, clips: list[MotionClip], body: BodyMode
             shift = np.zeros(3)
             shift[:2] = closest + side * 0.35 - pelvis[:2]
             vertices, _ = pose_frames(offset_path(other, shift), body)
-            movers.append(Mover(vertices, body.faces.numpy(), PERSON))
+            movers.append(Mover(vertices, body.faces.numpy(), PERSON))  # faces culled in generate_sequence
             continue
         mesh = primitive("ball" if kind == "ball" else "cart", rng)
         speed = rng.uniform(2.0, 6.0) if kind == "ball" else rng.uniform(0.5, 1.5)
@@ -172,9 +188,15 @@ def generate_sequence(
     azimuth = rng.uniform(-np.pi, np.pi)
     centre_xy = distance * np.array([np.cos(azimuth), np.sin(azimuth)])
     motion = chain_clips(clips, body, n_frames, fps, rng)
-    motion = with_shape(motion, body, sample_betas(rng, sigma=config.betas_sigma))
-    motion = place_motion(motion, body, centre_xy, rng)
+    betas = np.zeros(10)
+    betas[: body.n_betas] = sample_betas(rng, body.n_betas, config.betas_sigma)
+    motion = place_motion(replace(motion, betas=betas), body, centre_xy, rng)
     vertices, joints = pose_frames(motion, body)
+    # ground the new shape: the lowest vertex of the sequence touches z = 0 (one forward pass)
+    lift = vertices[..., 2].min()
+    vertices[..., 2] -= lift
+    joints[..., 2] -= lift
+    motion.trans[:, 2] -= lift
     faces = body.faces.numpy()
     statics = static_objects(config, joints, rng, shapenet)
     movers = dynamic_objects(config, clips, body, joints, fps, rng)
@@ -184,7 +206,13 @@ def generate_sequence(
     if blocker is not None:
         fixed.append(MeshInstance(blocker[0].placed(blocker[1], 0.0), blocker[0].faces, STATIC, 100))
     fixed.append(ground_quad(centre_xy))
+    fixed_bounds = [(m.vertices[:, :2].min(0), m.vertices[:, :2].max(0)) for m in fixed]
     origin = np.array([0.0, 0.0, sensor.mounting_height_m])
+    subject = Mover(vertices, faces, HUMAN)
+    if config.sweep_substeps == 1:  # bodies are closed: cast against their front faces only
+        for mover in [subject, *movers]:
+            if mover.label in (HUMAN, PERSON):
+                mover.visible_faces = front_facing(mover.vertices, mover.faces, origin)
     track = joints[:, 0, :2] + smooth_track_error(n_frames, config.crop.track_noise_m, rng)
     half_width = rng.uniform(*config.crop.half_width_m)
     floor = rng.uniform(*config.crop.ground_margin_m)
@@ -197,18 +225,28 @@ def generate_sequence(
         spread = np.angle(np.exp(1j * (angles - np.arctan2(track[frame, 1], track[frame, 0]))))
         centre_angle = np.arctan2(track[frame, 1], track[frame, 0])
         window = (centre_angle + spread.min() - 0.01, centre_angle + spread.max() + 0.01)
-        directions, times = sensor.ray_directions(window, frame_index=frame)
+        # rays that can reach the box: its azimuth span and its elevation span seen from the sensor
+        nearest = max(np.linalg.norm(track[frame]) - half_width * 1.5, 0.5)
+        elevations = (np.arctan2(box_low[2] - origin[2], nearest), np.arctan2(box_high[2] - origin[2], nearest))
+        directions, times = sensor.ray_directions(
+            window, frame_index=frame, elevation_window=(elevations[0] - 0.01, elevations[1] + 0.01)
+        )
         scans = []
         bins = np.minimum((times * fps * config.sweep_substeps).astype(int) % config.sweep_substeps,
                           config.sweep_substeps - 1)  # fmt: skip
         for sub in range(config.sweep_substeps):
             alpha = sub / config.sweep_substeps
             nxt = min(frame + 1, n_frames - 1)
-            meshes = [MeshInstance((1 - alpha) * vertices[frame] + alpha * vertices[nxt], faces, HUMAN, 0)]
-            meshes += [MeshInstance((1 - alpha) * m.at(frame) + alpha * m.at(nxt), m.faces, m.label, 200 + i)
-                       for i, m in enumerate(movers)]  # fmt: skip
-            # only meshes that rays of this window can reach (the ground always)
-            visible = [m for m in meshes + fixed if m.label == 0 or in_azimuth_window(m.vertices, origin, window)]
+            # only meshes that rays of this window can reach (the ground always); movers' ids are 200 + k
+            meshes = [MeshInstance((1 - alpha) * m.at(frame) + alpha * m.at(nxt), m.faces_at(frame), m.label,
+                                   0 if k == 0 else 199 + k)
+                      for k, m in enumerate([subject, *movers])
+                      if k == 0 or in_azimuth_window(*m.bounds_at(frame), origin, window)]  # fmt: skip
+            visible = meshes + [
+                m
+                for m, (low, high) in zip(fixed, fixed_bounds, strict=True)
+                if m.label == GROUND or in_azimuth_window(low, high, origin, window)
+            ]
             scans.append(cast_rays(visible, origin, directions[bins == sub], sensor.max_range_m,
                                    sensor.range_noise_m, sensor.dropout, rng))  # fmt: skip
         points = np.concatenate([s.points for s in scans])

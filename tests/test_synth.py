@@ -1,0 +1,152 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from livehps.body import BodyModel
+from livehps.config import from_dict
+from livehps.data.storage import FRAME_KEYS, SynthSplit, merge_split, part_path, write_part
+from livehps.data.synth import SPLITS, assign_splits, clip_group, jobs_for, load_synth_config, merge, run
+from livehps.lidar.sensor import load_sensor
+from livehps.motion.procedural import locomotion, random_joint_motion
+from livehps.scene.compose import generate_sequence
+from livehps.scene.config import SynthConfig
+
+TINY = {"name": "tiny", "seed": 3, "frames_per_sequence": 12, "sequences": {"train": 2, "val": 1, "test": 1},
+        "procedural_clips": 6, "static": {"count": [1, 2]}, "dynamic": {"count": [1, 1]}, "occluder_prob": 0.5,
+        "distance_m": [6.0, 12.0]}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def body32() -> BodyModel:
+    return BodyModel()
+
+
+@pytest.fixture(scope="module")
+def clips(body32):
+    return [locomotion(0, body32, seconds=4), random_joint_motion(1, body32, seconds=4)]
+
+
+def tiny_config(**changes) -> SynthConfig:
+    return from_dict(SynthConfig, {**TINY, **changes})
+
+
+def test_shipped_configs_load():
+    for name in ("noisemotion", "clean", "freemotion-like"):
+        config = load_synth_config(name)
+        assert config.name == name and config.frames_per_sequence >= 32
+    assert load_synth_config("clean").static.count == (0, 0)
+    with pytest.raises(ValueError, match="unknown key"):
+        from_dict(SynthConfig, {"sensr": "os1-128"})
+
+
+def test_sequence_is_deterministic_and_consistent(body32, clips):
+    config = tiny_config()
+    sensor = load_sensor(config.sensor)
+    first = generate_sequence(config, sensor, body32, clips, (3, 0, 0))
+    second = generate_sequence(config, sensor, body32, clips, (3, 0, 0))
+    other = generate_sequence(config, sensor, body32, clips, (3, 0, 1))
+    for key, value in first.items():
+        assert np.array_equal(value, second[key]), key
+    assert not np.array_equal(first["poses"], other["poses"])
+    n = config.frames_per_sequence
+    assert first["points"].shape == (n, 256, 3) and first["human_points"].shape == (n, 256, 3)
+    assert first["raw_offsets"][-1] == len(first["raw_points"]) == first["n_points"].sum()
+    valid = first["valid"]
+    # centred: the sampled points' mean is 0 and Loc puts them back inside the raw crop
+    assert np.abs(first["points"][valid].mean(1)).max() < 1e-4
+    raw = first["raw_points"][first["raw_offsets"][0] : first["raw_offsets"][1]]
+    if valid[0]:
+        restored = first["points"][0] + first["loc"][0]
+        assert np.abs(restored[:, None] - raw[None]).sum(-1).min(1).max() < 1e-4  # every sample is a raw point
+    # the detector's crop contains the person's points near the GT pelvis
+    assert (first["noise_ratio"] >= 0).all() and (first["noise_ratio"] <= 1).all()
+    human = first["raw_labels"] == 1
+    assert human.any()
+    pelvis = np.repeat(first["joints"][:, 0], first["n_points"], axis=0)
+    assert np.linalg.norm((first["raw_points"][human] - pelvis[human])[:, :2], axis=1).max() < 1.2
+
+
+def test_split_by_clip_group(body32):
+    names = [f"clip{i}" for i in range(10)] + [f"clip{i}_mirror" for i in range(10)]
+    fake = [type("Clip", (), {"name": name})() for name in names]
+    splits = assign_splits(fake, {"train": 0.7, "val": 0.15, "test": 0.15}, seed=0)
+    groups = {split: {clip_group(c.name) for c in clips} for split, clips in splits.items()}
+    assert groups["train"].isdisjoint(groups["val"]) and groups["train"].isdisjoint(groups["test"])
+    assert groups["val"].isdisjoint(groups["test"])
+    assert sum(len(c) for c in splits.values()) == 20 and all(groups[s] for s in SPLITS)
+
+
+def test_window_reads_back_and_empty_frames_survive(tmp_path, body32, clips):
+    config = tiny_config()
+    sensor = load_sensor(config.sensor)
+    parts = [generate_sequence(config, sensor, body32, clips, (3, 0, i)) for i in range(2)]
+    far = tiny_config(distance_m=[300.0, 310.0], static={"count": [0, 0]}, dynamic={"count": [0, 0]}, occluder_prob=0.0)
+    parts.append(generate_sequence(far, sensor, body32, clips, (3, 0, 2)))  # beyond max range: nothing returns
+    for i, arrays in enumerate(parts):
+        write_part(part_path(tmp_path, "train", i), arrays)
+    split = SynthSplit(merge_split(tmp_path, "train", [0, 1, 2]))
+    assert split.n_sequences == 3 and split.windows(4, 4)[:3] == [(0, 0), (0, 4), (0, 8)]
+    window = split.window(1, 3, 6)
+    for key in FRAME_KEYS:
+        assert np.array_equal(window[key], parts[1][key][3:9]), key
+    points, labels, _ = split.raw_frame(1, 5)
+    low, high = parts[1]["raw_offsets"][5:7]
+    assert np.array_equal(points, parts[1]["raw_points"][low:high])
+    assert np.array_equal(labels, parts[1]["raw_labels"][low:high])
+    empty = split.window(2, 0, config.frames_per_sequence)
+    assert not empty["valid"].any() and (empty["n_points"] == 0).all() and not empty["points"].any()
+    assert split.raw_frame(2, 0)[0].shape == (0, 3)
+    with pytest.raises(IndexError, match="outside sequence"):
+        split.window(0, 10, 6)
+
+
+def read_all(out: Path) -> dict[str, dict[str, np.ndarray]]:
+    import h5py
+
+    result = {}
+    for split in SPLITS:
+        with h5py.File(out / f"{split}.h5") as h5:
+            result[split] = {key: h5[key][:] for key in h5}
+    return result
+
+
+def assert_same(a: dict, b: dict) -> None:
+    for split in a:
+        for key in a[split]:
+            assert np.array_equal(a[split][key], b[split][key]), (split, key)
+
+
+def test_shards_merge_to_the_single_run(tmp_path):
+    config = tiny_config()
+    run(config, tmp_path / "whole", progress=False)
+    assert len(jobs_for(config, (0, 2))) + len(jobs_for(config, (1, 2))) == 4
+    run(config, tmp_path / "sharded", shard=(0, 2), progress=False)
+    run(config, tmp_path / "sharded", shard=(1, 2), progress=False)
+    merge(tmp_path / "sharded", config)
+    assert_same(read_all(tmp_path / "whole"), read_all(tmp_path / "sharded"))
+
+
+def test_killed_and_resumed_run_equals_uninterrupted(tmp_path):
+    config_path = tmp_path / "tiny.yaml"
+    config_path.write_text(yaml.safe_dump({**TINY, "sequences": {"train": 4, "val": 1, "test": 1}}))
+    command = [sys.executable, "-m", "livehps.cli", "synth", "--config", str(config_path)]
+    out = tmp_path / "killed"
+    process = subprocess.Popen([*command, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((out / "parts").rglob("*.npz")):
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    written = list((out / "parts").rglob("*.npz"))
+    assert 1 <= len(written) < 6, "the run should have been killed part-way"
+    assert not (out / "test.h5").exists()
+    subprocess.run([*command, "--out", str(out)], check=True, capture_output=True)
+    subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True)
+    assert_same(read_all(out), read_all(tmp_path / "whole"))
