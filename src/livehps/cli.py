@@ -217,11 +217,11 @@ def synth_stats(out: Path, plot: Annotated[Path | None, typer.Option(help="PNG o
 @synth_app.command("render")
 def synth_render(
     out: Path,
-    output: Annotated[Path, typer.Option("--to", help="Output .gif.")],
+    output: Annotated[Path, typer.Option("--to", help="Output .gif or .mp4.")],
     split: str = "test",
     sequence: int = 0,
 ) -> None:
-    """Draw one sequence's labelled crops (GIF)."""
+    """Draw one sequence's labelled crops (GIF/MP4)."""
     from livehps.data.storage import SynthSplit
     from livehps.viz.scan import render_sequence
 

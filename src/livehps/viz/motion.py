@@ -29,14 +29,17 @@ def pose_clip(clip: MotionClip, body: BodyModel, frames: np.ndarray) -> tuple[np
     return out.vertices.double().numpy(), out.joints.double().numpy()
 
 
-def _writer(path: Path, fps: float):
+def video_writer(path: Path, fps: float):
+    """A matplotlib animation writer for ``.gif`` (Pillow) or ``.mp4`` (imageio-ffmpeg's ffmpeg)."""
     if path.suffix == ".gif":
         return animation.PillowWriter(fps=fps)
     if path.suffix == ".mp4":
         import imageio_ffmpeg  # ships its own ffmpeg binary: no system package needed
 
         matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
-        return animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
+        # x264 needs even frame sizes: pad by one pixel where needed
+        padding = ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-pix_fmt", "yuv420p"]
+        return animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=padding)
     raise ValueError(f"{path}: unsupported video format {path.suffix!r} (use .gif or .mp4)")
 
 
@@ -47,7 +50,7 @@ def render_clip(clip: MotionClip, body: BodyModel, out: str | Path, mode: str = 
     Skeleton mode draws the 24 joints in 3D; mesh mode draws the shaded body seen from -Y.
     """
     out = Path(out)
-    writer = _writer(out, fps)
+    writer = video_writer(out, fps)
     step = max(1, round(clip.fps / fps))
     frames = np.arange(0, clip.n_frames, step)[:max_frames]
     vertices, joints = pose_clip(clip, body, frames)

@@ -18,8 +18,11 @@ LABEL_COLOURS = {0: "#8c8c8c", 1: "#d62728", 2: "#1f77b4", 3: "#ff7f0e", 4: "#2c
 
 
 def render_sequence(split: SynthSplit, sequence: int, out: str | Path, max_frames: int = 64, fps: float = 10.0) -> Path:
-    """Side and top views of a sequence's cropped points, coloured by label, with GT joints."""
+    """Side and top views of a sequence's cropped points, coloured by label, with GT joints (GIF/MP4)."""
+    from livehps.viz.motion import video_writer
+
     out = Path(out)
+    writer = video_writer(out, fps)
     length = min(split.sequence_length(sequence), max_frames)
     joints = split.window(sequence, 0, length, keys=("joints",))["joints"]
     frames = [split.raw_frame(sequence, f) for f in range(length)]
@@ -45,7 +48,7 @@ def render_sequence(split: SynthSplit, sequence: int, out: str | Path, max_frame
 
     movie = animation.FuncAnimation(fig, draw, frames=length)
     out.parent.mkdir(parents=True, exist_ok=True)
-    movie.save(out, writer=animation.PillowWriter(fps=fps))
+    movie.save(out, writer=writer)
     plt.close(fig)
     return out
 
