@@ -228,6 +228,35 @@ def synth_render(
     typer.echo(f"wrote {render_sequence(SynthSplit(out / f'{split}.h5'), sequence, output)}")
 
 
+@app.command("train")
+def train_command(
+    out: Annotated[Path, typer.Option(help="Run folder: checkpoint.pt, tensorboard/.")],
+    config: Annotated[str, typer.Option(help="Train config name (configs/train) or YAML path.")] = "small",
+    data: Annotated[str, typer.Option(help="Training split files, comma-separated (<split>.h5).")] = "",
+    val: Annotated[str, typer.Option(help="Validation split files, comma-separated.")] = "",
+    resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.pt.")] = False,
+    body_model: BodyModelOption = None,
+) -> None:
+    """Train a model with the staged schedule (torchrun for several processes)."""
+    from livehps.train.loop import train, train_config
+
+    overrides = {}
+    if data:
+        overrides["train_data"] = data.split(",")
+    if val:
+        overrides["val_data"] = val.split(",")
+    try:
+        cfg = train_config(config, overrides)
+    except (ValueError, FileNotFoundError) as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
+    if not cfg.train_data:
+        typer.echo("error: no training data (--data DIR/train.h5)", err=True)
+        raise typer.Exit(2)
+    result = train(cfg, out, resume=resume, body=_load_body(body_model))
+    typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
+
+
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),

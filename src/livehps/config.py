@@ -25,6 +25,10 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
         kind = hints[key]
         if dataclasses.is_dataclass(kind) and isinstance(value, dict):
             value = from_dict(kind, value, f"{where}.{key}")
+        elif typing.get_origin(kind) is list and isinstance(value, list):
+            (item,) = typing.get_args(kind) or (None,)
+            if dataclasses.is_dataclass(item):
+                value = [from_dict(item, v, f"{where}.{key}[{i}]") for i, v in enumerate(value)]
         elif typing.get_origin(kind) is tuple and isinstance(value, list):
             value = tuple(value)
         values[key] = value

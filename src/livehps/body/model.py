@@ -141,7 +141,7 @@ class BodyModel(nn.Module):
         offsets = joints - (global_rotations @ rest_joints.unsqueeze(-1)).squeeze(-1)
         transforms = torch.cat([global_rotations, offsets.unsqueeze(-1)], dim=-1)  # (B, J, 3, 4)
         blended = (self.weights @ transforms.reshape(batch, self.n_joints, 12)).reshape(batch, -1, 3, 4)
-        vertices = (blended[..., :3] @ vertices.unsqueeze(-1)).squeeze(-1) + blended[..., 3]
+        vertices = torch.einsum("bvij,bvj->bvi", blended[..., :3], vertices) + blended[..., 3]
         if transl is not None:
             transl = transl.to(dtype)
             vertices = vertices + transl[:, None]

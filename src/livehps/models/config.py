@@ -1,0 +1,44 @@
+"""Model configs as data (``configs/model/*.yaml``): sizes and the ablation switches of Table 2."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class ModelConfig:
+    """LiveHPS++ sizes and switches.
+
+    normalisation: ``trajectory`` (TBT: frame-wise mean subtraction + the trajectory branch),
+    ``frame`` (frame-wise only), ``sequence`` (subtract the first frame's mean from every frame).
+    optimizer: ``kpo`` (candidates from every frame within ``kpo_window``), ``short`` (from the
+    previous frame only), ``long`` (from the first frame only), ``none`` (no NVP and no KPO).
+    """
+
+    name: str = "small"
+    window: int = 32  # L, frames per window
+    n_points: int = 256
+    feature_dim: int = 128  # F (1024 in the paper)
+    point_dims: tuple[int, ...] = (32, 64)  # per-point MLP before the feature_dim layer
+    input_transforms: bool = False  # PointNet's 3x3 and 64x64 T-Nets (LiveHPS's tracker has them)
+    trajectory_dim: int = 64
+    attention_dim: int = 64  # NVP and KPO token width
+    attention_heads: int = 4
+    temporal_dim: int = 128  # SMPL solver temporal transformer width (1024 in LiveHPS)
+    temporal_ff: int = 256
+    joint_embed: int = 32  # per-joint share of the temporal output (256 in LiveHPS)
+    spatial_dim: int = 64  # SMPL solver spatial transformer width (512 in LiveHPS)
+    spatial_ff: int = 128
+    solver_layers: int = 1
+    solver_heads: int = 4
+    normalisation: str = "trajectory"
+    use_guidance: bool = True  # the distillation teacher (training only)
+    optimizer: str = "kpo"
+    kpo_window: int = 32
+    dropout: float = 0.0  # attention dropout forces PyTorch's slow attention path on CPU
+
+    def __post_init__(self) -> None:
+        if self.normalisation not in ("trajectory", "frame", "sequence"):
+            raise ValueError(f"normalisation {self.normalisation!r}: use trajectory, frame or sequence")
+        if self.optimizer not in ("kpo", "short", "long", "none"):
+            raise ValueError(f"optimizer {self.optimizer!r}: use kpo, short, long or none")

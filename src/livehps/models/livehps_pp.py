@@ -1,0 +1,284 @@
+"""LiveHPS++ (Sec. 3): Trajectory-guided Body Tracker, Noise-insensitive Velocity Predictor,
+Kinematic-aware Pose Optimizer and the attention-based SMPL solver.
+
+Shapes: B windows of L frames, P = 256 points, J = 24 joints; metres. ``ref`` is the origin the
+tracker predicts in: the frame's point mean ``Loc(t)`` (trajectory / frame normalisation) or the
+first frame's (sequence normalisation). "Translation" T is the global pelvis joint position (as
+the LiveHPS code's target); SMPL's ``trans`` follows as T - J_pelvis(betas). Choices the paper
+leaves open are listed in docs/model.md.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from livehps.body import BodyModel
+from livehps.models.config import ModelConfig
+from livehps.models.layers import PointNet, mlp, sinusoidal_encoding
+from livehps.models.registry import register
+from livehps.rotations import matrix_to_axis_angle, rot6d_to_matrix
+
+N_JOINTS = 24
+
+
+class BodyTracker(nn.Module):
+    """PointNet -> bidirectional GRU -> (+ trajectory MLP, fusion MLP) -> joints and offset.
+
+    The learning network and the guidance network (same class, own weights) of Sec. 3.2.
+    """
+
+    def __init__(self, config: ModelConfig, use_trajectory: bool):
+        super().__init__()
+        width = config.feature_dim
+        self.points = PointNet(config.point_dims, width, config.input_transforms)
+        self.gru = nn.GRU(width, width // 2, batch_first=True, bidirectional=True)
+        self.trajectory = (
+            mlp([3, config.trajectory_dim, config.trajectory_dim], final_activation=True) if use_trajectory else None
+        )
+        self.fusion = mlp([width + config.trajectory_dim, width, width]) if use_trajectory else None
+        self.joints = mlp([width, width // 2, width // 4, N_JOINTS * 3])
+        self.offset = mlp([width, width // 4, 3])
+
+    def forward(self, points: torch.Tensor, trajectory: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        """points (B, L, P, 3) normalised; trajectory (B, L, 3) -> feature (B, L, F), point features
+        (B, L, P, C), joints (B, L, 24, 3) and offset (B, L, 3) in the normalised frame."""
+        batch, length, n_points, _ = points.shape
+        point_features, global_features = self.points(points.reshape(batch * length, n_points, 3))
+        feature, _ = self.gru(global_features.view(batch, length, -1))
+        if self.fusion is not None:
+            feature = self.fusion(torch.cat([feature, self.trajectory(trajectory)], dim=-1))
+        return {
+            "feature": feature,
+            "point_features": point_features.view(batch, length, n_points, -1),
+            "joints": self.joints(feature).view(batch, length, N_JOINTS, 3),
+            "offset": self.offset(feature),
+        }
+
+
+class VelocityPredictor(nn.Module):
+    """NVP (Sec. 3.3): each joint and the translation query their frame's points by cross-attention,
+    a temporal transformer per token follows, and a head gives K(n, t) = J(n, t+1) - J(n, t)."""
+
+    def __init__(self, config: ModelConfig, point_dim: int):
+        super().__init__()
+        d = config.attention_dim
+        self.query = nn.Linear(3 + config.feature_dim, d)
+        self.token = nn.Parameter(torch.zeros(N_JOINTS + 1, d))
+        self.key = nn.Linear(3 + point_dim, d)
+        self.cross = nn.MultiheadAttention(d, config.attention_heads, batch_first=True)
+        self.temporal = nn.TransformerEncoder(
+            nn.TransformerEncoderLayer(d, config.attention_heads, 2 * d, dropout=config.dropout, batch_first=True), 1
+        )
+        self.head = mlp([d, d, 3])
+        nn.init.normal_(self.token, std=0.02)
+
+    def forward(self, positions: torch.Tensor, feature: torch.Tensor, points: torch.Tensor,
+                point_features: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """positions (B, L, 25, 3) joints + translation in the normalised frame -> velocities (B, L, 25, 3)."""
+        batch, length, tokens, _ = positions.shape
+        queries = self.query(torch.cat([positions, feature[:, :, None].expand(-1, -1, tokens, -1)], -1)) + self.token
+        keys = self.key(torch.cat([points, point_features], -1))
+        queries = queries.reshape(batch * length, tokens, -1)
+        keys = keys.reshape(batch * length, points.shape[2], -1)
+        attended, _ = self.cross(queries, keys, keys, need_weights=False)
+        attended = (
+            (queries + attended).view(batch, length, tokens, -1).transpose(1, 2).reshape(batch * tokens, length, -1)
+        )
+        attended = attended + sinusoidal_encoding(length, attended.shape[-1], attended.device, attended.dtype)
+        temporal = self.temporal(attended).view(batch, tokens, length, -1).transpose(1, 2)
+        return self.head(temporal)
+
+
+class PoseOptimizer(nn.Module):
+    """KPO (Sec. 3.4): candidates of every joint (and the translation) in frame t_j from the other
+    frames t_i by integrating predicted velocities (Eq. 10), weighed by attention against the frame's
+    own prediction and feature; the refined position is the attention-weighted candidate mean plus a
+    small learned correction."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        d = config.attention_dim
+        self.mode, self.window = config.optimizer, config.kpo_window
+        self.query = nn.Linear(3 + config.feature_dim, d)
+        self.token = nn.Parameter(torch.zeros(N_JOINTS + 1, d))
+        self.candidate = mlp([4, d, d])
+        self.correction = mlp([2 * d, d, 3])
+        nn.init.normal_(self.token, std=0.02)
+        nn.init.zeros_(self.correction[-1].weight)
+        nn.init.zeros_(self.correction[-1].bias)
+
+    def candidate_mask(self, length: int, device) -> torch.Tensor:
+        """(L_j, L_i) bool: which source frames t_i give candidates for frame t_j (t_j itself always)."""
+        target = torch.arange(length, device=device)[:, None]
+        source = torch.arange(length, device=device)[None, :]
+        if self.mode == "short":
+            mask = source == target - 1
+        elif self.mode == "long":
+            mask = source == 0
+        else:
+            mask = (source - target).abs() <= self.window
+        return mask | (source == target)
+
+    def forward(self, positions: torch.Tensor, velocities: torch.Tensor, feature: torch.Tensor,
+                ref: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """positions (B, L, 25, 3) global; velocities (B, L, 25, 3) per frame -> refined (B, L, 25, 3)."""
+        batch, length, tokens, _ = positions.shape
+        # P(t) = sum_{s < t} K(s): the candidate from t_i for t_j is X(t_i) + P(t_j) - P(t_i)
+        integrated = torch.cat([torch.zeros_like(velocities[:, :1]), velocities[:, :-1].cumsum(1)], dim=1)
+        start = positions - integrated  # X(t_i) - P(t_i)
+        candidates = start[:, None] + integrated[:, :, None]  # (B, L_j, L_i, 25, 3)
+        own = positions[:, :, None]
+        offsets = torch.arange(length, device=positions.device, dtype=positions.dtype)
+        steps = ((offsets[None, :] - offsets[:, None]) / length)[None, :, :, None, None].expand(
+            batch, -1, -1, tokens, 1
+        )
+        keys = self.candidate(torch.cat([candidates - own, steps], dim=-1))  # (B, L_j, L_i, 25, d)
+        query = self.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
+        query = query + self.token  # (B, L, 25, d)
+        logits = torch.einsum("bjnd,bjind->bjin", query, keys) / keys.shape[-1] ** 0.5
+        mask = self.candidate_mask(length, positions.device)[None, :, :, None]
+        weights = logits.masked_fill(~mask, float("-inf")).softmax(dim=2)
+        combined = torch.einsum("bjin,bjinc->bjnc", weights, candidates)
+        context = torch.einsum("bjin,bjind->bjnd", weights, keys)
+        return combined + self.correction(torch.cat([query, context], dim=-1))
+
+
+class SolverBlock(nn.Module):
+    """LiveHPS's pose-optimizer block: temporal transformer over frames, then a spatial one over joints."""
+
+    def __init__(self, config: ModelConfig, out_dim: int, pooled: bool):
+        super().__init__()
+        t, s, e = config.temporal_dim, config.spatial_dim, config.joint_embed
+        self.pooled = pooled
+        self.temporal_in = nn.Linear(N_JOINTS * 3 + config.feature_dim, t)
+        self.temporal = nn.TransformerEncoder(
+            nn.TransformerEncoderLayer(
+                t, config.solver_heads, config.temporal_ff, dropout=config.dropout, batch_first=True
+            ),
+            config.solver_layers,
+        )
+        self.to_joints = nn.Linear(t, N_JOINTS * e)
+        self.spatial_in = nn.Linear(e + 3 + config.feature_dim, s)
+        self.joint_embedding = nn.Parameter(torch.zeros(N_JOINTS, s))
+        self.spatial = nn.TransformerEncoder(
+            nn.TransformerEncoderLayer(
+                s, config.solver_heads, config.spatial_ff, dropout=config.dropout, batch_first=True
+            ),
+            config.solver_layers,
+        )
+        self.head = mlp([s, s // 2, s // 4, out_dim])
+        nn.init.normal_(self.joint_embedding, std=0.02)
+
+    def forward(self, joints: torch.Tensor, feature: torch.Tensor) -> torch.Tensor:
+        """joints (B, L, 24, 3) root-relative, feature (B, L, F) -> (B, L, 24, out) or pooled (B, out)."""
+        batch, length = joints.shape[:2]
+        x = self.temporal_in(torch.cat([joints.flatten(2), feature], -1))
+        x = self.temporal(x + sinusoidal_encoding(length, x.shape[-1], x.device, x.dtype))
+        per_joint = self.to_joints(x).view(batch, length, N_JOINTS, -1)
+        tokens = self.spatial_in(torch.cat([per_joint, joints, feature[:, :, None].expand(-1, -1, N_JOINTS, -1)], -1))
+        tokens = self.spatial((tokens + self.joint_embedding).view(batch * length, N_JOINTS, -1))
+        tokens = tokens.view(batch, length, N_JOINTS, -1)
+        if self.pooled:
+            return self.head(tokens.amax(dim=(1, 2)))
+        return self.head(tokens)
+
+
+@register("livehps++")
+class LiveHPSPlusPlus(nn.Module):
+    """The full network; ``forward`` gives every intermediate that a loss or a metric needs."""
+
+    def __init__(self, config: ModelConfig, body: BodyModel | None = None):
+        super().__init__()
+        self.config = config
+        self.body = body or BodyModel()
+        use_trajectory = config.normalisation == "trajectory"
+        self.tracker = BodyTracker(config, use_trajectory)
+        self.guidance = BodyTracker(config, use_trajectory) if config.use_guidance else None
+        if config.optimizer != "none":
+            self.velocity = VelocityPredictor(config, self.tracker.points.point_dim)
+            self.optimizer = PoseOptimizer(config)
+        else:
+            self.velocity = self.optimizer = None
+        self.rotation = SolverBlock(config, 6, pooled=False)
+        self.shape = SolverBlock(config, self.body.n_betas, pooled=True)
+
+    def inputs(self, points: torch.Tensor, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """(network points, ref origin (B, L, 3), trajectory or None) for the configured normalisation."""
+        trajectory = loc - loc[:, :1]
+        if self.config.normalisation == "sequence":
+            return points + trajectory[:, :, None], loc[:, :1].expand_as(loc), None
+        return points, loc, trajectory if self.config.normalisation == "trajectory" else None
+
+    def track(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The learning network alone: its feature and global joints / translation."""
+        network_points, ref, trajectory = self.inputs(points, loc)
+        tracked = self.tracker(network_points, trajectory)
+        tracked["ref"] = ref
+        tracked["network_points"] = network_points
+        return tracked
+
+    def guide(
+        self, human_points: torch.Tensor, human_loc: torch.Tensor, gt_translation: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
+        """The guidance network on GT-sampled human points and the GT trajectory (training only)."""
+        if self.guidance is None:
+            raise RuntimeError("this model was built without a guidance network (use_guidance: false)")
+        trajectory = gt_translation - gt_translation[:, :1] if self.config.normalisation == "trajectory" else None
+        points = human_points
+        if self.config.normalisation == "sequence":
+            points = human_points + (human_loc - human_loc[:, :1])[:, :, None]
+        return self.guidance(points, trajectory)
+
+    def forward(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
+        """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres)."""
+        tracked = self.track(points, loc)
+        ref, feature = tracked["ref"], tracked["feature"]
+        joints = tracked["joints"] + ref[:, :, None]
+        translation = ref - tracked["offset"]
+        out = {
+            "feature": feature,
+            "joints_tbt": joints,
+            "translation_tbt": translation,
+            "offset_tbt": tracked["offset"],
+        }
+        if self.optimizer is not None:
+            positions = torch.cat([joints, translation[:, :, None]], dim=2)
+            velocities = self.velocity(
+                positions - ref[:, :, None], feature, tracked["network_points"], tracked["point_features"]
+            )
+            refined = self.optimizer(positions, velocities, feature, ref)
+            out.update(velocity=velocities[:, :, :N_JOINTS], velocity_translation=velocities[:, :, N_JOINTS])
+            joints, translation = refined[:, :, :N_JOINTS], refined[:, :, N_JOINTS]
+        out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=loc - translation)
+        out.update(self.solve(joints, translation, feature))
+        return out
+
+    def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor) -> dict[str, torch.Tensor]:
+        """SMPL solver + body model: 24 x 6D rotations and one beta per window from the refined joints."""
+        batch, length = joints.shape[:2]
+        local = joints - joints[:, :, :1]
+        rot6d = self.rotation(local, feature)
+        betas = self.shape(local, feature)
+        rotmat = rot6d_to_matrix(rot6d)
+        frames = batch * length
+        betas_frames = betas[:, None].expand(-1, length, -1).reshape(frames, -1)
+        pelvis_rest = self.body.rest_joints(betas_frames.to(self.body.v_template.dtype))[:, 0]
+        smpl_trans = translation.reshape(frames, 3) - pelvis_rest.to(translation.dtype)
+        posed = self.body(rotmat.reshape(frames, N_JOINTS, 3, 3), betas_frames, smpl_trans)
+        return {
+            "rot6d": rot6d, "rotmat": rotmat, "betas": betas,
+            "smpl_trans": smpl_trans.view(batch, length, 3),
+            "smpl_joints": posed.joints.view(batch, length, N_JOINTS, 3),
+            "vertices": posed.vertices.view(batch, length, -1, 3),
+        }  # fmt: skip
+
+    @torch.no_grad()
+    def infer(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Inference API: pose (axis-angle and 6D), betas, SMPL translation, joints, vertices."""
+        out = self.forward(points, loc)
+        return {
+            "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "betas": out["betas"],
+            "trans": out["smpl_trans"], "translation": out["translation_kpo"], "joints": out["smpl_joints"],
+            "vertices": out["vertices"],
+        }  # fmt: skip

@@ -1,0 +1,1 @@
+"""Training: window datasets, the paper's losses, the staged loop with checkpoints and DDP."""

@@ -1,0 +1,64 @@
+"""Training configs as data (``configs/train/*.yaml``): data, batch, the staged schedule."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+MODULES = ("guidance", "tracker", "velocity", "optimizer", "rotation", "shape")
+LOSS_GROUPS = ("guidance", "distill", "tbt", "nvp", "kpo", "smpl")
+
+
+@dataclass
+class Stage:
+    """``steps`` optimiser steps on the ``losses`` groups, updating only the ``train`` modules."""
+
+    name: str
+    steps: int
+    losses: list[str]
+    train: list[str]
+    lr: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for loss in self.losses:
+            if loss not in LOSS_GROUPS:
+                raise ValueError(f"stage {self.name}: unknown loss group {loss!r}; known: {LOSS_GROUPS}")
+        for module in self.train:
+            if module not in MODULES:
+                raise ValueError(f"stage {self.name}: unknown module {module!r}; known: {MODULES}")
+
+
+def paper_stages(scale: float = 1.0) -> list[Stage]:
+    """Guidance -> TBT (distilled) -> NVP + KPO -> solver -> end-to-end fine-tuning."""
+
+    def steps(n: int) -> int:
+        return max(1, int(n * scale))
+
+    return [
+        Stage("guidance", steps(1000), ["guidance"], ["guidance"]),
+        Stage("tbt", steps(1000), ["distill", "tbt"], ["tracker"]),
+        Stage("nvp_kpo", steps(1000), ["nvp", "kpo"], ["velocity", "optimizer"]),
+        Stage("solver", steps(1000), ["smpl"], ["rotation", "shape"]),
+        Stage("finetune", steps(1000), ["distill", "tbt", "nvp", "kpo", "smpl"],
+              ["tracker", "velocity", "optimizer", "rotation", "shape"], lr=2e-4),
+    ]  # fmt: skip
+
+
+@dataclass
+class TrainConfig:
+    model: str = "small"  # a model config name (configs/model) or YAML path
+    model_overrides: dict = field(default_factory=dict)  # e.g. {optimizer: short} for the ablations
+    architecture: str = "livehps++"
+    train_data: list[str] = field(default_factory=list)  # <split>.h5 files
+    val_data: list[str] = field(default_factory=list)
+    window: int = 32
+    batch_size: int = 8
+    stages: list[Stage] = field(default_factory=paper_stages)
+    weight_decay: float = 1e-4
+    warmup_steps: int = 50
+    grad_clip: float = 1.0
+    bf16: bool = False  # autocast matmuls to bfloat16 (CPU and GPU)
+    checkpoint_every: int = 200
+    validate_every: int = 200
+    val_windows: int = 64
+    seed: int = 0
+    threads: int = 0  # torch threads, 0 = default

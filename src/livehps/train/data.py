@@ -1,0 +1,61 @@
+"""Training windows from synthesis splits: tensors for the network and its targets."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from livehps.data.storage import SynthSplit
+from livehps.rotations import axis_angle_to_matrix, matrix_to_rot6d
+
+KEYS = ("points", "loc", "human_points", "n_human", "valid", "poses", "betas", "joints", "trans")
+
+
+class WindowDataset(Dataset):
+    """Every ``window``-frame stretch (``stride`` apart) of every sequence of one or more splits.
+
+    Items: points (L, 256, 3), loc (L, 3), human_points (L, 256, 3) centred on human_loc (L, 3),
+    joints (L, 24, 3) global, translation (L, 3) = the GT pelvis, rot6d (L, 24, 6), poses (L, 24, 3),
+    betas (10,) (the window's first frame), smpl_trans (L, 3), valid (L,), fps ().
+    """
+
+    def __init__(self, paths: list[str], window: int = 32, stride: int | None = None):
+        self.splits = [SynthSplit(path) for path in paths]
+        self.window = window
+        self.index = [
+            (k, s, start) for k, split in enumerate(self.splits) for s, start in split.windows(window, stride or window)
+        ]
+        if not self.index:
+            raise ValueError(f"{paths}: no sequence has {window} frames")
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
+        split, sequence, start = self.index[item]
+        raw = self.splits[split].window(sequence, start, self.window, KEYS)
+        return window_tensors(raw)
+
+
+def window_tensors(raw: dict) -> dict[str, torch.Tensor]:
+    """Stored arrays of one window -> the tensors the losses use."""
+    human = raw["human_points"].astype(np.float32)
+    has_human = raw["n_human"] > 0
+    human_loc = np.where(has_human[:, None], human.mean(1), raw["loc"])
+    human_centred = np.where(has_human[:, None, None], human - human_loc[:, None], 0.0)
+    poses = torch.as_tensor(raw["poses"], dtype=torch.float32)
+    return {
+        "points": torch.as_tensor(raw["points"], dtype=torch.float32),
+        "loc": torch.as_tensor(raw["loc"], dtype=torch.float32),
+        "human_points": torch.as_tensor(human_centred, dtype=torch.float32),
+        "human_loc": torch.as_tensor(human_loc, dtype=torch.float32),
+        "joints": torch.as_tensor(raw["joints"], dtype=torch.float32),
+        "translation": torch.as_tensor(raw["joints"][:, 0], dtype=torch.float32),
+        "poses": poses,
+        "rot6d": matrix_to_rot6d(axis_angle_to_matrix(poses)),
+        "betas": torch.as_tensor(raw["betas"][0], dtype=torch.float32),
+        "smpl_trans": torch.as_tensor(raw["trans"], dtype=torch.float32),
+        "valid": torch.as_tensor(raw["valid"]),
+        "fps": torch.tensor(float(raw["fps"])),
+    }

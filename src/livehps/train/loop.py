@@ -1,0 +1,261 @@
+"""The training loop (nanoGPT-style: one file, read top to bottom).
+
+Staged schedule (``TrainConfig.stages``), AdamW with a cosine schedule and warm-up per stage,
+gradient clipping, optional bf16 autocast, TensorBoard scalars, validation, atomic checkpoints
+with everything needed to continue exactly, and DistributedDataParallel under ``torchrun``.
+Batches are a pure function of (seed, global step, rank): a resumed run sees the same data.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from torch import nn
+
+import livehps
+from livehps.body import BodyModel
+from livehps.config import from_dict, load_config
+from livehps.models import build_model
+from livehps.models.config import ModelConfig
+from livehps.train.config import Stage, TrainConfig
+from livehps.train.data import WindowDataset
+from livehps.train.losses import LossWeights, guidance_loss, network_losses
+
+CONFIG_ROOT = Path(__file__).resolve().parents[1] / "configs"
+
+
+def model_config(name_or_path: str, overrides: dict | None = None) -> ModelConfig:
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = CONFIG_ROOT / "model" / f"{name_or_path}.yaml"
+    return load_config(ModelConfig, path, overrides)
+
+
+def train_config(name_or_path: str, overrides: dict | None = None) -> TrainConfig:
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = CONFIG_ROOT / "train" / f"{name_or_path}.yaml"
+    return load_config(TrainConfig, path, overrides)
+
+
+def code_version() -> str:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).parent, timeout=5).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return f"{livehps.__version__}+{commit}" if commit else livehps.__version__
+
+
+def stage_at(stages: list[Stage], step: int) -> tuple[int, int]:
+    """(stage index, step within the stage) of a global step."""
+    for index, stage in enumerate(stages):
+        if step < stage.steps:
+            return index, step
+        step -= stage.steps
+    return len(stages), 0
+
+
+def lr_at(stage: Stage, step: int, warmup: int) -> float:
+    """Linear warm-up, then cosine decay to 10 % of the stage's learning rate."""
+    warmup = min(warmup, max(stage.steps // 10, 1))
+    if step < warmup:
+        return stage.lr * (step + 1) / warmup
+    progress = (step - warmup) / max(stage.steps - warmup, 1)
+    return stage.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * progress)))
+
+
+def set_trainable(model: nn.Module, modules: list[str]) -> list[nn.Parameter]:
+    """Freeze every module not listed (eval mode, so BatchNorm statistics stay too)."""
+    parameters = []
+    for name in ("guidance", "tracker", "velocity", "optimizer", "rotation", "shape"):
+        module = getattr(model, name, None)
+        if module is None:
+            continue
+        trainable = name in modules
+        module.train(trainable)
+        for parameter in module.parameters():
+            parameter.requires_grad_(trainable)
+            if trainable:
+                parameters.append(parameter)
+    return parameters
+
+
+def sample_batch(dataset: WindowDataset, config: TrainConfig, step: int, rank: int) -> dict[str, torch.Tensor]:
+    generator = torch.Generator().manual_seed(hash((config.seed, step, rank)) % (2**63))
+    indices = torch.randint(len(dataset), (config.batch_size,), generator=generator).tolist()
+    items = [dataset[i] for i in indices]
+    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+
+
+def gt_vertices(body: BodyModel, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    batch_size, length = batch["poses"].shape[:2]
+    frames = batch_size * length
+    with torch.no_grad():
+        betas = batch["betas"][:, None].expand(-1, length, -1).reshape(frames, -1)
+        out = body(batch["poses"].reshape(frames, 24, 3), betas, batch["smpl_trans"].reshape(frames, 3))
+    return out.vertices.view(batch_size, length, -1, 3)
+
+
+def step_losses(
+    model: nn.Module, batch: dict[str, torch.Tensor], stage: Stage, weights: LossWeights
+) -> dict[str, torch.Tensor]:
+    """All loss terms of one stage for one batch (the forward passes it needs, no more)."""
+    core = model.module if hasattr(model, "module") else model
+    terms = set(stage.losses)
+    losses: dict[str, torch.Tensor] = {}
+    if "guidance" in terms:
+        losses.update(guidance_loss(core.guide(batch["human_points"], batch["human_loc"], batch["translation"]), batch))
+    if terms - {"guidance"}:
+        teacher = None
+        if "distill" in terms and core.guidance is not None:
+            with torch.no_grad():
+                teacher = core.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
+        out = model(batch["points"], batch["loc"])
+        vertices = gt_vertices(core.body, batch) if "smpl" in terms else None
+        losses.update(network_losses(out, batch, vertices, weights, terms, teacher))
+    return losses
+
+
+def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, step: int, config: TrainConfig,
+                    model_cfg: ModelConfig, body: BodyModel) -> None:  # fmt: skip
+    """Atomic (temp file + rename); loadable with ``torch.load(weights_only=True)``."""
+    core = model.module if hasattr(model, "module") else model
+    state = {
+        "model": core.state_dict(), "optimizer": optimizer.state_dict(), "step": step,
+        "rng": torch.get_rng_state(), "train_config": asdict(config), "model_config": asdict(model_cfg),
+        "architecture": config.architecture, "body_digest": body.digest, "body_path": body.data_path,
+        "code_version": code_version(), "world_size": int(os.environ.get("WORLD_SIZE", "1")),
+    }  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+class CheckpointError(ValueError):
+    pass
+
+
+def load_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> dict:
+    """Read a checkpoint safely; refuse one made for another body model."""
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    body = body or BodyModel()
+    if state["body_digest"] != body.digest:
+        raise CheckpointError(f"{path}: made for body model {state['body_digest']} ({state['body_path']}), "
+                              f"but the body model in use is {body.digest} ({body.data_path}); "
+                              "pass the same --body-model it was trained with")  # fmt: skip
+    return state
+
+
+def model_from_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> nn.Module:
+    """The trained network of a checkpoint, in eval mode."""
+    body = body or BodyModel()
+    state = load_checkpoint(path, body)
+    model = build_model(state["architecture"], from_dict(ModelConfig, state["model_config"]), body=body)
+    model.load_state_dict(state["model"])
+    return model.eval()
+
+
+@torch.no_grad()
+def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> dict[str, float]:
+    """Joint errors (mm) on up to ``val_windows`` windows: global SMPL joints and root-aligned."""
+    core = model.module if hasattr(model, "module") else model
+    modes = {module: module.training for module in core.modules()}
+    core.eval()
+    errors, aligned = [], []
+    for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
+        items = [dataset[i] for i in range(start, min(start + config.batch_size, len(dataset), config.val_windows))]
+        batch = {key: torch.stack([item[key] for item in items]) for key in items[0]}
+        out = core(batch["points"], batch["loc"])
+        errors.append((out["smpl_joints"] - batch["joints"]).norm(dim=-1).mean())
+        local = out["smpl_joints"] - out["smpl_joints"][:, :, :1]
+        aligned.append((local - (batch["joints"] - batch["joints"][:, :, :1])).norm(dim=-1).mean())
+    for module, mode in modes.items():
+        module.train(mode)
+    return {
+        "joint_error_mm": 1000 * float(torch.stack(errors).mean()),
+        "joint_error_root_mm": 1000 * float(torch.stack(aligned).mean()),
+    }
+
+
+def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel | None = None, progress: bool = True,
+          stop_after: int | None = None) -> dict[str, float]:  # fmt: skip
+    """Run (or continue) the schedule; returns the last losses and validation figures."""
+    from torch.utils.tensorboard import SummaryWriter
+    from tqdm import tqdm
+
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    if world_size > 1 and not torch.distributed.is_initialized():
+        torch.distributed.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    body = body or BodyModel()
+    model_cfg = model_config(config.model, config.model_overrides)
+    model = build_model(config.architecture, model_cfg, body=body)
+    dataset = WindowDataset(config.train_data, config.window, stride=max(1, config.window // 4))
+    val_dataset = WindowDataset(config.val_data, config.window) if config.val_data else None
+    checkpoint = out / "checkpoint.pt"
+    step, optimizer_state = 0, None
+    if resume and checkpoint.exists():
+        state = load_checkpoint(checkpoint, body)
+        model.load_state_dict(state["model"])
+        step, optimizer_state = int(state["step"]), state["optimizer"]
+        torch.set_rng_state(state["rng"])
+    wrapped = model
+    if world_size > 1:
+        wrapped = nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)
+    writer = SummaryWriter(out / "tensorboard") if rank == 0 else None
+    weights = LossWeights()
+    total = sum(stage.steps for stage in config.stages)
+    last: dict[str, float] = {}
+    bar = tqdm(total=total, initial=step, desc="train", disable=not progress or rank != 0)
+    current_stage, optimizer = -1, None
+    while step < total:
+        index, local_step = stage_at(config.stages, step)
+        stage = config.stages[index]
+        if index != current_stage:  # a new optimiser per stage, over that stage's modules
+            parameters = set_trainable(model, stage.train)
+            optimizer = torch.optim.AdamW(parameters, lr=stage.lr, weight_decay=config.weight_decay)
+            if optimizer_state is not None:
+                optimizer.load_state_dict(optimizer_state)
+                optimizer_state = None
+            current_stage = index
+        for group in optimizer.param_groups:
+            group["lr"] = lr_at(stage, local_step, config.warmup_steps)
+        batch = sample_batch(dataset, config, step, rank)
+        with torch.autocast("cuda" if torch.cuda.is_available() else "cpu", dtype=torch.bfloat16, enabled=config.bf16):
+            losses = step_losses(wrapped, batch, stage, weights)
+        loss = sum(losses.values())
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_([p for g in optimizer.param_groups for p in g["params"]], config.grad_clip)
+        optimizer.step()
+        step += 1
+        last = {name: float(value.detach()) for name, value in losses.items()} | {"loss": float(loss.detach())}
+        if writer is not None:
+            for name, value in last.items():
+                writer.add_scalar(f"{stage.name}/{name}", value, step)
+        bar.update()
+        bar.set_postfix(stage=stage.name, loss=f"{float(loss):.4f}")
+        if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
+            save_checkpoint(checkpoint, wrapped, optimizer, step, config, model_cfg, body)
+        if val_dataset is not None and rank == 0 and (step % config.validate_every == 0 or step == total):
+            figures = validate(model, val_dataset, config)
+            last.update(figures)
+            if writer is not None:
+                for name, value in figures.items():
+                    writer.add_scalar(f"val/{name}", value, step)
+        if stop_after is not None and step >= stop_after:
+            break
+    bar.close()
+    if writer is not None:
+        writer.close()
+    return last

@@ -1,0 +1,89 @@
+"""The paper's losses (Eqs. 3-11) with its weights.
+
+``sse``: squared error summed over joints / coordinates, averaged over windows and frames
+(the paper writes sums over t; the mean keeps the weights independent of the window length).
+The distillation term is KL(softmax(F_gt) || softmax(F_pc)) over the 1024 (F) feature channels:
+Eq. 6 needs positive, normalised features, which the softmax gives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as functional
+
+
+@dataclass
+class LossWeights:
+    distillation: float = 1e3  # lambda1
+    tbt_joints: float = 1.0  # lambda2
+    tbt_translation: float = 1.0  # lambda3
+    velocity: float = 1.0  # Eq. 9
+    velocity_translation: float = 1.0
+    kpo_joints: float = 1.0  # lambda4
+    kpo_translation: float = 1.0  # lambda5
+    smpl_joints: float | None = None  # lambda6 = 100 / N_J
+    smpl_vertices: float | None = None  # lambda7 = 100 / N_V
+    pose: float = 0.2  # lambda8 = 1/5
+    shape: float = 1.0  # lambda9
+
+
+def sse(prediction: torch.Tensor, target: torch.Tensor, dims: int) -> torch.Tensor:
+    """Squared error summed over the last ``dims`` axes, averaged over the rest."""
+    error = (prediction - target).square()
+    return error.flatten(error.dim() - dims).sum(-1).mean()
+
+
+def distillation(teacher_feature: torch.Tensor, student_feature: torch.Tensor) -> torch.Tensor:
+    """KL(softmax(teacher) || softmax(student)) per frame, averaged (teacher detached)."""
+    teacher = functional.log_softmax(teacher_feature.detach().float(), dim=-1)
+    student = functional.log_softmax(student_feature.float(), dim=-1)
+    return (teacher.exp() * (teacher - student)).sum(-1).mean()
+
+
+def guidance_loss(guided: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Eqs. 3-4: the guidance network's joints and offset, in its own (GT-sampled) frame."""
+    joints = guided["joints"] + batch["human_loc"][:, :, None]
+    translation = batch["human_loc"] - guided["offset"]
+    return {
+        "guidance_joints": sse(joints, batch["joints"], 2),
+        "guidance_translation": sse(translation, batch["translation"], 1),
+    }
+
+
+def network_losses(
+    out: dict[str, torch.Tensor],
+    batch: dict[str, torch.Tensor],
+    gt_vertices: torch.Tensor | None,
+    weights: LossWeights,
+    terms: set[str],
+    teacher_feature: torch.Tensor | None = None,
+) -> dict[str, torch.Tensor]:
+    """Weighted loss terms of the requested groups: distill, tbt, nvp, kpo, smpl."""
+    losses: dict[str, torch.Tensor] = {}
+    if "distill" in terms and teacher_feature is not None:
+        losses["distillation"] = weights.distillation * distillation(teacher_feature, out["feature"])
+    if "tbt" in terms:
+        losses["tbt_joints"] = weights.tbt_joints * sse(out["joints_tbt"], batch["joints"], 2)
+        losses["tbt_translation"] = weights.tbt_translation * sse(out["translation_tbt"], batch["translation"], 1)
+    if "nvp" in terms and "velocity" in out:
+        velocity = batch["joints"][:, 1:] - batch["joints"][:, :-1]
+        losses["velocity"] = weights.velocity * sse(out["velocity"][:, :-1], velocity, 2)
+        velocity_t = batch["translation"][:, 1:] - batch["translation"][:, :-1]
+        losses["velocity_translation"] = weights.velocity_translation * sse(
+            out["velocity_translation"][:, :-1], velocity_t, 1
+        )
+    if "kpo" in terms and "velocity" in out:
+        losses["kpo_joints"] = weights.kpo_joints * sse(out["joints_kpo"], batch["joints"], 2)
+        losses["kpo_translation"] = weights.kpo_translation * sse(out["translation_kpo"], batch["translation"], 1)
+    if "smpl" in terms:
+        n_joints, n_vertices = out["smpl_joints"].shape[2], out["vertices"].shape[2]
+        joint_weight = weights.smpl_joints if weights.smpl_joints is not None else 100.0 / n_joints
+        vertex_weight = weights.smpl_vertices if weights.smpl_vertices is not None else 100.0 / n_vertices
+        losses["smpl_joints"] = joint_weight * sse(out["smpl_joints"], batch["joints"], 2)
+        if gt_vertices is not None:
+            losses["smpl_vertices"] = vertex_weight * sse(out["vertices"], gt_vertices, 2)
+        losses["pose"] = weights.pose * sse(out["rot6d"], batch["rot6d"], 2)
+        losses["shape"] = weights.shape * sse(out["betas"], batch["betas"], 1)
+    return losses
