@@ -1,0 +1,254 @@
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from livehps.body import BodyModel, load_body_model_data
+from livehps.config import from_dict
+from livehps.data.storage import merge_split, part_path, write_part
+from livehps.lidar.sensor import load_sensor
+from livehps.models import available_models, build_model
+from livehps.models.config import ModelConfig
+from livehps.motion.procedural import locomotion
+from livehps.scene.compose import generate_sequence
+from livehps.scene.config import SynthConfig
+from livehps.train.config import Stage
+from livehps.train.data import window_tensors
+from livehps.train.loop import (
+    CheckpointError,
+    load_checkpoint,
+    model_config,
+    model_from_checkpoint,
+    set_trainable,
+    step_losses,
+)
+from livehps.train.losses import LossWeights
+
+ALL_LOSSES = Stage("all", 1, ["guidance", "distill", "tbt", "nvp", "kpo", "smpl"],
+                   ["guidance", "tracker", "velocity", "optimizer", "rotation", "shape"])  # fmt: skip
+KEYS = ("points", "loc", "human_points", "n_human", "valid", "poses", "betas", "joints", "trans")
+
+
+@pytest.fixture(scope="module")
+def body32() -> BodyModel:
+    return BodyModel()
+
+
+@pytest.fixture(scope="module")
+def sequences(body32):
+    config = from_dict(SynthConfig, {"frames_per_sequence": 16, "distance_m": [6.0, 8.0],
+                                     "static": {"count": [0, 1]}, "dynamic": {"count": [0, 0]}})  # fmt: skip
+    clips = [locomotion(0, body32, seconds=4)]
+    return [generate_sequence(config, load_sensor("os1-128"), body32, clips, (0, 0, i)) for i in range(2)]
+
+
+def windows(sequences, length: int, starts=(0,)) -> dict[str, torch.Tensor]:
+    items = [
+        window_tensors({k: s[k][a : a + length] for k in KEYS} | {"fps": s["fps"]}) for s in sequences for a in starts
+    ]
+    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+
+
+def small(**changes) -> ModelConfig:
+    return dataclasses.replace(model_config("small"), **changes)
+
+
+def test_registry_and_module_shapes(body32, sequences):
+    assert "livehps++" in available_models()
+    with pytest.raises(ValueError, match="unknown model"):
+        build_model("livehps+++", small())
+    model = build_model("livehps++", small(), body=body32)
+    batch = windows(sequences, 8)
+    out = model(batch["points"], batch["loc"])
+    b, length = 2, 8
+    expected = {"feature": (b, length, 128), "joints_tbt": (b, length, 24, 3), "translation_tbt": (b, length, 3),
+                "velocity": (b, length, 24, 3), "velocity_translation": (b, length, 3), "joints_kpo": (b, length, 24, 3),
+                "translation_kpo": (b, length, 3), "rot6d": (b, length, 24, 6), "betas": (b, 10),
+                "smpl_joints": (b, length, 24, 3), "vertices": (b, length, body32.n_vertices, 3)}  # fmt: skip
+    for key, shape in expected.items():
+        assert tuple(out[key].shape) == shape, key
+    guided = model.guide(batch["human_points"], batch["human_loc"], batch["translation"])
+    assert guided["feature"].shape == (b, length, 128) and guided["joints"].shape == (b, length, 24, 3)
+    # the SMPL output puts the pelvis where the refined translation says
+    assert torch.allclose(out["smpl_joints"][:, :, 0], out["translation_kpo"], atol=1e-4)
+    inferred = model.eval().infer(batch["points"], batch["loc"])
+    assert inferred["pose_axis_angle"].shape == (b, length, 24, 3) and inferred["trans"].shape == (b, length, 3)
+
+
+def test_paper_config_builds_and_runs(body32):
+    model = build_model("livehps++", model_config("paper"), body=body32).eval()
+    assert model.tracker.points.input_transform is not None and model.config.feature_dim == 1024
+    out = model.infer(torch.randn(1, 4, 256, 3) * 0.3, torch.randn(1, 4, 3))
+    assert out["joints"].shape == (1, 4, 24, 3) and torch.isfinite(out["vertices"]).all()
+
+
+def grads(model, batch, stage: Stage) -> dict[str, bool]:
+    set_trainable(model, stage.train)
+    model.zero_grad()
+    sum(step_losses(model, batch, stage, LossWeights()).values()).backward()
+    return {name: any(p.grad is not None and p.grad.abs().sum() > 0 for p in getattr(model, name).parameters())
+            for name in ("tracker", "velocity", "optimizer", "rotation", "shape")
+            if getattr(model, name) is not None}  # fmt: skip
+
+
+def test_ablation_switches_change_the_computation(body32, sequences):
+    batch = windows(sequences, 8)
+    torch.manual_seed(0)
+    full = build_model("livehps++", small(), body=body32)
+    flowing = grads(full, batch, ALL_LOSSES)
+    assert all(flowing.values()), flowing
+    # without NVP & KPO: no such modules, no velocity outputs, the solver sees the tracker's joints
+    torch.manual_seed(0)
+    plain = build_model("livehps++", small(optimizer="none"), body=body32)
+    assert plain.velocity is None and plain.optimizer is None
+    out = plain(batch["points"], batch["loc"])
+    assert "velocity" not in out and torch.equal(out["joints_kpo"], out["joints_tbt"])
+    # a stage that trains the tracker only gives the KPO no gradient
+    tracker_only = Stage("tbt", 1, ["tbt"], ["tracker"])
+    assert grads(full, batch, tracker_only) == {"tracker": True, "velocity": False, "optimizer": False,
+                                                 "rotation": False, "shape": False}  # fmt: skip
+    # optimizer variants: different candidate sets, different refined joints from the same weights
+    masks = {}
+    for mode in ("kpo", "short", "long"):
+        model = build_model("livehps++", small(optimizer=mode), body=body32)
+        masks[mode] = model.optimizer.candidate_mask(8, "cpu")
+    assert (
+        masks["kpo"].all()
+        and masks["short"].sum() == 8 + 7
+        and masks["long"][:, 0].all()
+        and masks["long"].sum() == 8 + 7
+    )
+    windowed = build_model("livehps++", small(kpo_window=1), body=body32).optimizer.candidate_mask(8, "cpu")
+    assert windowed.sum() == 8 + 2 * 7
+    state = full.state_dict()
+    short = build_model("livehps++", small(optimizer="short"), body=body32)
+    short.load_state_dict(state)
+    full.eval(), short.eval()
+    with torch.no_grad():
+        a, b = full(batch["points"], batch["loc"]), short(batch["points"], batch["loc"])
+    assert torch.equal(a["joints_tbt"], b["joints_tbt"]) and not torch.allclose(a["joints_kpo"], b["joints_kpo"])
+    # normalisation variants: the trajectory branch exists only for TBT; sequence-wise shifts the input
+    frame = build_model("livehps++", small(normalisation="frame"), body=body32)
+    assert frame.tracker.fusion is None and full.tracker.fusion is not None
+    sequence = build_model("livehps++", small(normalisation="sequence"), body=body32)
+    points, ref, trajectory = sequence.inputs(batch["points"], batch["loc"])
+    assert trajectory is None and torch.equal(ref, batch["loc"][:, :1].expand_as(batch["loc"]))
+    assert torch.allclose(points - batch["points"], (batch["loc"] - batch["loc"][:, :1])[:, :, None].expand_as(points))
+    with pytest.raises(ValueError, match="optimizer"):
+        small(optimizer="medium")
+
+
+def test_small_model_overfits_two_windows(body32, sequences):
+    """<= 2 minutes: the refined joints reach < 20 mm on the windows it trains on."""
+    torch.manual_seed(0)
+    batch = windows(sequences, 8)
+    model = build_model("livehps++", small(), body=body32)
+    stage = Stage("fit", 1, ["tbt", "nvp", "kpo", "smpl"], ["tracker", "velocity", "optimizer", "rotation", "shape"])
+    parameters = set_trainable(model, stage.train)
+    optimizer = torch.optim.AdamW(parameters, lr=3e-3, weight_decay=0.0)
+    steps = 600
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=3e-3, total_steps=steps, pct_start=0.1)
+
+    def errors() -> tuple[float, float]:
+        with torch.no_grad():
+            out = model(batch["points"], batch["loc"])
+        return tuple(
+            1000 * float((out[k] - batch["joints"]).norm(dim=-1).mean()) for k in ("joints_kpo", "smpl_joints")
+        )
+
+    before = errors()
+    start = time.perf_counter()
+    for _ in range(steps):
+        loss = sum(step_losses(model, batch, stage, LossWeights()).values())
+        optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(parameters, 1.0)
+        optimizer.step()
+        schedule.step()
+    kpo, smpl = errors()
+    print(
+        f"joints: {before[0]:.0f} -> {kpo:.1f} mm (KPO), {before[1]:.0f} -> {smpl:.1f} mm (SMPL) in {time.perf_counter() - start:.0f} s"
+    )
+    assert kpo < 20.0 and smpl < 45.0 and smpl < before[1] / 10
+
+
+def make_split(tmp_path, sequences, name="train"):
+    for index, arrays in enumerate(sequences):
+        write_part(part_path(tmp_path, name, index), arrays)
+    return merge_split(tmp_path, name, list(range(len(sequences))))
+
+
+def tiny_train_yaml(tmp_path, data, steps=(3, 3)) -> str:
+    config = {"model": "small", "window": 8, "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 1,
+              "validate_every": 100, "train_data": [str(data)], "threads": 1,
+              "model_overrides": {"attention_dim": 16, "feature_dim": 64},
+              "stages": [{"name": "guidance", "steps": steps[0], "losses": ["guidance"], "train": ["guidance"]},
+                         {"name": "all", "steps": steps[1], "losses": ["distill", "tbt", "nvp", "kpo", "smpl"],
+                          "train": ["tracker", "velocity", "optimizer", "rotation", "shape"]}]}  # fmt: skip
+    path = tmp_path / "tiny_train.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return str(path)
+
+
+def test_killed_training_resumes_to_the_same_weights(tmp_path, sequences):
+    config = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(4, 6))
+    command = [sys.executable, "-m", "livehps.cli", "train", "--config", config]
+    environment = os.environ | {"OMP_NUM_THREADS": "1"}
+    subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True, env=environment)
+    killed = tmp_path / "killed"
+    process = subprocess.Popen([*command, "--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               env=environment)  # fmt: skip
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if (killed / "checkpoint.pt").exists():
+            try:
+                if torch.load(killed / "checkpoint.pt", weights_only=True)["step"] >= 5:
+                    break
+            except (RuntimeError, EOFError, KeyError):
+                pass  # being replaced right now
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    interrupted_at = torch.load(killed / "checkpoint.pt", weights_only=True)["step"]
+    assert 5 <= interrupted_at < 10, interrupted_at
+    subprocess.run([*command, "--out", str(killed), "--resume"], check=True, capture_output=True, env=environment)
+    whole = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
+    resumed = torch.load(killed / "checkpoint.pt", weights_only=True)
+    assert whole["step"] == resumed["step"] == 10
+    for key, value in whole["model"].items():
+        assert torch.equal(value, resumed["model"][key]), key
+
+
+def test_checkpoint_refuses_another_body_model(tmp_path, sequences, body32):
+    config = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(1, 1))
+    subprocess.run([sys.executable, "-m", "livehps.cli", "train", "--config", config, "--out", str(tmp_path / "run")],
+                   check=True, capture_output=True)  # fmt: skip
+    checkpoint = tmp_path / "run" / "checkpoint.pt"
+    state = load_checkpoint(checkpoint, body32)  # weights_only=True inside
+    assert state["body_digest"] == body32.digest and state["code_version"]
+    model = model_from_checkpoint(checkpoint, body32)
+    assert not model.training
+    other = BodyModel(dataclasses.replace(load_body_model_data(), v_template=load_body_model_data().v_template * 1.01))
+    with pytest.raises(CheckpointError, match="made for body model"):
+        load_checkpoint(checkpoint, other)
+
+
+def test_two_process_ddp_training(tmp_path, sequences):
+    config = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(1, 2))
+    command = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517",
+               "-m", "livehps.cli", "train", "--config", config, "--out", str(tmp_path / "ddp")]  # fmt: skip
+    result = subprocess.run(
+        command, capture_output=True, text=True, env=os.environ | {"OMP_NUM_THREADS": "1"}, timeout=300
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    state = torch.load(tmp_path / "ddp" / "checkpoint.pt", weights_only=True)
+    assert state["world_size"] == 2 and state["step"] == 3
+    assert all(torch.isfinite(v).all() for v in state["model"].values() if v.is_floating_point())
+    assert np.isfinite(sum(float(v.float().sum()) for v in state["model"].values()))
