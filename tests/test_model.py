@@ -69,7 +69,8 @@ def test_registry_and_module_shapes(body32, sequences):
     out = model(batch["points"], batch["loc"])
     b, length = 2, 8
     expected = {"feature": (b, length, 128), "joints_tbt": (b, length, 24, 3), "translation_tbt": (b, length, 3),
-                "velocity": (b, length, 24, 3), "velocity_translation": (b, length, 3), "joints_kpo": (b, length, 24, 3),
+                "velocity": (b, length, 24, 3), "velocity_translation": (b, length, 3),
+                "joints_kpo": (b, length, 24, 3),
                 "translation_kpo": (b, length, 3), "rot6d": (b, length, 24, 6), "betas": (b, 10),
                 "smpl_joints": (b, length, 24, 3), "vertices": (b, length, body32.n_vertices, 3)}  # fmt: skip
     for key, shape in expected.items():
@@ -173,9 +174,8 @@ def test_small_model_overfits_two_windows(body32, sequences):
         optimizer.step()
         schedule.step()
     kpo, smpl = errors()
-    print(
-        f"joints: {before[0]:.0f} -> {kpo:.1f} mm (KPO), {before[1]:.0f} -> {smpl:.1f} mm (SMPL) in {time.perf_counter() - start:.0f} s"
-    )
+    seconds = time.perf_counter() - start
+    print(f"joints: {before[0]:.0f} -> {kpo:.1f} mm (KPO), {before[1]:.0f} -> {smpl:.1f} mm (SMPL) in {seconds:.0f} s")
     assert kpo < 20.0 and smpl < 45.0 and smpl < before[1] / 10
 
 
