@@ -273,10 +273,21 @@ class LiveHPSPlusPlus(nn.Module):
             "vertices": posed.vertices.view(batch, length, -1, 3),
         }  # fmt: skip
 
+    def cast_weights(self, dtype: torch.dtype = torch.bfloat16) -> LiveHPSPlusPlus:
+        """Network weights to ``dtype`` for inference (the body model stays float32); returns self.
+
+        Casting the weights once beats autocast under inference mode, which re-casts every call.
+        """
+        for name, module in self.named_children():
+            if name != "body":
+                module.to(dtype)
+        return self
+
     @torch.no_grad()
     def infer(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Inference API: pose (axis-angle and 6D), betas, SMPL translation, joints, vertices."""
-        out = self.forward(points, loc)
+        """Inference API: pose (axis-angle and 6D), betas, SMPL translation, joints, vertices (float32)."""
+        dtype = next(self.tracker.parameters()).dtype
+        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype)).items()}
         return {
             "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "betas": out["betas"],
             "trans": out["smpl_trans"], "translation": out["translation_kpo"], "joints": out["smpl_joints"],
