@@ -150,3 +150,26 @@ def test_killed_and_resumed_run_equals_uninterrupted(tmp_path):
     subprocess.run([*command, "--out", str(out)], check=True, capture_output=True)
     subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True)
     assert_same(read_all(out), read_all(tmp_path / "whole"))
+
+
+def test_two_workers_equal_one_and_stats_render_commands(tmp_path):
+    from PIL import Image
+    from typer.testing import CliRunner
+
+    from livehps.cli import app
+
+    config = tiny_config()
+    run(config, tmp_path / "one", progress=False)
+    run(config, tmp_path / "two", workers=2, progress=False)
+    assert_same(read_all(tmp_path / "one"), read_all(tmp_path / "two"))
+    runner = CliRunner()
+    result = runner.invoke(app, ["synth", "stats", str(tmp_path / "one"), "--plot", str(tmp_path / "stats.png")])
+    assert result.exit_code == 0, result.output
+    assert "train: 2 sequences, 24 frames" in result.output and "labels: ground" in result.output
+    assert (tmp_path / "stats.png").stat().st_size > 10_000
+    result = runner.invoke(app, ["synth", "render", str(tmp_path / "one"), "--to", str(tmp_path / "seq.gif")])
+    assert result.exit_code == 0, result.output
+    with Image.open(tmp_path / "seq.gif") as image:
+        assert image.n_frames == TINY["frames_per_sequence"]
+    bad = runner.invoke(app, ["synth", "--config", "nosuchconfig", "--out", str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "no such synth config" in bad.output

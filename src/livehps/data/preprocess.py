@@ -37,16 +37,17 @@ def normalise_frame(points: np.ndarray, n: int = 256) -> tuple[np.ndarray, np.nd
     return sampled - loc, loc, True
 
 
-def trajectory(loc: np.ndarray) -> np.ndarray:
-    """(T, 3) Loc -> Traj(t) = Loc(t) - Loc(first frame)."""
-    return loc - loc[:1]
+def trajectory(loc, time_axis: int = 0):
+    """Loc -> Traj(t) = Loc(t) - Loc(first frame) along ``time_axis`` (numpy or torch)."""
+    first = loc.narrow(time_axis, 0, 1) if hasattr(loc, "narrow") else np.take(loc, [0], axis=time_axis)
+    return loc - first
 
 
-def translation_offset(loc: np.ndarray, trans: np.ndarray) -> np.ndarray:
+def translation_offset(loc, translation):
     """T_hat = Loc - T (Eq. 1): what the network predicts instead of the translation."""
-    return loc - trans
+    return loc - translation
 
 
-def velocities(values: np.ndarray) -> np.ndarray:
+def velocities(values):
     """(T, ...) -> (T - 1, ...) forward differences v(t) = x(t+1) - x(t) (per frame, not per second)."""
     return values[1:] - values[:-1]

@@ -14,6 +14,8 @@ import torch
 from torch import nn
 
 from livehps.body import BodyModel
+from livehps.data.preprocess import trajectory as trajectory_of
+from livehps.data.preprocess import translation_offset
 from livehps.models.config import ModelConfig
 from livehps.models.layers import PointNet, mlp, sinusoidal_encoding
 from livehps.models.registry import register
@@ -205,7 +207,7 @@ class LiveHPSPlusPlus(nn.Module):
 
     def inputs(self, points: torch.Tensor, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """(network points, ref origin (B, L, 3), trajectory or None) for the configured normalisation."""
-        trajectory = loc - loc[:, :1]
+        trajectory = trajectory_of(loc, time_axis=1)
         if self.config.normalisation == "sequence":
             return points + trajectory[:, :, None], loc[:, :1].expand_as(loc), None
         return points, loc, trajectory if self.config.normalisation == "trajectory" else None
@@ -224,7 +226,7 @@ class LiveHPSPlusPlus(nn.Module):
         """The guidance network on GT-sampled human points and the GT trajectory (training only)."""
         if self.guidance is None:
             raise RuntimeError("this model was built without a guidance network (use_guidance: false)")
-        trajectory = gt_translation - gt_translation[:, :1] if self.config.normalisation == "trajectory" else None
+        trajectory = trajectory_of(gt_translation, time_axis=1) if self.config.normalisation == "trajectory" else None
         points = human_points
         if self.config.normalisation == "sequence":
             points = human_points + (human_loc - human_loc[:, :1])[:, :, None]
@@ -235,7 +237,7 @@ class LiveHPSPlusPlus(nn.Module):
         tracked = self.track(points, loc)
         ref, feature = tracked["ref"], tracked["feature"]
         joints = tracked["joints"] + ref[:, :, None]
-        translation = ref - tracked["offset"]
+        translation = ref - tracked["offset"]  # T_hat = ref - T
         out = {
             "feature": feature,
             "joints_tbt": joints,
@@ -250,7 +252,7 @@ class LiveHPSPlusPlus(nn.Module):
             refined = self.optimizer(positions, velocities, feature, ref)
             out.update(velocity=velocities[:, :, :N_JOINTS], velocity_translation=velocities[:, :, N_JOINTS])
             joints, translation = refined[:, :, :N_JOINTS], refined[:, :, N_JOINTS]
-        out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=loc - translation)
+        out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=translation_offset(loc, translation))
         out.update(self.solve(joints, translation, feature))
         return out
 
