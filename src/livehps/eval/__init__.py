@@ -1,0 +1,1 @@
+"""Evaluation: the paper's metrics (standard and LiveHPS-code-compatible definitions)."""
