@@ -100,3 +100,47 @@ def test_sequence_metrics_and_frame_weighted_summary():
     assert first.trans_err == pytest.approx(10.0) and first.ang_err == pytest.approx(0.0, abs=1e-6)
     summary = summarise([first, second])
     assert summary["j_err_pst"] == pytest.approx((10 * 10 + 30 * 50) / 40) and summary["frames"] == 40
+
+
+def test_evaluation_harness_on_a_perfect_predictor(tmp_path):
+    """Window stitching + GT posing + metrics: a model that returns the stored GT scores ~0."""
+    import torch
+
+    from livehps.body import BodyModel
+    from livehps.config import from_dict
+    from livehps.data.storage import SynthSplit, merge_split, part_path, write_part
+    from livehps.eval.evaluate import evaluate_split, window_starts
+    from livehps.lidar.sensor import load_sensor
+    from livehps.motion.procedural import locomotion
+    from livehps.scene.compose import generate_sequence
+    from livehps.scene.config import SynthConfig
+
+    assert window_starts(20, 8) == [0, 8, 12] and window_starts(16, 8) == [0, 8] and window_starts(5, 8) == []
+    body = BodyModel()
+    config = from_dict(SynthConfig, {"frames_per_sequence": 20, "static": {"count": [0, 0]}})
+    arrays = generate_sequence(config, load_sensor("os1-128"), body, [locomotion(0, body, seconds=4)], (0, 0, 0))
+    write_part(part_path(tmp_path, "test", 0), arrays)
+    split = SynthSplit(merge_split(tmp_path, "test", [0]))
+
+    class Oracle:
+        config = type("Config", (), {"window": 8})()
+
+        def __init__(self):
+            self.body = body
+            self.calls = []
+
+        def infer(self, points, loc):
+            start = int(np.flatnonzero(np.all(np.isclose(split.h5["loc"][:], loc[0, :1].numpy()), axis=1))[0])
+            self.calls.append(start)
+            window = split.window(0, start, 8, ("poses", "betas", "trans"))
+            return {
+                "pose_axis_angle": torch.as_tensor(window["poses"])[None],
+                "betas": torch.as_tensor(window["betas"][:1]),
+                "trans": torch.as_tensor(window["trans"])[None],
+            }
+
+    oracle = Oracle()
+    per_sequence, summary = evaluate_split(oracle, split)
+    assert oracle.calls == [0, 8, 12] and summary["frames"] == 20
+    assert summary["j_err_pst"] < 1e-3 and summary["v_err_ps"] < 1e-3 and summary["ang_err"] < 0.05
+    assert summary["accel_err"] < 1e-3 and summary["jitter"] > 0.0  # the GT moves: jitter needs no GT

@@ -257,6 +257,46 @@ def train_command(
     typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
 
 
+@app.command("eval")
+def eval_command(
+    checkpoint: Annotated[Path, typer.Option(help="A checkpoint.pt from livehps train.")],
+    data: Annotated[str, typer.Option(help="Split files (<split>.h5), comma-separated.")],
+    paper_compatible: Annotated[bool, typer.Option(help="The LiveHPS code's metric definitions.")] = False,
+    out: Annotated[Path | None, typer.Option(help="Write metrics.json (per sequence and summary).")] = None,
+    body_model: BodyModelOption = None,
+) -> None:
+    """Evaluate a checkpoint: J/V Err (PS, PST), Ang Err, Accel Err, Jitter and more."""
+    import json
+
+    from livehps.data.storage import SynthSplit
+    from livehps.eval.evaluate import evaluate_split
+    from livehps.train.loop import CheckpointError, model_from_checkpoint
+
+    body = _load_body(body_model)
+    try:
+        model = model_from_checkpoint(checkpoint, body)
+    except (CheckpointError, FileNotFoundError) as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
+    report = {}
+    for path in data.split(","):
+        per_sequence, summary = evaluate_split(model, SynthSplit(path), paper_compatible)
+        report[path] = {"summary": summary, "sequences": [m.as_dict() for m in per_sequence]}
+        typer.echo(f"{path}: {summary['frames']} frames")
+        typer.echo(f"  J/V Err (PS)  {summary['j_err_ps']:.2f} / {summary['v_err_ps']:.2f} mm")
+        typer.echo(f"  J/V Err (PST) {summary['j_err_pst']:.2f} / {summary['v_err_pst']:.2f} mm")
+        typer.echo(f"  Ang Err {summary['ang_err']:.2f} deg   Accel Err {summary['accel_err']:.2f} m/s^2   "
+                   f"Jitter {summary['jitter']:.2f} x 10^2 m/s^3")  # fmt: skip
+        pck = f"{summary['pck_03']:.3f}/{summary['pck_05']:.3f}"
+        typer.echo(
+            f"  PA-MPJPE {summary['pa_mpjpe']:.1f} mm   PCK@0.3/0.5 {pck}   translation {summary['trans_err']:.1f} mm"
+        )
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(report, indent=1))
+        typer.echo(f"wrote {out / 'metrics.json'}")
+
+
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
