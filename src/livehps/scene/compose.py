@@ -224,12 +224,12 @@ def generate_sequence(
         angles = np.arctan2(corners[:, 1], corners[:, 0])
         spread = np.angle(np.exp(1j * (angles - np.arctan2(track[frame, 1], track[frame, 0]))))
         centre_angle = np.arctan2(track[frame, 1], track[frame, 0])
-        window = (centre_angle + spread.min() - 0.01, centre_angle + spread.max() + 0.01)
+        window = (centre_angle + spread.min() - 0.003, centre_angle + spread.max() + 0.003)
         # rays that can reach the box: its azimuth span and its elevation span seen from the sensor
         nearest = max(np.linalg.norm(track[frame]) - half_width * 1.5, 0.5)
         elevations = (np.arctan2(box_low[2] - origin[2], nearest), np.arctan2(box_high[2] - origin[2], nearest))
         directions, times = sensor.ray_directions(
-            window, frame_index=frame, elevation_window=(elevations[0] - 0.01, elevations[1] + 0.01)
+            window, frame_index=frame, elevation_window=(elevations[0] - 0.003, elevations[1] + 0.003)
         )
         scans = []
         bins = np.minimum((times * fps * config.sweep_substeps).astype(int) % config.sweep_substeps,
