@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Annotated
 
@@ -309,8 +308,7 @@ def demo(
         typer.echo(f"wrote {path}")
 
 
-def main() -> None:  # pragma: no cover - console entry
-    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+def main() -> None:
     app()
 
 

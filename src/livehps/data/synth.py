@@ -18,9 +18,8 @@ import numpy as np
 from livehps.body import BodyModel
 from livehps.config import to_dict
 from livehps.data.storage import merge_split, part_path, write_part
-from livehps.motion import deepmimic, procedural
+from livehps.motion.catalogue import library_clips
 from livehps.motion.clip import MotionClip
-from livehps.motion.ops import mirror
 from livehps.scene.config import SynthConfig
 
 SPLITS = ("train", "val", "test")
@@ -52,21 +51,7 @@ def config_of(out: Path) -> SynthConfig:
 
 def motion_library(config: SynthConfig, body: BodyModel) -> list[MotionClip]:
     """Every shipped real clip (and its mirror) plus ``procedural_clips`` seeded procedural ones."""
-    clips: list[MotionClip] = []
-    if deepmimic.pybullet_available():
-        for path in deepmimic.clip_paths():
-            clip = deepmimic.import_deepmimic(path, body)
-            clips += [clip, mirror(clip, body)]
-    for index in range(config.procedural_clips):
-        seed = config.seed * 1000 + index
-        kind = index % 3
-        if kind == 0:
-            clips.append(procedural.locomotion(seed, body, gait="walk"))
-        elif kind == 1:
-            clips.append(procedural.locomotion(seed, body, gait="run"))
-        else:
-            clips.append(procedural.random_joint_motion(seed, body))
-    return clips
+    return library_clips(body, config.procedural_clips, config.seed)
 
 
 def clip_group(name: str) -> str:

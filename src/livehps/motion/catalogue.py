@@ -11,25 +11,31 @@ from livehps.motion.clip import MotionClip, save_clip
 from livehps.motion.ops import mirror, resample
 
 
-def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 12, seed: int = 0,
-                    with_mirrors: bool = True) -> dict:  # fmt: skip
-    """Write clips (resampled to ``fps``) and ``index.json`` under ``out``; returns the totals."""
+def library_clips(
+    body: BodyModel, n_procedural: int = 12, seed: int = 0, with_mirrors: bool = True
+) -> list[MotionClip]:
+    """Every shipped real clip (and its mirror) plus ``n_procedural`` seeded procedural clips
+    (walk, run and random joint motion in turn), at their native rates."""
     clips: list[MotionClip] = []
     if deepmimic.pybullet_available():
         for path in deepmimic.clip_paths():
             clip = deepmimic.import_deepmimic(path, body)
-            clips.append(clip)
-            if with_mirrors:
-                clips.append(mirror(clip, body))
+            clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
     for index in range(n_procedural):
-        kind = index % 3
         clip_seed = seed * 1000 + index
-        if kind == 0:
+        if index % 3 == 0:
             clips.append(procedural.locomotion(clip_seed, body, gait="walk"))
-        elif kind == 1:
+        elif index % 3 == 1:
             clips.append(procedural.locomotion(clip_seed, body, gait="run"))
         else:
             clips.append(procedural.random_joint_motion(clip_seed, body))
+    return clips
+
+
+def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 12, seed: int = 0,
+                    with_mirrors: bool = True) -> dict:  # fmt: skip
+    """Write clips (resampled to ``fps``) and ``index.json`` under ``out``; returns the totals."""
+    clips = library_clips(body, n_procedural, seed, with_mirrors)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
     for clip in clips:

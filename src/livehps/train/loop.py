@@ -87,7 +87,8 @@ def set_trainable(model: nn.Module, modules: list[str]) -> list[nn.Parameter]:
 
 
 def sample_batch(dataset: WindowDataset, config: TrainConfig, step: int, rank: int) -> dict[str, torch.Tensor]:
-    generator = torch.Generator().manual_seed(hash((config.seed, step, rank)) % (2**63))
+    # a pure function of (seed, step, rank): resumed and distributed runs draw the same windows
+    generator = torch.Generator().manual_seed((config.seed * 1_000_003 + step) * 1_009 + rank)
     indices = torch.randint(len(dataset), (config.batch_size,), generator=generator).tolist()
     items = [dataset[i] for i in indices]
     return {key: torch.stack([item[key] for item in items]) for key in items[0]}
