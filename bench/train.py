@@ -36,6 +36,7 @@ def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch
         "rot6d": torch.randn(batch, length, 24, 6),
         "betas": torch.randn(batch, 10),
         "smpl_trans": torch.randn(batch, length, 3),
+        "has_human": torch.ones(batch, length, dtype=torch.bool),
     }
 
 

@@ -252,3 +252,17 @@ def test_two_process_ddp_training(tmp_path, sequences):
     assert state["world_size"] == 2 and state["step"] == 3
     assert all(torch.isfinite(v).all() for v in state["model"].values() if v.is_floating_point())
     assert np.isfinite(sum(float(v.float().sum()) for v in state["model"].values()))
+
+
+def test_guidance_losses_skip_frames_without_human_points():
+    from livehps.train.losses import guidance_loss
+
+    joints = torch.zeros(1, 4, 24, 3)
+    batch = {"joints": joints, "translation": joints[:, :, 0], "human_loc": torch.zeros(1, 4, 3),
+             "has_human": torch.tensor([[True, True, False, False]])}  # fmt: skip
+    guided = {"joints": torch.zeros(1, 4, 24, 3), "offset": torch.zeros(1, 4, 3)}
+    guided["joints"][0, 2:] += 5.0  # wildly wrong where the teacher saw nothing
+    losses = guidance_loss(guided, batch)
+    assert float(losses["guidance_joints"]) == 0.0 and float(losses["guidance_translation"]) == 0.0
+    guided["joints"][0, 0] += 1.0  # 24 joints x 3 coordinates x 1 m^2, averaged over the 2 seen frames
+    assert float(guidance_loss(guided, batch)["guidance_joints"]) == pytest.approx(24 * 3 / 2)

@@ -17,7 +17,7 @@ class WindowDataset(Dataset):
 
     Items: points (L, 256, 3), loc (L, 3), human_points (L, 256, 3) centred on human_loc (L, 3),
     joints (L, 24, 3) global, translation (L, 3) = the GT pelvis, rot6d (L, 24, 6), poses (L, 24, 3),
-    betas (10,) (the window's first frame), smpl_trans (L, 3), valid (L,), fps ().
+    betas (10,) (the window's first frame), smpl_trans (L, 3), valid (L,), has_human (L,), fps ().
     """
 
     def __init__(self, paths: list[str], window: int = 32, stride: int | None = None):
@@ -57,5 +57,6 @@ def window_tensors(raw: dict) -> dict[str, torch.Tensor]:
         "betas": torch.as_tensor(raw["betas"][0], dtype=torch.float32),
         "smpl_trans": torch.as_tensor(raw["trans"], dtype=torch.float32),
         "valid": torch.as_tensor(raw["valid"]),
+        "has_human": torch.as_tensor(has_human),
         "fps": torch.tensor(float(raw["fps"])),
     }

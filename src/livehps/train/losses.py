@@ -29,26 +29,38 @@ class LossWeights:
     shape: float = 1.0  # lambda9
 
 
-def sse(prediction: torch.Tensor, target: torch.Tensor, dims: int) -> torch.Tensor:
-    """Squared error summed over the last ``dims`` axes, averaged over the rest."""
+def masked_mean(values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Mean of (B, L) ``values`` over the frames where ``mask`` (B, L) holds (0 if none does)."""
+    if mask is None:
+        return values.mean()
+    weights = mask.to(values.dtype)
+    return (values * weights).sum() / weights.sum().clamp_min(1.0)
+
+
+def sse(prediction: torch.Tensor, target: torch.Tensor, dims: int, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """Squared error summed over the last ``dims`` axes, averaged over the (masked) rest."""
     error = (prediction - target).square()
-    return error.flatten(error.dim() - dims).sum(-1).mean()
+    return masked_mean(error.flatten(error.dim() - dims).sum(-1), mask)
 
 
-def distillation(teacher_feature: torch.Tensor, student_feature: torch.Tensor) -> torch.Tensor:
-    """KL(softmax(teacher) || softmax(student)) per frame, averaged (teacher detached)."""
+def distillation(teacher_feature: torch.Tensor, student_feature: torch.Tensor,
+                 mask: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+    """KL(softmax(teacher) || softmax(student)) per frame, averaged over the frames where the
+    teacher saw the person (teacher detached)."""
     teacher = functional.log_softmax(teacher_feature.detach().float(), dim=-1)
     student = functional.log_softmax(student_feature.float(), dim=-1)
-    return (teacher.exp() * (teacher - student)).sum(-1).mean()
+    return masked_mean((teacher.exp() * (teacher - student)).sum(-1), mask)
 
 
 def guidance_loss(guided: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """Eqs. 3-4: the guidance network's joints and offset, in its own (GT-sampled) frame."""
+    """Eqs. 3-4: the guidance network's joints and offset, in its own (GT-sampled) frame, on the
+    frames with at least one human point (the others carry no information for it)."""
     joints = guided["joints"] + batch["human_loc"][:, :, None]
     translation = batch["human_loc"] - guided["offset"]
+    seen = batch["has_human"]
     return {
-        "guidance_joints": sse(joints, batch["joints"], 2),
-        "guidance_translation": sse(translation, batch["translation"], 1),
+        "guidance_joints": sse(joints, batch["joints"], 2, seen),
+        "guidance_translation": sse(translation, batch["translation"], 1, seen),
     }
 
 
@@ -63,7 +75,9 @@ def network_losses(
     """Weighted loss terms of the requested groups: distill, tbt, nvp, kpo, smpl."""
     losses: dict[str, torch.Tensor] = {}
     if "distill" in terms and teacher_feature is not None:
-        losses["distillation"] = weights.distillation * distillation(teacher_feature, out["feature"])
+        losses["distillation"] = weights.distillation * distillation(
+            teacher_feature, out["feature"], batch["has_human"]
+        )
     if "tbt" in terms:
         losses["tbt_joints"] = weights.tbt_joints * sse(out["joints_tbt"], batch["joints"], 2)
         losses["tbt_translation"] = weights.tbt_translation * sse(out["translation_tbt"], batch["translation"], 1)
