@@ -116,3 +116,43 @@ def test_range_noise_and_dropout(body32):
     assert 0.004 < error.std() < 0.02  # sigma 1 cm along the ray
     clean = scan("os1-128", meshes)
     assert len(result.points) < len(clean.points)  # 2 % dropout
+
+
+def test_shapenet_directory_loader(tmp_path):
+    import trimesh
+
+    from livehps.scene.objects import sample_object, shapenet_mesh, shapenet_models
+
+    for synset, model in (("03001627", "chair1"), ("04379243", "table1")):
+        folder = tmp_path / synset / model / "models"
+        folder.mkdir(parents=True)
+        trimesh.creation.box([0.5, 1.0, 0.3]).export(folder / "model_normalized.obj")  # Y (1.0) is up in ShapeNet
+    models = shapenet_models(tmp_path)
+    assert len(models) == 2
+    mesh = shapenet_mesh(models, np.random.default_rng(0))
+    extent = np.ptp(mesh.vertices, axis=0)
+    assert extent.argmax() == 2 and mesh.vertices[:, 2].min() == pytest.approx(0.0)  # turned Z up, on the ground
+    assert 0.4 <= extent.max() <= 1.6
+    assert sample_object({"shapenet": 1.0}, np.random.default_rng(1), models).name.startswith("shapenet:")
+    with pytest.raises(ValueError, match="no ShapeNet models"):
+        shapenet_models(tmp_path / "03001627" / "chair1")
+
+
+def test_motion_during_the_sweep(body32):
+    from livehps.config import from_dict
+    from livehps.motion.procedural import locomotion
+    from livehps.scene.compose import generate_sequence
+    from livehps.scene.config import SynthConfig
+
+    clips = [locomotion(2, body32, seconds=4, gait="run")]
+    base = {"frames_per_sequence": 6, "distance_m": [6.0, 7.0], "static": {"count": [0, 0]}}
+    still = generate_sequence(from_dict(SynthConfig, base), load_sensor("os1-128"), body32, clips, (1, 0, 0))
+    swept = generate_sequence(from_dict(SynthConfig, base | {"sweep_substeps": 4}), load_sensor("os1-128"), body32,
+                              clips, (1, 0, 0))  # fmt: skip
+    assert np.array_equal(still["joints"], swept["joints"])  # same motion and scene
+    human = swept["raw_labels"] == HUMAN
+    assert human.sum() > 100
+    assert not np.array_equal(still["raw_points"], swept["raw_points"])  # the runner moved during the sweep
+    # hits stay on the body between this frame and the next: within a running step of the pelvis
+    pelvis = np.repeat(swept["joints"][:, 0], swept["n_points"], axis=0)
+    assert np.linalg.norm((swept["raw_points"][human] - pelvis[human])[:, :2], axis=1).max() < 1.3
