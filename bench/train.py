@@ -1,5 +1,5 @@
-"""Training speed on this CPU: small windows/s (every loss at once, the costliest stage), paper step
-time at batch 8, peak memory. Targets: small >= 20 windows/s."""
+"""Training speed on this CPU: small windows/s per stage of its schedule and over the schedule, the
+paper model's step time at batch 8 (fine-tuning, every loss), peak memory. Target: small >= 20 windows/s."""
 
 from __future__ import annotations
 
@@ -11,14 +11,10 @@ import torch
 from livehps.body import BodyModel
 from livehps.models import build_model
 from livehps.train.config import Stage
-from livehps.train.loop import model_config, set_trainable, step_losses
+from livehps.train.loop import model_config, set_trainable, step_losses, train_config
 from livehps.train.losses import LossWeights
 
-STAGES = {
-    "guidance": Stage("guidance", 1, ["guidance"], ["guidance"]),
-    "finetune (all losses)": Stage("finetune", 1, ["distill", "tbt", "nvp", "kpo", "smpl"],
-                                   ["tracker", "velocity", "optimizer", "rotation", "shape"]),
-}  # fmt: skip
+STAGES = {stage.name: stage for stage in train_config("small").stages}
 
 
 def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch.Tensor]:
@@ -61,11 +57,18 @@ def main() -> None:
     for name in ("small", "paper"):
         model = build_model("livehps++", model_config(name), body=body)
         print(f"{name}: {sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters (guidance included)")
+        total_steps = total_seconds = 0.0
         for label, stage in STAGES.items():
-            if name == "paper" and label == "guidance":
+            if name == "paper" and label != "finetune":
                 continue
             seconds = step_time(model, batch, stage, repeats=3 if name == "small" else 1)
-            print(f"  train step, batch 8, {label:22s}: {seconds:6.2f} s -> {8 / seconds:5.1f} windows/s")
+            total_steps += stage.steps
+            total_seconds += stage.steps * seconds
+            print(f"  train step, batch 8, stage {label:9s}: {seconds:6.2f} s -> {8 / seconds:5.1f} windows/s")
+        if name == "small":
+            print(
+                f"  over the small schedule's stages (step-weighted): {8 * total_steps / total_seconds:5.1f} windows/s"
+            )
     print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 
