@@ -23,6 +23,7 @@ from livehps.lidar.raycast import (
     PERSON,
     STATIC,
     MeshInstance,
+    Scan,
     cast_rays,
     front_facing,
     ground_quad,
@@ -206,7 +207,6 @@ def generate_sequence(
     if blocker is not None:
         fixed.append(MeshInstance(blocker[0].placed(blocker[1], 0.0), blocker[0].faces, STATIC, 100))
     fixed.append(ground_quad(centre_xy))
-    fixed_bounds = [(m.vertices[:, :2].min(0), m.vertices[:, :2].max(0)) for m in fixed]
     origin = np.array([0.0, 0.0, sensor.mounting_height_m])
     subject = Mover(vertices, faces, HUMAN)
     if config.sweep_substeps == 1:  # bodies are closed: cast against their front faces only
@@ -217,48 +217,59 @@ def generate_sequence(
     half_width = rng.uniform(*config.crop.half_width_m)
     floor = rng.uniform(*config.crop.ground_margin_m)
     frames: dict[str, list] = {key: [] for key in ("raw_points", "raw_labels", "raw_instances", "human_clean")}
+    scene = [subject, *movers], fixed, [(m.vertices[:, :2].min(0), m.vertices[:, :2].max(0)) for m in fixed]
     for frame in range(n_frames):
         box_low = np.array([*(track[frame] - half_width), floor])
         box_high = np.array([*(track[frame] + half_width), config.crop.height_m])
-        corners = np.array([[x, y] for x in (box_low[0], box_high[0]) for y in (box_low[1], box_high[1])])
-        angles = np.arctan2(corners[:, 1], corners[:, 0])
-        spread = np.angle(np.exp(1j * (angles - np.arctan2(track[frame, 1], track[frame, 0]))))
-        centre_angle = np.arctan2(track[frame, 1], track[frame, 0])
-        window = (centre_angle + spread.min() - 0.003, centre_angle + spread.max() + 0.003)
-        # rays that can reach the box: its azimuth span and its elevation span seen from the sensor
-        nearest = max(np.linalg.norm(track[frame]) - half_width * 1.5, 0.5)
-        elevations = (np.arctan2(box_low[2] - origin[2], nearest), np.arctan2(box_high[2] - origin[2], nearest))
-        directions, times = sensor.ray_directions(
-            window, frame_index=frame, elevation_window=(elevations[0] - 0.003, elevations[1] + 0.003)
-        )
-        scans = []
-        bins = np.minimum((times * fps * config.sweep_substeps).astype(int) % config.sweep_substeps,
-                          config.sweep_substeps - 1)  # fmt: skip
-        for sub in range(config.sweep_substeps):
-            alpha = sub / config.sweep_substeps
-            nxt = min(frame + 1, n_frames - 1)
-            # only meshes that rays of this window can reach (the ground always); movers' ids are 200 + k
-            meshes = [MeshInstance((1 - alpha) * m.at(frame) + alpha * m.at(nxt), m.faces_at(frame), m.label,
-                                   0 if k == 0 else 199 + k)
-                      for k, m in enumerate([subject, *movers])
-                      if k == 0 or in_azimuth_window(*m.bounds_at(frame), origin, window)]  # fmt: skip
-            visible = meshes + [
-                m
-                for m, (low, high) in zip(fixed, fixed_bounds, strict=True)
-                if m.label == GROUND or in_azimuth_window(low, high, origin, window)
-            ]
-            scans.append(cast_rays(visible, origin, directions[bins == sub], sensor.max_range_m,
-                                   sensor.range_noise_m, sensor.dropout, rng))  # fmt: skip
-        points = np.concatenate([s.points for s in scans])
-        clean = np.concatenate([s.clean_points for s in scans])
-        labels = np.concatenate([s.labels for s in scans])
-        instances = np.concatenate([s.instances for s in scans])
-        inside = np.all((points >= box_low) & (points <= box_high), axis=1)
-        frames["raw_points"].append(points[inside].astype(np.float32))
-        frames["raw_labels"].append(labels[inside])
-        frames["raw_instances"].append(instances[inside])
-        frames["human_clean"].append(clean[inside][labels[inside] == HUMAN])
+        scan = scan_frame(config, sensor, scene, origin, frame, box_low, box_high, rng)
+        inside = np.all((scan.points >= box_low) & (scan.points <= box_high), axis=1)
+        frames["raw_points"].append(scan.points[inside].astype(np.float32))
+        frames["raw_labels"].append(scan.labels[inside])
+        frames["raw_instances"].append(scan.instances[inside])
+        frames["human_clean"].append(scan.clean_points[inside][scan.labels[inside] == HUMAN])
     return finish_sequence(config, motion, joints, vertices, frames, distance, origin, seed_key)
+
+
+def scan_frame(config: SynthConfig, sensor: Sensor, scene: tuple, origin: np.ndarray, frame: int, box_low: np.ndarray,
+               box_high: np.ndarray, rng: np.random.Generator) -> Scan:  # fmt: skip
+    """Cast the rays that can reach the detector box (its azimuth and elevation span) at one frame.
+
+    ``scene`` = (movers with the subject first, fixed meshes, their horizontal bounds). With
+    ``sweep_substeps`` > 1 the rays are binned by their time in the sweep and the movers are
+    interpolated towards the next frame.
+    """
+    movers, fixed, fixed_bounds = scene
+    corners = np.array([[x, y] for x in (box_low[0], box_high[0]) for y in (box_low[1], box_high[1])])
+    centre = (box_low[:2] + box_high[:2]) / 2
+    centre_angle = np.arctan2(centre[1], centre[0])
+    spread = np.angle(np.exp(1j * (np.arctan2(corners[:, 1], corners[:, 0]) - centre_angle)))
+    window = (centre_angle + spread.min() - 0.003, centre_angle + spread.max() + 0.003)
+    nearest = max(np.linalg.norm(centre) - np.linalg.norm(box_high[:2] - centre) * 1.1, 0.5)
+    elevations = (
+        np.arctan2(box_low[2] - origin[2], nearest) - 0.003,
+        np.arctan2(box_high[2] - origin[2], nearest) + 0.003,
+    )
+    directions, times = sensor.ray_directions(window, frame_index=frame, elevation_window=elevations)
+    substeps = config.sweep_substeps
+    bins = np.minimum((times * sensor.rate_hz * substeps).astype(int) % substeps, substeps - 1)
+    nxt = min(frame + 1, len(movers[0].vertices) - 1)
+    scans = []
+    for sub in range(substeps):
+        alpha = sub / substeps
+        # only meshes the window's rays can reach (the subject and the ground always); movers' ids 200 + k
+        visible = [
+            MeshInstance(
+                (1 - alpha) * m.at(frame) + alpha * m.at(nxt), m.faces_at(frame), m.label, 0 if k == 0 else 199 + k
+            )
+            for k, m in enumerate(movers)
+            if k == 0 or in_azimuth_window(*m.bounds_at(frame), origin, window)
+        ]
+        visible += [m for m, (low, high) in zip(fixed, fixed_bounds, strict=True)
+                    if m.label == GROUND or in_azimuth_window(low, high, origin, window)]  # fmt: skip
+        scans.append(cast_rays(visible, origin, directions[bins == sub], sensor.max_range_m, sensor.range_noise_m,
+                               sensor.dropout, rng))  # fmt: skip
+    return Scan(*(np.concatenate([getattr(s, key) for s in scans]) for key in ("points", "clean_points", "labels",
+                                                                               "instances", "ranges")))  # fmt: skip
 
 
 def finish_sequence(config: SynthConfig, motion: MotionClip, joints: np.ndarray, vertices: np.ndarray,
