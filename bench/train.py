@@ -36,14 +36,13 @@ def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch
     }
 
 
-def step_time(model, batch, stage: Stage, bf16: bool = False, repeats: int = 3) -> float:
+def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int = 3) -> float:
     parameters = set_trainable(model, stage.train)
     optimizer = torch.optim.AdamW(parameters, lr=1e-4)
     times = []
     for _ in range(repeats + 1):
         start = time.perf_counter()
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            loss = sum(step_losses(model, batch, stage, LossWeights()).values())
+        loss = sum(step_losses(model, batch, stage, LossWeights(), vertex_stride).values())
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -56,12 +55,14 @@ def main() -> None:
     batch = fake_batch(body, 8)
     for name in ("small", "paper"):
         model = build_model("livehps++", model_config(name), body=body)
-        print(f"{name}: {sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters (guidance included)")
+        print(f"{name}: {sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters (guidance included), "
+              f"vertex loss on every {train_config(name).vertex_stride}. vertex")  # fmt: skip
+        config = train_config(name)
         total_steps = total_seconds = 0.0
         for label, stage in STAGES.items():
             if name == "paper" and label != "finetune":
                 continue
-            seconds = step_time(model, batch, stage, repeats=3 if name == "small" else 1)
+            seconds = step_time(model, batch, stage, config.vertex_stride, repeats=3 if name == "small" else 1)
             total_steps += stage.steps
             total_seconds += stage.steps * seconds
             print(f"  train step, batch 8, stage {label:9s}: {seconds:6.2f} s -> {8 / seconds:5.1f} windows/s")

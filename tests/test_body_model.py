@@ -199,3 +199,13 @@ def test_env_var_selects_body_model(tmp_path, monkeypatch):
     np.savez(tmp_path / "shifted.npz", **raw)
     monkeypatch.setenv("LIVEHPS_BODY_MODEL", str(tmp_path / "shifted.npz"))
     assert np.allclose(load_body_model_data().v_template, load_body_model_data(DEFAULT_MODEL_PATH).v_template + 1.0)
+
+
+def test_vertex_subset_equals_the_full_forward(body):
+    pose = 0.3 * torch.randn(3, 24, 3, dtype=torch.float64)
+    betas = torch.randn(3, 10, dtype=torch.float64)
+    ids = torch.arange(0, body.n_vertices, 7)
+    full = body(pose, betas, torch.ones(3, 3, dtype=torch.float64))
+    subset = body(pose, betas, torch.ones(3, 3, dtype=torch.float64), vertex_ids=ids)
+    assert torch.allclose(subset.vertices, full.vertices[:, ids], atol=1e-12)
+    assert torch.equal(subset.joints, full.joints)

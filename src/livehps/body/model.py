@@ -98,9 +98,11 @@ class BodyModel(nn.Module):
         """(B, S) betas -> (B, J, 3) unposed joint positions."""
         return self.J_template + torch.einsum("jcs,bs->bjc", self.J_shapedirs, betas)
 
-    def shaped_vertices(self, betas: torch.Tensor) -> torch.Tensor:
-        """(B, S) betas -> (B, V, 3) unposed vertices."""
-        return self.v_template + torch.einsum("vcs,bs->bvc", self.shapedirs, betas)
+    def shaped_vertices(self, betas: torch.Tensor, vertex_ids: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, S) betas -> (B, V, 3) unposed vertices (only ``vertex_ids`` when given)."""
+        if vertex_ids is None:
+            return self.v_template + torch.einsum("vcs,bs->bvc", self.shapedirs, betas)
+        return self.v_template[vertex_ids] + torch.einsum("vcs,bs->bvc", self.shapedirs[vertex_ids], betas)
 
     def forward_kinematics(
         self, rotations: torch.Tensor, rest_joints: torch.Tensor
@@ -116,13 +118,17 @@ class BodyModel(nn.Module):
         return torch.stack(global_rotations, dim=1), torch.stack(posed_joints, dim=1)
 
     def forward(
-        self, pose: torch.Tensor, betas: torch.Tensor | None = None, transl: torch.Tensor | None = None
+        self,
+        pose: torch.Tensor,
+        betas: torch.Tensor | None = None,
+        transl: torch.Tensor | None = None,
+        vertex_ids: torch.Tensor | None = None,
     ) -> BodyOutput:
         """Pose the body.
 
         pose: (B, J, 3) / (B, 3J) axis-angle radians, (B, J, 6) / (B, 6J) 6D or (B, J, 3, 3),
         global orientation first; betas: (B, S) or (1, S), S <= n_betas, zero-padded;
-        transl: (B, 3) metres.
+        transl: (B, 3) metres; vertex_ids: (K,) to pose only those vertices (joints are exact).
         """
         dtype = self.v_template.dtype
         rotations = to_matrix(pose.to(dtype), self.n_joints)
@@ -131,16 +137,20 @@ class BodyModel(nn.Module):
         if transl is not None and tuple(transl.shape) != (batch, 3):
             raise ValueError(f"transl has shape {tuple(transl.shape)}; expected ({batch}, 3)")
         rest_joints = self.rest_joints(betas)
-        vertices = self.shaped_vertices(betas)
+        vertices = self.shaped_vertices(betas, vertex_ids)
+        weights = self.weights if vertex_ids is None else self.weights[vertex_ids]
         if self.posedirs is not None:
             eye = torch.eye(3, dtype=dtype, device=rotations.device)
             pose_feature = (rotations[:, 1:] - eye).reshape(batch, -1)
-            vertices = vertices + (pose_feature @ self.posedirs).reshape(batch, -1, 3)
+            posedirs = self.posedirs
+            if vertex_ids is not None:
+                posedirs = posedirs.view(posedirs.shape[0], -1, 3)[:, vertex_ids].reshape(posedirs.shape[0], -1)
+            vertices = vertices + (pose_feature @ posedirs).reshape(batch, -1, 3)
         global_rotations, joints = self.forward_kinematics(rotations, rest_joints)
         # rigid transform of each joint relative to the rest pose: x -> R x + (J_posed - R J_rest)
         offsets = joints - (global_rotations @ rest_joints.unsqueeze(-1)).squeeze(-1)
         transforms = torch.cat([global_rotations, offsets.unsqueeze(-1)], dim=-1)  # (B, J, 3, 4)
-        blended = (self.weights @ transforms.reshape(batch, self.n_joints, 12)).reshape(batch, -1, 3, 4)
+        blended = (weights @ transforms.reshape(batch, self.n_joints, 12)).reshape(batch, -1, 3, 4)
         vertices = torch.einsum("bvij,bvj->bvi", blended[..., :3], vertices) + blended[..., 3]
         if transl is not None:
             transl = transl.to(dtype)

@@ -232,8 +232,11 @@ class LiveHPSPlusPlus(nn.Module):
             points = human_points + (human_loc - human_loc[:, :1])[:, :, None]
         return self.guidance(points, trajectory)
 
-    def forward(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
-        """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres)."""
+    def forward(
+        self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
+        """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres);
+        ``vertex_ids`` limits the output vertices to a subset (a cheaper vertex loss)."""
         tracked = self.track(points, loc)
         ref, feature = tracked["ref"], tracked["feature"]
         joints = tracked["joints"] + ref[:, :, None]
@@ -253,10 +256,11 @@ class LiveHPSPlusPlus(nn.Module):
             out.update(velocity=velocities[:, :, :N_JOINTS], velocity_translation=velocities[:, :, N_JOINTS])
             joints, translation = refined[:, :, :N_JOINTS], refined[:, :, N_JOINTS]
         out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=translation_offset(loc, translation))
-        out.update(self.solve(joints, translation, feature))
+        out.update(self.solve(joints, translation, feature, vertex_ids))
         return out
 
-    def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor) -> dict[str, torch.Tensor]:
+    def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor,
+              vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
         """SMPL solver + body model: 24 x 6D rotations and one beta per window from the refined joints."""
         batch, length = joints.shape[:2]
         local = joints - joints[:, :, :1]
@@ -267,7 +271,7 @@ class LiveHPSPlusPlus(nn.Module):
         betas_frames = betas[:, None].expand(-1, length, -1).reshape(frames, -1)
         pelvis_rest = self.body.rest_joints(betas_frames.to(self.body.v_template.dtype))[:, 0]
         smpl_trans = translation.reshape(frames, 3) - pelvis_rest.to(translation.dtype)
-        posed = self.body(rotmat.reshape(frames, N_JOINTS, 3, 3), betas_frames, smpl_trans)
+        posed = self.body(rotmat.reshape(frames, N_JOINTS, 3, 3), betas_frames, smpl_trans, vertex_ids)
         return {
             "rot6d": rot6d, "rotmat": rotmat, "betas": betas,
             "smpl_trans": smpl_trans.view(batch, length, 3),

@@ -57,6 +57,7 @@ class TrainConfig:
     warmup_steps: int = 50
     grad_clip: float = 1.0
     bf16: bool = False  # autocast matmuls to bfloat16 (CPU and GPU)
+    vertex_stride: int = 1  # vertex loss on every k-th vertex (1 = all, the paper; >1 a cheaper CPU estimate)
     checkpoint_every: int = 200
     validate_every: int = 200
     val_windows: int = 64

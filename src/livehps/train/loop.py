@@ -94,20 +94,26 @@ def sample_batch(dataset: WindowDataset, config: TrainConfig, step: int, rank: i
     return {key: torch.stack([item[key] for item in items]) for key in items[0]}
 
 
-def gt_vertices(body: BodyModel, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+def gt_vertices(
+    body: BodyModel, batch: dict[str, torch.Tensor], vertex_ids: torch.Tensor | None = None
+) -> torch.Tensor:
     batch_size, length = batch["poses"].shape[:2]
     frames = batch_size * length
     with torch.no_grad():
         betas = batch["betas"][:, None].expand(-1, length, -1).reshape(frames, -1)
-        out = body(batch["poses"].reshape(frames, 24, 3), betas, batch["smpl_trans"].reshape(frames, 3))
+        out = body(batch["poses"].reshape(frames, 24, 3), betas, batch["smpl_trans"].reshape(frames, 3), vertex_ids)
     return out.vertices.view(batch_size, length, -1, 3)
 
 
 def step_losses(
-    model: nn.Module, batch: dict[str, torch.Tensor], stage: Stage, weights: LossWeights
+    model: nn.Module, batch: dict[str, torch.Tensor], stage: Stage, weights: LossWeights, vertex_stride: int = 1
 ) -> dict[str, torch.Tensor]:
-    """All loss terms of one stage for one batch (the forward passes it needs, no more)."""
+    """All loss terms of one stage for one batch (the forward passes it needs, no more); the vertex
+    loss uses every ``vertex_stride``-th vertex."""
     core = model.module if hasattr(model, "module") else model
+    vertex_ids = None
+    if vertex_stride > 1:
+        vertex_ids = torch.arange(0, core.body.n_vertices, vertex_stride, device=batch["points"].device)
     terms = set(stage.losses)
     losses: dict[str, torch.Tensor] = {}
     if "guidance" in terms:
@@ -117,8 +123,8 @@ def step_losses(
         if "distill" in terms and core.guidance is not None:
             with torch.no_grad():
                 teacher = core.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
-        out = model(batch["points"], batch["loc"])
-        vertices = gt_vertices(core.body, batch) if "smpl" in terms else None
+        out = model(batch["points"], batch["loc"], vertex_ids)
+        vertices = gt_vertices(core.body, batch, vertex_ids) if "smpl" in terms else None
         losses.update(network_losses(out, batch, vertices, weights, terms, teacher))
     return losses
 
@@ -233,7 +239,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             group["lr"] = lr_at(stage, local_step, config.warmup_steps)
         batch = sample_batch(dataset, config, step, rank)
         with torch.autocast("cuda" if torch.cuda.is_available() else "cpu", dtype=torch.bfloat16, enabled=config.bf16):
-            losses = step_losses(wrapped, batch, stage, weights)
+            losses = step_losses(wrapped, batch, stage, weights, config.vertex_stride)
         loss = sum(losses.values())
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

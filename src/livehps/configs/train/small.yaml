@@ -2,6 +2,7 @@
 model: small
 window: 32
 batch_size: 8
+vertex_stride: 4  # the vertex loss on every 4th vertex: a CPU-cost estimate of lambda7 * L(V)
 warmup_steps: 50
 checkpoint_every: 100
 validate_every: 200
