@@ -141,7 +141,8 @@ def test_ablation_switches_change_the_computation(body32, sequences):
     sequence = build_model("livehps++", small(normalisation="sequence"), body=body32)
     points, ref, trajectory = sequence.inputs(batch["points"], batch["loc"])
     assert trajectory is None and torch.equal(ref, batch["loc"][:, :1].expand_as(batch["loc"]))
-    assert torch.allclose(points - batch["points"], (batch["loc"] - batch["loc"][:, :1])[:, :, None].expand_as(points))
+    shift = (batch["loc"] - batch["loc"][:, :1])[:, :, None].expand_as(points)
+    assert torch.allclose(points - batch["points"], shift, atol=1e-6)  # float32 round-off of (p + t) - p
     with pytest.raises(ValueError, match="optimizer"):
         small(optimizer="medium")
 
