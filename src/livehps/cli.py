@@ -296,6 +296,72 @@ def eval_command(
         typer.echo(f"wrote {out / 'metrics.json'}")
 
 
+@app.command("capture")
+def capture_command(
+    source: Annotated[Path, typer.Argument(help="A folder of per-frame clouds or one .npz/.h5 sequence.")],
+    out: Annotated[Path, typer.Option(help="Output folder.")],
+    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
+    fps: Annotated[float, typer.Option(help="Frame rate when timestamps are not in the input (Hz).")] = 10.0,
+    crop: Annotated[bool, typer.Option(help="Raw full scans: find, track and crop every person.")] = False,
+    formats: Annotated[str, typer.Option(help="Comma-separated: npz, bvh, glb.")] = "npz,bvh,glb",
+    meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
+    stride: Annotated[int | None, typer.Option(help="Frames between overlapping windows (default L/4).")] = None,
+    body_model: BodyModelOption = None,
+) -> None:
+    """Capture SMPL motion (pose, shape, translation) from a LiDAR recording."""
+    from livehps.capture import CaptureInputError, load_model, read_input
+    from livehps.capture.export import write_outputs
+    from livehps.capture.pipeline import capture_sequence
+    from livehps.train.loop import CheckpointError
+
+    body = _load_body(body_model)
+    try:
+        model = load_model(checkpoint, body)
+        sequence = read_input(source, fps)
+        if crop:
+            from livehps.capture.crop import track_people
+
+            people = [track.sequence for track in track_people(sequence)]
+        else:
+            people = [sequence]
+        typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(people)} person(s)")
+        total_frames, total_seconds = 0, 0.0
+        for index, person in enumerate(people):
+            result = capture_sequence(model, person, stride)
+            stem = "motion" if len(people) == 1 else f"person_{index}"
+            written = write_outputs(result, person.frames, person.timestamps, out, stem, body,
+                                    tuple(f for f in formats.split(",") if f), meshes)  # fmt: skip
+            total_frames += result.n_frames
+            total_seconds += result.stats["seconds"]
+            for note in result.notes:
+                typer.echo(f"  note: {note}")
+            typer.echo(f"  {stem}: {result.n_frames} frames ({result.stats['missing']} missing, "
+                       f"{result.stats['empty']} empty) -> {', '.join(p.name for p in written[:4])}")  # fmt: skip
+    except (CaptureInputError, CheckpointError, FileNotFoundError, ValueError) as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
+    typer.echo(f"done: {total_frames} frames, {len(people)} person(s), {total_frames / max(total_seconds, 1e-9):.0f} "
+               f"frames/s captured, outputs in {out}")  # fmt: skip
+
+
+@app.command("render")
+def render_command(
+    result: Annotated[Path, typer.Argument(help="A motion .npz written by livehps capture.")],
+    out: Annotated[Path, typer.Option(help="Output video .mp4 or .gif (a BEV .png is written beside it).")],
+    body_model: BodyModelOption = None,
+) -> None:
+    """Video of a capture: points and mesh side by side, and the bird's-eye-view trajectory."""
+    from livehps.viz.capture import load_result, render_capture, save_bev
+
+    if not result.exists():
+        typer.echo(f"error: {result}: no such file", err=True)
+        raise typer.Exit(2)
+    body = _load_body(body_model)
+    typer.echo(f"wrote {render_capture(result, out, body)}")
+    loaded = load_result(result)
+    typer.echo(f"wrote {save_bev({'captured pelvis': loaded['joints'][:, 0]}, out.with_suffix('.bev.png'))}")
+
+
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),

@@ -37,6 +37,22 @@ def normalise_frame(points: np.ndarray, n: int = 256) -> tuple[np.ndarray, np.nd
     return sampled - loc, loc, True
 
 
+def fill_missing_loc(loc: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(T, 3) Loc with frames that saw no point (``valid`` False) linearly interpolated from the
+    nearest observed frames (held at the ends); unchanged when no frame is observed.
+
+    An empty frame's Loc is otherwise 0, which would throw its trajectory point far off.
+    """
+    valid = np.asarray(valid, dtype=bool)
+    if valid.all() or not valid.any():
+        return loc
+    frames = np.arange(len(loc))
+    filled = np.array(loc, dtype=np.float64, copy=True)
+    for axis in range(loc.shape[1]):
+        filled[:, axis] = np.interp(frames, frames[valid], filled[valid, axis])
+    return filled.astype(np.asarray(loc).dtype)
+
+
 def trajectory(loc, time_axis: int = 0):
     """Loc -> Traj(t) = Loc(t) - Loc(first frame) along ``time_axis`` (numpy or torch)."""
     first = loc.narrow(time_axis, 0, 1) if hasattr(loc, "narrow") else np.take(loc, [0], axis=time_axis)

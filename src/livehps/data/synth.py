@@ -51,7 +51,7 @@ def config_of(out: Path) -> SynthConfig:
 
 def motion_library(config: SynthConfig, body: BodyModel) -> list[MotionClip]:
     """Every shipped real clip (and its mirror) plus ``procedural_clips`` seeded procedural ones."""
-    return library_clips(body, config.procedural_clips, config.seed)
+    return library_clips(body, config.procedural_clips, config.split_seed)
 
 
 def clip_group(name: str) -> str:
@@ -83,7 +83,7 @@ def _init_worker(config: SynthConfig, body_path: str | None) -> None:
     torch.set_num_threads(1)
     body = BodyModel.from_file(body_path)
     _WORKER.update(config=config, body=body, sensor=load_sensor(config.sensor),
-                   splits=assign_splits(motion_library(config, body), config.split_ratio, config.seed),
+                   splits=assign_splits(motion_library(config, body), config.split_ratio, config.split_seed),
                    shapenet=shapenet_models(config.shapenet_dir) if config.shapenet_dir else None)  # fmt: skip
 
 
@@ -124,7 +124,7 @@ def run(config: SynthConfig, out: Path, workers: int = 1, shard: tuple[int, int]
     from tqdm import tqdm
 
     body = BodyModel.from_file(body_path)
-    splits = assign_splits(motion_library(config, body), config.split_ratio, config.seed)
+    splits = assign_splits(motion_library(config, body), config.split_ratio, config.split_seed)
     for split in SPLITS:
         if config.sequences.get(split, 0) and not splits[split]:
             raise ValueError(f"split {split!r} has no clips: add clips (procedural_clips) or lower its ratio")

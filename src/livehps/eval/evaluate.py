@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from livehps.body import BodyModel
+from livehps.data.preprocess import fill_missing_loc
 from livehps.data.storage import SynthSplit
 from livehps.eval.metrics import SequenceMetrics, sequence_metrics, summarise
 from livehps.rotations import axis_angle_to_matrix
@@ -51,8 +52,9 @@ def predict_sequence(model, split: SynthSplit, sequence: int) -> dict[str, np.nd
     trans = np.zeros((n_frames, 3))
     filled = np.zeros(n_frames, dtype=bool)
     for start in starts:
-        window = split.window(sequence, start, length, ("points", "loc"))
-        out = model.infer(torch.as_tensor(window["points"])[None], torch.as_tensor(window["loc"])[None])
+        window = split.window(sequence, start, length, ("points", "loc", "valid"))
+        loc = fill_missing_loc(window["loc"], window["valid"])
+        out = model.infer(torch.as_tensor(window["points"])[None], torch.as_tensor(loc)[None])
         new = ~filled[start : start + length]
         frames = np.arange(start, start + length)[new]
         poses[frames] = out["pose_axis_angle"][0].numpy()[new]

@@ -295,7 +295,8 @@ class LiveHPSPlusPlus(nn.Module):
         dtype = next(self.tracker.parameters()).dtype
         out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype)).items()}
         return {
-            "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "betas": out["betas"],
+            "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
+            "betas": out["betas"],
             "trans": out["smpl_trans"], "translation": out["translation_kpo"], "joints": out["smpl_joints"],
             "vertices": out["vertices"],
         }  # fmt: skip

@@ -15,7 +15,7 @@ import torch
 from scipy.ndimage import gaussian_filter1d
 
 from livehps.body import BodyModel
-from livehps.data.preprocess import normalise_frame, sample_indices
+from livehps.data.preprocess import fill_missing_loc, normalise_frame, sample_indices
 from livehps.lidar.raycast import (
     DYNAMIC,
     GROUND,
@@ -293,7 +293,7 @@ def finish_sequence(config: SynthConfig, motion: MotionClip, joints: np.ndarray,
     offsets = np.concatenate([[0], np.cumsum(n_points)])
     return {
         "points": np.asarray(points256, dtype=np.float32),
-        "loc": np.asarray(loc, dtype=np.float32),
+        "loc": fill_missing_loc(np.asarray(loc, dtype=np.float32), np.asarray(valid, dtype=bool)),
         "valid": np.asarray(valid, dtype=bool),
         "human_points": np.asarray(human256, dtype=np.float32),
         "poses": motion.poses.astype(np.float32),

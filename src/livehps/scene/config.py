@@ -34,7 +34,10 @@ class Crop:
 @dataclass
 class SynthConfig:
     name: str = "noisemotion"
-    seed: int = 0
+    seed: int = 0  # scenes: every sequence is seeded by (seed, split, index)
+    # the clip library's procedural clips and the clip -> split assignment: shared by every config,
+    # so that a test clip of one config is never a training clip of another
+    split_seed: int = 0
     sensor: str = "os1-128"
     frames_per_sequence: int = 64
     sequences: dict[str, int] = field(default_factory=lambda: {"train": 32, "val": 4, "test": 4})

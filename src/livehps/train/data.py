@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from livehps.data.preprocess import fill_missing_loc
 from livehps.data.storage import SynthSplit
 from livehps.rotations import axis_angle_to_matrix, matrix_to_rot6d
 
@@ -40,14 +41,15 @@ class WindowDataset(Dataset):
 
 def window_tensors(raw: dict) -> dict[str, torch.Tensor]:
     """Stored arrays of one window -> the tensors the losses use."""
+    loc = fill_missing_loc(raw["loc"], raw["valid"])
     human = raw["human_points"].astype(np.float32)
     has_human = raw["n_human"] > 0
-    human_loc = np.where(has_human[:, None], human.mean(1), raw["loc"])
+    human_loc = np.where(has_human[:, None], human.mean(1), loc)
     human_centred = np.where(has_human[:, None, None], human - human_loc[:, None], 0.0)
     poses = torch.as_tensor(raw["poses"], dtype=torch.float32)
     return {
         "points": torch.as_tensor(raw["points"], dtype=torch.float32),
-        "loc": torch.as_tensor(raw["loc"], dtype=torch.float32),
+        "loc": torch.as_tensor(loc, dtype=torch.float32),
         "human_points": torch.as_tensor(human_centred, dtype=torch.float32),
         "human_loc": torch.as_tensor(human_loc, dtype=torch.float32),
         "joints": torch.as_tensor(raw["joints"], dtype=torch.float32),

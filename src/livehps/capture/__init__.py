@@ -1,0 +1,39 @@
+"""Point clouds in, SMPL motion out: read a recording, capture each person, export and show it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from livehps.capture.io import CaptureInputError, PointSequence, read_input
+from livehps.capture.pipeline import CaptureResult, capture_sequence
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "weights" / "livehps_pp_small.pt"
+
+__all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "load_model", "read_input"]
+
+
+def load_model(checkpoint: str | Path | None = None, body=None):
+    """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode."""
+    from livehps.body import BodyModel
+    from livehps.train.loop import model_from_checkpoint
+
+    path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such checkpoint" + ("" if checkpoint else " (the shipped default is missing)"))
+    return model_from_checkpoint(path, body or BodyModel())
+
+
+def capture(source, checkpoint: str | Path | None = None, fps: float = 10.0, crop: bool = False,
+            model=None, stride: int | None = None) -> list[CaptureResult]:  # fmt: skip
+    """Capture motion from ``source`` (a folder of frames, a sequence file, or a ``PointSequence``).
+
+    ``crop=False``: the points are one person (the paper's setting) -> one result.
+    ``crop=True``: raw full scans -> ground removal, clustering, tracking; one result per person.
+    """
+    model = model or load_model(checkpoint)
+    sequence = source if isinstance(source, PointSequence) else read_input(source, fps)
+    if not crop:
+        return [capture_sequence(model, sequence, stride)]
+    from livehps.capture.crop import track_people
+
+    return [capture_sequence(model, track.sequence, stride) for track in track_people(sequence)]

@@ -1,0 +1,345 @@
+"""Read a user's point-cloud recording: a folder of per-frame files or one sequence file.
+
+Per-frame formats (one file per frame, in a folder): ``.ply`` and ``.pcd`` (ASCII or binary),
+``.las``/``.laz`` (laspy), KITTI-style ``.bin`` (float32 x, y, z, intensity), ``.npy`` (N, >=3).
+Sequence files: ``.npz``/``.h5`` holding either ``points`` (T, N, 3) or ``points`` (M, 3) with
+``counts`` (T,) points per frame; optional ``timestamps`` (T,) seconds.
+
+Timestamps, first found: ``timestamps.txt`` in the folder (lines ``<file name> <seconds>``), the
+file names when they are decimal numbers with a fraction (``1690000000.125.pcd``: seconds), else
+frame numbers at ``fps``. Timestamps must increase strictly; a gap longer than 1.5 frame periods
+is reported as missing frames (see ``capture.pipeline``). Input files are only ever read.
+
+Every problem raises ``CaptureInputError`` naming the file (and frame) and what is wrong.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+FRAME_SUFFIXES = (".ply", ".pcd", ".las", ".laz", ".bin", ".npy")
+SEQUENCE_SUFFIXES = (".npz", ".h5", ".hdf5")
+MAX_POINTS = 2_000_000  # per frame; a cropped person has hundreds, a full OS1-128 sweep 262,144
+
+
+class CaptureInputError(ValueError):
+    """A user's input cannot be read as a point-cloud sequence; the message says where and why."""
+
+
+@dataclass
+class PointSequence:
+    """Frames of world points (metres) with their times (seconds) and where each came from."""
+
+    frames: list[np.ndarray]  # T arrays (N_t, 3) float64
+    timestamps: np.ndarray  # (T,) seconds, strictly increasing
+    sources: list[str]  # T labels for messages: a file name, or "<file>[frame k]"
+    fps: float  # nominal frame rate, Hz
+    notes: list[str] = field(default_factory=list)  # what was done that the user should know
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+def _checked(points: np.ndarray, source: str, columns: int | None = None) -> np.ndarray:
+    """(N, >=3) array -> (N, 3) float64 after the shape, size and finiteness checks."""
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 3 or (columns is not None and points.shape[1] != columns):
+        want = f"{columns} columns" if columns else "(N, 3+) x, y, z columns"
+        raise CaptureInputError(f"{source}: expected {want}, got an array of shape {points.shape}")
+    if not np.issubdtype(points.dtype, np.number):
+        raise CaptureInputError(f"{source}: point values are {points.dtype}, not numbers")
+    if len(points) > MAX_POINTS:
+        raise CaptureInputError(
+            f"{source}: {len(points):,} points in one frame (more than {MAX_POINTS:,}); "
+            "is this a whole map rather than one frame?"
+        )
+    xyz = points[:, :3].astype(np.float64)
+    bad = ~np.isfinite(xyz).all(1)
+    if bad.any():
+        raise CaptureInputError(
+            f"{source}: {int(bad.sum())} point(s) with NaN/Inf coordinates (first at row {int(np.flatnonzero(bad)[0])})"
+        )
+    return xyz
+
+
+def _read_ply(path: Path) -> np.ndarray:
+    import trimesh
+
+    try:
+        loaded = trimesh.load(path, file_type="ply", process=False)
+    except Exception as error:  # trimesh raises many types on malformed files
+        raise CaptureInputError(f"{path}: unreadable PLY ({type(error).__name__}: {error})") from error
+    vertices = getattr(loaded, "vertices", None)
+    if vertices is None:
+        raise CaptureInputError(f"{path}: the PLY holds no vertex element")
+    return np.asarray(vertices)
+
+
+def _pcd_header(path: Path, raw: bytes) -> tuple[dict[str, list[str]], int]:
+    header: dict[str, list[str]] = {}
+    offset = 0
+    while True:
+        end = raw.find(b"\n", offset)
+        if end < 0:
+            raise CaptureInputError(f"{path}: PCD header not terminated by a DATA line (truncated?)")
+        line = raw[offset:end].decode("ascii", errors="replace").strip()
+        offset = end + 1
+        if not line or line.startswith("#"):
+            continue
+        key, *values = line.split()
+        header[key.upper()] = values
+        if key.upper() == "DATA":
+            return header, offset
+
+
+def _read_pcd(path: Path) -> np.ndarray:
+    """PCD (ascii or binary; binary_compressed is refused with a message) -> (N, 3)."""
+    raw = path.read_bytes()
+    header, offset = _pcd_header(path, raw)
+    try:
+        fields = [f.lower() for f in header["FIELDS"]]
+        sizes = [int(v) for v in header["SIZE"]]
+        types = header["TYPE"]
+        counts = [int(v) for v in header.get("COUNT", ["1"] * len(fields))]
+        n_points = int(header["POINTS"][0])
+        kind = header["DATA"][0].lower()
+    except (KeyError, ValueError, IndexError) as error:
+        raise CaptureInputError(f"{path}: malformed PCD header ({error})") from error
+    if not {"x", "y", "z"} <= set(fields):
+        raise CaptureInputError(f"{path}: PCD fields {fields} lack x, y, z")
+    dtype_of = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4",
+                ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("I", 8): "<i8", ("U", 8): "<u8"}  # fmt: skip
+    try:
+        dtype = np.dtype([(f"{name}_{k}" if c > 1 else name, dtype_of[(t, s)], ())
+                          for name, s, t, c in zip(fields, sizes, types, counts, strict=True) for k in range(c)])  # fmt: skip
+    except (KeyError, ValueError) as error:
+        raise CaptureInputError(f"{path}: unsupported PCD field types {types}/{sizes}") from error
+    if kind == "ascii":
+        rows = raw[offset:].decode("ascii", errors="replace").split("\n")
+        rows = [r.split() for r in rows if r.strip()]
+        if len(rows) < n_points:
+            raise CaptureInputError(f"{path}: header says {n_points} points, file has {len(rows)} (truncated?)")
+        width = sum(counts)
+        short = [i for i, r in enumerate(rows[:n_points]) if len(r) != width]
+        if short:
+            raise CaptureInputError(f"{path}: point {short[0]} has {len(rows[short[0]])} values, expected {width}")
+        try:
+            table = np.array(rows[:n_points], dtype=np.float64)
+        except ValueError as error:
+            raise CaptureInputError(f"{path}: non-numeric value in the point data ({error})") from error
+        columns = [sum(counts[: fields.index(axis)]) for axis in "xyz"]
+        return table[:, columns]
+    if kind == "binary":
+        need = n_points * dtype.itemsize
+        if len(raw) - offset < need:
+            raise CaptureInputError(
+                f"{path}: header says {n_points} points ({need} bytes), file has {len(raw) - offset} (truncated?)"
+            )
+        table = np.frombuffer(raw, dtype=dtype, count=n_points, offset=offset)
+        return np.stack([table[a].astype(np.float64) for a in "xyz"], 1)
+    raise CaptureInputError(f"{path}: PCD DATA {kind!r} is not supported (save as ascii or binary)")
+
+
+def _read_las(path: Path) -> np.ndarray:
+    import laspy
+
+    try:
+        las = laspy.read(path)
+    except Exception as error:  # laspy raises its own and OS errors on bad files
+        raise CaptureInputError(f"{path}: unreadable LAS/LAZ ({type(error).__name__}: {error})") from error
+    return np.stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)], 1)
+
+
+def _read_bin(path: Path) -> np.ndarray:
+    raw = np.fromfile(path, dtype="<f4")
+    if raw.size % 4:
+        raise CaptureInputError(
+            f"{path}: {raw.size} float32 values is not a multiple of 4 (x, y, z, intensity); "
+            "truncated, or not a KITTI-style .bin?"
+        )
+    return raw.reshape(-1, 4)
+
+
+def _read_npy(path: Path) -> np.ndarray:
+    try:
+        return np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as error:
+        raise CaptureInputError(f"{path}: unreadable .npy ({error})") from error
+
+
+READERS = {".ply": _read_ply, ".pcd": _read_pcd, ".las": _read_las, ".laz": _read_las, ".bin": _read_bin,
+           ".npy": _read_npy}  # fmt: skip
+
+
+def read_frame(path: str | Path) -> np.ndarray:
+    """One per-frame file -> (N, 3) float64 world points (metres)."""
+    path = Path(path)
+    reader = READERS.get(path.suffix.lower())
+    if reader is None:
+        raise CaptureInputError(f"{path}: unknown point-cloud format (known: {', '.join(READERS)})")
+    try:
+        points = reader(path)
+    except OSError as error:
+        raise CaptureInputError(f"{path}: cannot read ({error})") from error
+    return _checked(points, str(path))
+
+
+_SECONDS = re.compile(r"^\d+\.\d+$")
+_NUMBER = re.compile(r"(\d+)(?!.*\d)")
+
+
+def _timestamps_file(folder: Path, names: list[str]) -> np.ndarray | None:
+    index = folder / "timestamps.txt"
+    if not index.exists():
+        return None
+    times: dict[str, float] = {}
+    for line_no, line in enumerate(index.read_text().splitlines(), 1):
+        if not line.strip() or line.startswith("#"):
+            continue
+        parts = line.split()
+        try:
+            times[parts[0]] = float(parts[1])
+        except (IndexError, ValueError) as error:
+            raise CaptureInputError(f"{index}:{line_no}: expected '<file name> <seconds>'") from error
+    missing = [n for n in names if n not in times]
+    if missing:
+        raise CaptureInputError(f"{index}: no timestamp for {missing[0]} ({len(missing)} file(s) missing)")
+    return np.array([times[n] for n in names])
+
+
+def _order_and_times(folder: Path, files: list[Path], fps: float) -> tuple[list[Path], np.ndarray, str]:
+    names = [f.name for f in files]
+    listed = _timestamps_file(folder, names)
+    if listed is not None:
+        order = np.argsort(listed, kind="stable")
+        return [files[i] for i in order], listed[order], "timestamps.txt"
+    stems = [f.stem for f in files]
+    if all(_SECONDS.match(s) for s in stems):
+        times = np.array([float(s) for s in stems])
+        order = np.argsort(times, kind="stable")
+        return [files[i] for i in order], times[order], "file names (seconds)"
+    numbers = [_NUMBER.search(s) for s in stems]
+    if all(numbers):
+        frame_numbers = np.array([int(m.group(1)) for m in numbers])
+        order = np.argsort(frame_numbers, kind="stable")
+        return [files[i] for i in order], frame_numbers[order] / fps, f"frame numbers at {fps:g} Hz"
+    files = sorted(files)
+    return files, np.arange(len(files)) / fps, f"file order at {fps:g} Hz"
+
+
+def check_timestamps(timestamps: np.ndarray, sources: list[str]) -> None:
+    """Raise on non-finite or non-increasing timestamps, naming the frame."""
+    if not np.isfinite(timestamps).all():
+        bad = int(np.flatnonzero(~np.isfinite(timestamps))[0])
+        raise CaptureInputError(f"{sources[bad]}: timestamp is not finite")
+    steps = np.diff(timestamps)
+    if (steps <= 0).any():
+        bad = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise CaptureInputError(
+            f"{sources[bad]}: timestamp {timestamps[bad]:.6f} s does not come after {timestamps[bad - 1]:.6f} s "
+            f"({sources[bad - 1]}); timestamps must increase"
+        )
+
+
+def nominal_fps(timestamps: np.ndarray, fallback: float) -> float:
+    """The median frame rate of ``timestamps`` (Hz); ``fallback`` for fewer than 2 frames."""
+    return float(1.0 / np.median(np.diff(timestamps))) if len(timestamps) > 1 else fallback
+
+
+def read_folder(folder: Path, fps: float = 10.0) -> PointSequence:
+    """Every per-frame file of one format in ``folder``, in time order."""
+    files = [f for f in folder.iterdir() if f.is_file() and f.suffix.lower() in FRAME_SUFFIXES]
+    if not files:
+        raise CaptureInputError(f"{folder}: no point-cloud frames ({', '.join(FRAME_SUFFIXES)}) in this folder")
+    suffixes = sorted({f.suffix.lower() for f in files})
+    if len(suffixes) > 1:
+        raise CaptureInputError(f"{folder}: frames in several formats {suffixes}; keep one per folder")
+    files, timestamps, origin = _order_and_times(folder, files, fps)
+    sources = [str(f) for f in files]
+    check_timestamps(timestamps, sources)
+    frames = [read_frame(f) for f in files]
+    rate = nominal_fps(timestamps, fps)
+    return PointSequence(frames, timestamps, sources, rate, [f"timestamps from {origin}"])
+
+
+def _sequence_arrays(path: Path) -> dict[str, np.ndarray]:
+    if path.suffix.lower() == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {key: data[key] for key in data.files}
+        except (ValueError, OSError, EOFError) as error:  # zipfile errors are OSError/ValueError
+            raise CaptureInputError(f"{path}: unreadable .npz ({error})") from error
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as data:
+            return {key: data[key][()] for key in data.keys() if isinstance(data[key], h5py.Dataset)}
+    except OSError as error:
+        raise CaptureInputError(f"{path}: unreadable HDF5 ({error})") from error
+
+
+def read_sequence_file(path: Path, fps: float = 10.0) -> PointSequence:
+    """One ``.npz``/``.h5`` holding a whole sequence (layouts in the module docstring)."""
+    arrays = _sequence_arrays(path)
+    if "points" not in arrays:
+        raise CaptureInputError(f"{path}: no 'points' array (found: {sorted(arrays)})")
+    points = np.asarray(arrays["points"])
+    if points.ndim == 3:
+        blocks = list(points)
+    elif points.ndim == 2 and "counts" in arrays:
+        counts = np.asarray(arrays["counts"]).astype(np.int64)
+        if counts.ndim != 1 or (counts < 0).any() or counts.sum() != len(points):
+            raise CaptureInputError(
+                f"{path}: 'counts' must be (T,) non-negative and sum to len(points) = {len(points)}, "
+                f"sums to {int(counts.sum())}"
+            )
+        blocks = np.split(points, np.cumsum(counts)[:-1])
+    else:
+        raise CaptureInputError(
+            f"{path}: 'points' must be (T, N, 3), or (M, 3) with 'counts' (T,); got shape {points.shape}"
+        )
+    if not blocks:
+        raise CaptureInputError(f"{path}: the sequence has no frames")
+    sources = [f"{path}[frame {k}]" for k in range(len(blocks))]
+    frames = [_checked(block, source) for block, source in zip(blocks, sources, strict=True)]
+    if "timestamps" in arrays:
+        timestamps = np.asarray(arrays["timestamps"], dtype=np.float64).reshape(-1)
+        if len(timestamps) != len(frames):
+            raise CaptureInputError(f"{path}: {len(timestamps)} timestamps for {len(frames)} frames")
+        origin = "the file's timestamps"
+    else:
+        timestamps, origin = np.arange(len(frames)) / fps, f"frame order at {fps:g} Hz"
+    check_timestamps(timestamps, sources)
+    return PointSequence(frames, timestamps, sources, nominal_fps(timestamps, fps), [f"timestamps from {origin}"])
+
+
+def read_input(path: str | Path, fps: float = 10.0) -> PointSequence:
+    """A folder of frames or one sequence file -> ``PointSequence``."""
+    path = Path(path)
+    if not path.exists():
+        raise CaptureInputError(f"{path}: no such file or folder")
+    if path.is_dir():
+        return read_folder(path, fps)
+    if path.suffix.lower() in SEQUENCE_SUFFIXES:
+        return read_sequence_file(path, fps)
+    if path.suffix.lower() in FRAME_SUFFIXES:
+        raise CaptureInputError(f"{path}: one frame file; give the folder that holds the sequence's frames")
+    raise CaptureInputError(f"{path}: unknown input (a folder of {FRAME_SUFFIXES} frames or a {SEQUENCE_SUFFIXES} file)")
+
+
+def synth_sequence(path: str | Path, sequence: int = 0) -> PointSequence:
+    """One sequence of a ``livehps synth`` split (its raw cropped frames) as capture input."""
+    from livehps.data.storage import SynthSplit
+
+    split = SynthSplit(path)
+    if not 0 <= sequence < split.n_sequences:
+        raise CaptureInputError(f"{path}: no sequence {sequence} (the split has {split.n_sequences})")
+    n_frames = split.sequence_length(sequence)
+    fps = float(split.seq_fps[sequence])
+    frames = [split.raw_frame(sequence, frame)[0].astype(np.float64) for frame in range(n_frames)]
+    sources = [f"{path}[sequence {sequence}, frame {k}]" for k in range(n_frames)]
+    return PointSequence(frames, np.arange(n_frames) / fps, sources, fps, ["synthesis split, frame order"])

@@ -1,0 +1,192 @@
+"""Offline capture: a ``PointSequence`` of one person -> per-frame SMPL motion.
+
+1. Frames are put on a regular time grid at the sequence's nominal rate; grid slots without an
+   input frame (gaps in the timestamps) become *missing* frames, fed to the network as empty
+   frames (the paper's handling of frames without points) and flagged in the output.
+2. Every frame is preprocessed as in training (FPS to 256 points, tiling of small frames, Loc);
+   empty frames get their Loc interpolated from the nearest observed frames.
+3. Overlapping windows of the model's length L (``stride`` apart, default L/4) are run in
+   batches; each frame's outputs are blended over the windows that cover it with a Hann-shaped
+   weight that vanishes towards window borders, so no seam appears where windows meet.
+   Rotations are blended as weighted means of rotation matrices projected back onto SO(3)
+   (chordal mean); translations linearly; betas are one weighted mean for the whole sequence.
+   Sequences shorter than L are padded by repeating their last frame.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from livehps.capture.io import PointSequence
+from livehps.data.preprocess import fill_missing_loc, normalise_frame
+from livehps.rotations import matrix_to_axis_angle
+
+FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)
+FLAG_EMPTY = 2  # an input frame with no point
+FLAG_SPARSE = 4  # fewer than SPARSE_POINTS points: the pose there is a guess from its neighbours
+SPARSE_POINTS = 16
+
+
+@dataclass
+class CaptureResult:
+    """Per-frame SMPL motion on the regular time grid (T frames at ``fps`` Hz).
+
+    poses (T, 24, 3) axis-angle (global orientation first), trans (T, 3) SMPL translation (m),
+    betas (10,), joints (T, 24, 3) global (m), timestamps (T,) s, confidence (T,) in [0, 1],
+    flags (T,) bit set of FLAG_*, source_frame (T,) index into the input (-1 where missing).
+    """
+
+    poses: np.ndarray
+    trans: np.ndarray
+    betas: np.ndarray
+    joints: np.ndarray
+    timestamps: np.ndarray
+    fps: float
+    confidence: np.ndarray
+    flags: np.ndarray
+    source_frame: np.ndarray
+    n_points: np.ndarray
+    stats: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.poses)
+
+
+def time_grid(timestamps: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Grid slot of every input frame and the grid's times; slots that no frame fills are gaps.
+
+    When two frames would land in one slot (jittery clocks), the frames are kept consecutive.
+    """
+    slots = np.round((timestamps - timestamps[0]) * fps).astype(np.int64)
+    if len(slots) > 1 and (np.diff(slots) <= 0).any():
+        slots = np.arange(len(timestamps))
+    return slots, timestamps[0] + np.arange(slots[-1] + 1) / fps
+
+
+def preprocess(sequence: PointSequence, slots: np.ndarray, n_slots: int, n_points: int = 256):
+    """Network inputs on the grid: points (T, n, 3) float32, loc (T, 3), valid (T,), counts (T,)."""
+    points = np.zeros((n_slots, n_points, 3), dtype=np.float32)
+    loc = np.zeros((n_slots, 3))
+    valid = np.zeros(n_slots, dtype=bool)
+    counts = np.zeros(n_slots, dtype=np.int64)
+    for frame, slot in zip(sequence.frames, slots, strict=True):
+        centred, frame_loc, ok = normalise_frame(frame, n_points)
+        points[slot], loc[slot], valid[slot], counts[slot] = centred, frame_loc, ok, len(frame)
+    return points, fill_missing_loc(loc, valid), valid, counts
+
+
+def window_weights(length: int) -> np.ndarray:
+    """(L,) blending weight: a Hann window raised so that every frame keeps a little weight."""
+    return 0.02 + np.sin(np.pi * (np.arange(length) + 0.5) / length) ** 2
+
+
+def window_starts(n_frames: int, length: int, stride: int) -> list[int]:
+    """Starts of windows with ``stride`` covering all frames; the last ends at the sequence end."""
+    starts = list(range(0, max(n_frames - length, 0) + 1, stride))
+    if starts[-1] + length < n_frames:
+        starts.append(n_frames - length)
+    return starts
+
+
+def project_to_rotation(matrices: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> nearest rotation matrices (SVD; the chordal mean of a weighted sum)."""
+    u, _, vt = np.linalg.svd(matrices)
+    det = np.linalg.det(u @ vt)
+    u[..., :, -1] *= det[..., None]
+    return u @ vt
+
+
+@torch.no_grad()
+def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: int = 16) -> dict[str, np.ndarray]:
+    """Blend the model over overlapping windows: rotation matrices (T, 24, 3, 3), translation
+    (T, 3) of the pelvis, betas (10,), per-frame agreement spread between windows (T,) metres."""
+    length = model.config.window
+    n_frames = len(points)
+    if n_frames < length:  # pad by holding the last frame
+        pad = length - n_frames
+        points = np.concatenate([points, np.repeat(points[-1:], pad, 0)])
+        loc = np.concatenate([loc, np.repeat(loc[-1:], pad, 0)])
+    total = len(points)
+    starts = window_starts(total, length, stride)
+    weight = window_weights(length)
+    rot_sum = np.zeros((total, 24, 3, 3))
+    pelvis_sum = np.zeros((total, 3))
+    pelvis_sq = np.zeros(total)
+    weight_sum = np.zeros(total)
+    betas_sum = np.zeros(model.body.n_betas)
+    for first in range(0, len(starts), batch):
+        chunk = starts[first : first + batch]
+        window_points = torch.as_tensor(np.stack([points[s : s + length] for s in chunk]))
+        window_loc = torch.as_tensor(np.stack([loc[s : s + length] for s in chunk]), dtype=torch.float32)
+        out = model.infer(window_points, window_loc)
+        rotmat = out["rotmat"].double().numpy() if "rotmat" in out else None
+        pelvis = out["translation"].double().numpy()
+        for k, start in enumerate(chunk):
+            span = slice(start, start + length)
+            rot_sum[span] += weight[:, None, None, None] * rotmat[k]
+            pelvis_sum[span] += weight[:, None] * pelvis[k]
+            pelvis_sq[span] += weight * (pelvis[k] ** 2).sum(-1)
+            weight_sum[span] += weight
+            betas_sum += weight.sum() * out["betas"][k].double().numpy()
+    mean_pelvis = pelvis_sum / weight_sum[:, None]
+    spread = np.sqrt(np.maximum(pelvis_sq / weight_sum - (mean_pelvis**2).sum(-1), 0.0))
+    return {
+        "rotmat": project_to_rotation(rot_sum / weight_sum[:, None, None, None])[:n_frames],
+        "pelvis": mean_pelvis[:n_frames],
+        "betas": betas_sum / (weight.sum() * len(starts)),
+        "spread": spread[:n_frames],
+    }
+
+
+def capture_sequence(model, sequence: PointSequence, stride: int | None = None, batch: int = 16) -> CaptureResult:
+    """Capture one person's motion from ``sequence`` (the person already cropped)."""
+    started = time.perf_counter()
+    length = model.config.window
+    stride = stride or max(1, length // 4)
+    fps = sequence.fps
+    slots, grid_times = time_grid(sequence.timestamps, fps)
+    n_slots = len(grid_times)
+    points, loc, valid, counts = preprocess(sequence, slots, n_slots)
+    source_frame = np.full(n_slots, -1, dtype=np.int64)
+    source_frame[slots] = np.arange(len(slots))
+    flags = np.zeros(n_slots, dtype=np.uint8)
+    flags[source_frame < 0] |= FLAG_MISSING
+    flags[(source_frame >= 0) & (counts == 0)] |= FLAG_EMPTY
+    flags[(counts > 0) & (counts < SPARSE_POINTS)] |= FLAG_SPARSE
+    if not valid.any():
+        raise ValueError(f"{sequence.sources[0]}...: no frame of the sequence holds a point")
+    blended = run_windows(model, points, loc, stride, batch)
+    body = model.body
+    with torch.no_grad():
+        betas = torch.as_tensor(blended["betas"], dtype=torch.float32)
+        pelvis_rest = body.rest_joints(betas[None])[0, 0].double().numpy()
+        trans = blended["pelvis"] - pelvis_rest
+        rotmat = torch.as_tensor(blended["rotmat"], dtype=torch.float32)
+        posed = body(rotmat, betas[None].expand(n_slots, -1), torch.as_tensor(trans, dtype=torch.float32))
+        poses = matrix_to_axis_angle(rotmat).double().numpy()
+    # confidence: observed frames with enough points, lowered where the windows disagree
+    observed = np.clip(counts / 64.0, 0.0, 1.0)
+    confidence = observed * np.exp(-blended["spread"] / 0.1)
+    elapsed = time.perf_counter() - started
+    notes = list(sequence.notes)
+    n_missing = int((flags & FLAG_MISSING).astype(bool).sum())
+    if n_missing:
+        notes.append(f"{n_missing} missing frame(s) in timestamp gaps, filled by the network and flagged")
+    if n_slots < length:
+        notes.append(f"{n_slots} frames is shorter than the {length}-frame window: padded with the last frame")
+    return CaptureResult(
+        poses=poses, trans=trans, betas=blended["betas"], joints=posed.joints.double().numpy(),
+        timestamps=grid_times, fps=fps, confidence=confidence, flags=flags, source_frame=source_frame,
+        n_points=counts,
+        stats={"frames": n_slots, "input_frames": len(sequence), "missing": n_missing,
+               "empty": int(((flags & FLAG_EMPTY) > 0).sum()), "seconds": elapsed,
+               "frames_per_second": n_slots / max(elapsed, 1e-9), "windows": len(window_starts(max(n_slots, length),
+                                                                                             length, stride))},
+        notes=notes,
+    )  # fmt: skip
