@@ -256,44 +256,45 @@ def train_command(
     typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
 
 
+def _methods(checkpoints: str, body) -> dict:
+    """``name=path,path,...`` -> {name: model}; a bare path is named by its architecture."""
+    from livehps.train.loop import load_checkpoint, model_from_checkpoint
+
+    methods = {}
+    for item in (c for c in checkpoints.split(",") if c):
+        name, _, path = item.rpartition("=")
+        name = name or load_checkpoint(path, body)["architecture"]
+        methods[name] = model_from_checkpoint(path, body)
+    return methods
+
+
 @app.command("eval")
 def eval_command(
-    checkpoint: Annotated[Path, typer.Option(help="A checkpoint.pt from livehps train.")],
+    checkpoint: Annotated[str, typer.Option(help="Checkpoints, comma-separated, each [NAME=]PATH.")],
     data: Annotated[str, typer.Option(help="Split files (<split>.h5), comma-separated.")],
     paper_compatible: Annotated[bool, typer.Option(help="The LiveHPS code's metric definitions.")] = False,
-    out: Annotated[Path | None, typer.Option(help="Write metrics.json (per sequence and summary).")] = None,
+    out: Annotated[Path | None, typer.Option(help="Write table.md/.csv, results.json and plots here.")] = None,
     body_model: BodyModelOption = None,
 ) -> None:
-    """Evaluate a checkpoint: J/V Err (PS, PST), Ang Err, Accel Err, Jitter and more."""
-    import json
-
+    """Evaluate methods on splits: the paper's Table 1 (J/V Err PS and PST, Ang/Accel Err, Jitter...)."""
     from livehps.data.storage import SynthSplit
-    from livehps.eval.evaluate import evaluate_split
-    from livehps.train.loop import CheckpointError, model_from_checkpoint
+    from livehps.eval.report import evaluate_detailed, markdown_table, split_label, write_report
+    from livehps.train.loop import CheckpointError
 
     body = _load_body(body_model)
     try:
-        model = model_from_checkpoint(checkpoint, body)
-    except (CheckpointError, FileNotFoundError) as error:
+        methods = _methods(checkpoint, body)
+        results = {name: {split_label(path): evaluate_detailed(model, SynthSplit(path), paper_compatible)
+                          for path in data.split(",")} for name, model in methods.items()}  # fmt: skip
+    except (CheckpointError, FileNotFoundError, ValueError, OSError) as error:
         typer.echo(f"error: {error}", err=True)
         raise typer.Exit(2) from error
-    report = {}
-    for path in data.split(","):
-        per_sequence, summary = evaluate_split(model, SynthSplit(path), paper_compatible)
-        report[path] = {"summary": summary, "sequences": [m.as_dict() for m in per_sequence]}
-        typer.echo(f"{path}: {summary['frames']} frames")
-        typer.echo(f"  J/V Err (PS)  {summary['j_err_ps']:.2f} / {summary['v_err_ps']:.2f} mm")
-        typer.echo(f"  J/V Err (PST) {summary['j_err_pst']:.2f} / {summary['v_err_pst']:.2f} mm")
-        typer.echo(f"  Ang Err {summary['ang_err']:.2f} deg   Accel Err {summary['accel_err']:.2f} m/s^2   "
-                   f"Jitter {summary['jitter']:.2f} x 10^2 m/s^3")  # fmt: skip
-        pck = f"{summary['pck_03']:.3f}/{summary['pck_05']:.3f}"
-        typer.echo(
-            f"  PA-MPJPE {summary['pa_mpjpe']:.1f} mm   PCK@0.3/0.5 {pck}   translation {summary['trans_err']:.1f} mm"
-        )
+    definitions = "paper-compatible (LiveHPS code)" if paper_compatible else "standard"
+    note = f"Metrics: {definitions} definitions; frame-weighted means over sequences."
+    typer.echo(markdown_table(results, note))
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(report, indent=1))
-        typer.echo(f"wrote {out / 'metrics.json'}")
+        for path in write_report(results, out, note):
+            typer.echo(f"wrote {path}")
 
 
 @app.command("capture")
@@ -316,8 +317,8 @@ def capture_command(
 
     body = _load_body(body_model)
     try:
-        model = load_model(checkpoint, body)
         sequence = read_input(source, fps)
+        model = load_model(checkpoint, body)
         if crop:
             from livehps.capture.crop import track_people
 

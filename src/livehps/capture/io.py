@@ -211,23 +211,29 @@ def _timestamps_file(folder: Path, names: list[str]) -> np.ndarray | None:
     return np.array([times[n] for n in names])
 
 
+def _by_name(files: list[Path]) -> list[Path]:
+    """Frame files in name order, by the last number in the name where every name has one."""
+    numbers = [_NUMBER.search(f.stem) for f in files]
+    if all(numbers):
+        return [f for _, f in sorted(zip([int(m.group(1)) for m in numbers], files, strict=True))]
+    return sorted(files)
+
+
 def _order_and_times(folder: Path, files: list[Path], fps: float) -> tuple[list[Path], np.ndarray, str]:
-    names = [f.name for f in files]
-    listed = _timestamps_file(folder, names)
-    if listed is not None:
-        order = np.argsort(listed, kind="stable")
-        return [files[i] for i in order], listed[order], "timestamps.txt"
+    """Frames in order and their times. With ``timestamps.txt`` the order is the file names' and the
+    times must increase along it (a disagreement is an error, not a silent reordering)."""
     stems = [f.stem for f in files]
-    if all(_SECONDS.match(s) for s in stems):
+    if not (folder / "timestamps.txt").exists() and all(_SECONDS.match(s) for s in stems):
         times = np.array([float(s) for s in stems])
         order = np.argsort(times, kind="stable")
         return [files[i] for i in order], times[order], "file names (seconds)"
-    numbers = [_NUMBER.search(s) for s in stems]
-    if all(numbers):
-        frame_numbers = np.array([int(m.group(1)) for m in numbers])
-        order = np.argsort(frame_numbers, kind="stable")
-        return [files[i] for i in order], frame_numbers[order] / fps, f"frame numbers at {fps:g} Hz"
-    files = sorted(files)
+    files = _by_name(files)
+    listed = _timestamps_file(folder, [f.name for f in files])
+    if listed is not None:
+        return files, listed, "timestamps.txt"
+    if all(_NUMBER.search(f.stem) for f in files):
+        frame_numbers = np.array([int(_NUMBER.search(f.stem).group(1)) for f in files])
+        return files, (frame_numbers - frame_numbers[0]) / fps, f"frame numbers at {fps:g} Hz"
     return files, np.arange(len(files)) / fps, f"file order at {fps:g} Hz"
 
 
@@ -247,7 +253,7 @@ def check_timestamps(timestamps: np.ndarray, sources: list[str]) -> None:
 
 def nominal_fps(timestamps: np.ndarray, fallback: float) -> float:
     """The median frame rate of ``timestamps`` (Hz); ``fallback`` for fewer than 2 frames."""
-    return float(1.0 / np.median(np.diff(timestamps))) if len(timestamps) > 1 else fallback
+    return round(float(1.0 / np.median(np.diff(timestamps))), 6) if len(timestamps) > 1 else fallback
 
 
 def read_folder(folder: Path, fps: float = 10.0) -> PointSequence:

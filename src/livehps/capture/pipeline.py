@@ -81,8 +81,11 @@ def preprocess(sequence: PointSequence, slots: np.ndarray, n_slots: int, n_point
     return points, fill_missing_loc(loc, valid), valid, counts
 
 
-def window_weights(length: int) -> np.ndarray:
-    """(L,) blending weight: a Hann window raised so that every frame keeps a little weight."""
+def window_weights(length: int, blend: str = "hann") -> np.ndarray:
+    """(L,) blending weight: ``hann``, a Hann window raised so that every frame keeps a little
+    weight; ``none``, flat (with ``stride = L`` that is plain concatenation, for comparison)."""
+    if blend == "none":
+        return np.ones(length)
     return 0.02 + np.sin(np.pi * (np.arange(length) + 0.5) / length) ** 2
 
 
@@ -103,7 +106,8 @@ def project_to_rotation(matrices: np.ndarray) -> np.ndarray:
 
 
 @torch.no_grad()
-def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: int = 16) -> dict[str, np.ndarray]:
+def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: int = 16,
+                blend: str = "hann") -> dict[str, np.ndarray]:  # fmt: skip
     """Blend the model over overlapping windows: rotation matrices (T, 24, 3, 3), translation
     (T, 3) of the pelvis, betas (10,), per-frame agreement spread between windows (T,) metres."""
     length = model.config.window
@@ -114,7 +118,7 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: 
         loc = np.concatenate([loc, np.repeat(loc[-1:], pad, 0)])
     total = len(points)
     starts = window_starts(total, length, stride)
-    weight = window_weights(length)
+    weight = window_weights(length, blend)
     rot_sum = np.zeros((total, 24, 3, 3))
     pelvis_sum = np.zeros((total, 3))
     pelvis_sq = np.zeros(total)
@@ -125,7 +129,7 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: 
         window_points = torch.as_tensor(np.stack([points[s : s + length] for s in chunk]))
         window_loc = torch.as_tensor(np.stack([loc[s : s + length] for s in chunk]), dtype=torch.float32)
         out = model.infer(window_points, window_loc)
-        rotmat = out["rotmat"].double().numpy() if "rotmat" in out else None
+        rotmat = out["rotmat"].double().numpy()
         pelvis = out["translation"].double().numpy()
         for k, start in enumerate(chunk):
             span = slice(start, start + length)
@@ -144,7 +148,8 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: 
     }
 
 
-def capture_sequence(model, sequence: PointSequence, stride: int | None = None, batch: int = 16) -> CaptureResult:
+def capture_sequence(model, sequence: PointSequence, stride: int | None = None, batch: int = 16,
+                     blend: str = "hann") -> CaptureResult:  # fmt: skip
     """Capture one person's motion from ``sequence`` (the person already cropped)."""
     started = time.perf_counter()
     length = model.config.window
@@ -161,7 +166,7 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     flags[(counts > 0) & (counts < SPARSE_POINTS)] |= FLAG_SPARSE
     if not valid.any():
         raise ValueError(f"{sequence.sources[0]}...: no frame of the sequence holds a point")
-    blended = run_windows(model, points, loc, stride, batch)
+    blended = run_windows(model, points, loc, stride, batch, blend)
     body = model.body
     with torch.no_grad():
         betas = torch.as_tensor(blended["betas"], dtype=torch.float32)

@@ -1,5 +1,5 @@
-"""Networks built by name from a registry (LiveHPS++ and, later, the baselines)."""
+"""Networks built by name from a registry: LiveHPS++ and the baselines (LiveHPS, LiDARCap)."""
 
-from livehps.models.registry import available_models, build_model, register
+from livehps.models.registry import available_models, build_model, config_class, register
 
-__all__ = ["available_models", "build_model", "register"]
+__all__ = ["available_models", "build_model", "config_class", "register"]

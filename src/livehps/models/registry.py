@@ -7,22 +7,36 @@ from collections.abc import Callable
 from torch import nn
 
 _REGISTRY: dict[str, Callable[..., nn.Module]] = {}
+_CONFIGS: dict[str, type] = {}
 
 
-def register(name: str) -> Callable:
-    """Decorator: register a model class or factory under ``name``."""
+def register(name: str, config: type | None = None) -> Callable:
+    """Decorator: register a model class or factory under ``name`` with its config dataclass
+    (default: ``ModelConfig``, LiveHPS++'s)."""
 
     def wrap(factory: Callable[..., nn.Module]) -> Callable[..., nn.Module]:
         if name in _REGISTRY:
             raise ValueError(f"model {name!r} registered twice")
+        from livehps.models.config import ModelConfig
+
         _REGISTRY[name] = factory
+        _CONFIGS[name] = config or ModelConfig
         return factory
 
     return wrap
 
 
 def _load_all() -> None:
-    import livehps.models.livehps_pp  # noqa: F401  (registers itself)
+    import livehps.models.baselines  # noqa: F401  (each module registers its models)
+    import livehps.models.livehps_pp  # noqa: F401
+
+
+def config_class(name: str) -> type:
+    """The config dataclass of the registered model ``name``."""
+    _load_all()
+    if name not in _CONFIGS:
+        raise ValueError(f"unknown model {name!r}; available: {sorted(_REGISTRY)}")
+    return _CONFIGS[name]
 
 
 def available_models() -> list[str]:

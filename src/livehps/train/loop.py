@@ -20,20 +20,21 @@ from torch import nn
 import livehps
 from livehps.body import BodyModel
 from livehps.config import from_dict, load_config
-from livehps.models import build_model
+from livehps.models import build_model, config_class
 from livehps.models.config import ModelConfig
-from livehps.train.config import Stage, TrainConfig
+from livehps.train.config import MODULES, Stage, TrainConfig
 from livehps.train.data import WindowDataset
 from livehps.train.losses import LossWeights, guidance_loss, network_losses
 
 CONFIG_ROOT = Path(__file__).resolve().parents[1] / "configs"
 
 
-def model_config(name_or_path: str, overrides: dict | None = None) -> ModelConfig:
+def model_config(name_or_path: str, overrides: dict | None = None, architecture: str = "livehps++"):
+    """A model config by name (``configs/model/<name>.yaml``) or path, as ``architecture``'s dataclass."""
     path = Path(name_or_path)
     if not path.suffix:
         path = CONFIG_ROOT / "model" / f"{name_or_path}.yaml"
-    return load_config(ModelConfig, path, overrides)
+    return load_config(config_class(architecture), path, overrides)
 
 
 def train_config(name_or_path: str, overrides: dict | None = None) -> TrainConfig:
@@ -73,7 +74,7 @@ def lr_at(stage: Stage, step: int, warmup: int) -> float:
 def set_trainable(model: nn.Module, modules: list[str]) -> list[nn.Parameter]:
     """Freeze every module not listed (eval mode, so BatchNorm statistics stay too)."""
     parameters = []
-    for name in ("guidance", "tracker", "velocity", "optimizer", "rotation", "shape"):
+    for name in MODULES:
         module = getattr(model, name, None)
         if module is None:
             continue
@@ -145,6 +146,24 @@ def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimiz
     os.replace(tmp, path)
 
 
+def save_model(path: Path, model: nn.Module, architecture: str, body: BodyModel, extra: dict | None = None,
+               dtype: torch.dtype | None = None) -> Path:  # fmt: skip
+    """A weights-only checkpoint (no optimiser, no guidance network: inference needs neither);
+    ``dtype`` stores floating weights as e.g. bfloat16 (loaded back as float32)."""
+    core = model.module if hasattr(model, "module") else model
+    weights = {k: v for k, v in core.state_dict().items() if not k.startswith("guidance.")}
+    if dtype is not None:
+        weights = {k: v.to(dtype) if v.is_floating_point() else v for k, v in weights.items()}
+    state = {"model": weights, "model_config": asdict(core.config), "architecture": architecture,
+             "body_digest": body.digest, "body_path": body.data_path, "code_version": code_version(),
+             "step": 0, **(extra or {})}  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+    return path
+
+
 class CheckpointError(ValueError):
     pass
 
@@ -164,8 +183,12 @@ def model_from_checkpoint(path: str | os.PathLike, body: BodyModel | None = None
     """The trained network of a checkpoint, in eval mode."""
     body = body or BodyModel()
     state = load_checkpoint(path, body)
-    model = build_model(state["architecture"], from_dict(ModelConfig, state["model_config"]), body=body)
-    model.load_state_dict(state["model"])
+    model_cfg = from_dict(config_class(state["architecture"]), state["model_config"])
+    weights = {k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()}
+    if hasattr(model_cfg, "use_guidance") and not any(k.startswith("guidance.") for k in weights):
+        model_cfg.use_guidance = False  # a slim (inference) checkpoint
+    model = build_model(state["architecture"], model_cfg, body=body)
+    model.load_state_dict(weights)
     return model.eval()
 
 
@@ -205,7 +228,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     body = body or BodyModel()
-    model_cfg = model_config(config.model, config.model_overrides)
+    model_cfg = model_config(config.model, config.model_overrides, config.architecture)
     model = build_model(config.architecture, model_cfg, body=body)
     dataset = WindowDataset(config.train_data, config.window, stride=max(1, config.window // 4))
     val_dataset = WindowDataset(config.val_data, config.window) if config.val_data else None
@@ -251,7 +274,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             for name, value in last.items():
                 writer.add_scalar(f"{stage.name}/{name}", value, step)
         bar.update()
-        bar.set_postfix(stage=stage.name, loss=f"{float(loss):.4f}")
+        bar.set_postfix(stage=stage.name, loss=f"{last['loss']:.4f}")
         if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
             save_checkpoint(checkpoint, wrapped, optimizer, step, config, model_cfg, body)
         if val_dataset is not None and rank == 0 and (step % config.validate_every == 0 or step == total):

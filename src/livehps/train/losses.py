@@ -88,7 +88,7 @@ def network_losses(
         losses["velocity_translation"] = weights.velocity_translation * sse(
             out["velocity_translation"][:, :-1], velocity_t, 1
         )
-    if "kpo" in terms and "velocity" in out:
+    if "kpo" in terms and ("velocity" in out or "joints_refined" in out):
         losses["kpo_joints"] = weights.kpo_joints * sse(out["joints_kpo"], batch["joints"], 2)
         losses["kpo_translation"] = weights.kpo_translation * sse(out["translation_kpo"], batch["translation"], 1)
     if "smpl" in terms:
