@@ -22,7 +22,10 @@ def two_people_scans(body: BodyModel, n_frames: int = 20, fps: float = 10.0, see
     sensor = load_sensor("os1-64")
     walk = locomotion(seed, body, seconds=n_frames / fps + 1, fps=fps).slice(0, n_frames)
     still = random_joint_motion(seed + 1, body, seconds=n_frames / fps + 1, fps=fps).slice(0, n_frames)
-    people = [place_motion(walk, body, np.array([7.0, -2.5]), rng), place_motion(still, body, np.array([8.0, 3.0]), rng)]
+    people = [
+        place_motion(walk, body, np.array([7.0, -2.5]), rng),
+        place_motion(still, body, np.array([8.0, 3.0]), rng),
+    ]
     people = [offset_path(p, np.zeros(3)) for p in people]
     posed = [pose_frames(p, body) for p in people]
     origin = np.array([0.0, 0.0, sensor.mounting_height_m])

@@ -144,7 +144,7 @@ def test_blended_windows_have_no_seams(model, frames):
     non-overlapping windows shows a seam at the border (the test can tell them apart)."""
     sequence = PointSequence(frames[:64], np.arange(48) / 10.0, [f"f{k}" for k in range(48)], 10.0)
     blended = jerk(capture_sequence(model, sequence, stride=8).joints)
-    cut = jerk(capture_sequence(model, sequence, stride=32, blend="none").joints[:32 + 16])
+    cut = jerk(capture_sequence(model, sequence, stride=32, blend="none").joints[: 32 + 16])
     centre = np.arange(len(blended)) + 1.5  # a third difference spans frames t .. t+3
     near_border = np.abs((centre % 8) - 0) < 2  # stride 8: a window starts or ends every 8 frames
     assert blended[near_border].mean() <= 1.25 * blended[~near_border].mean()
@@ -169,7 +169,9 @@ def read_glb_joints(path) -> np.ndarray:
         )
 
     animation = gltf.animations[0]
-    tracks = {(c.target.node, c.target.path): accessor(animation.samplers[c.sampler].output) for c in animation.channels}
+    tracks = {
+        (c.target.node, c.target.path): accessor(animation.samplers[c.sampler].output) for c in animation.channels
+    }
     joints = gltf.skins[0].joints
     parent = {child: i for i, node in enumerate(gltf.nodes) for child in (node.children or [])}
     n_frames = len(accessor(animation.samplers[0].input))
@@ -279,8 +281,8 @@ def test_bad_inputs_name_file_and_frame(frames, tmp_path):
 
 def test_read_frame_refuses_unknown_and_binary_compressed(tmp_path):
     path = tmp_path / "x.pcd"
-    path.write_bytes(b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nPOINTS 1\nDATA binary_compressed\n"
-                     + struct.pack("<fff", 1, 2, 3))  # fmt: skip
+    header = b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nPOINTS 1\nDATA binary_compressed\n"
+    path.write_bytes(header + struct.pack("<fff", 1, 2, 3))
     with pytest.raises(CaptureInputError, match="binary_compressed"):
         read_frame(path)
     with pytest.raises(CaptureInputError, match="unknown point-cloud format"):
@@ -302,3 +304,74 @@ def test_crop_tracks_two_people(body_cap):
             other += int((labels == 1 - person).sum())
         assert own > 200 and other == 0
         assert np.abs(track.centres - gt_joints[person][track.frames, 0, :2]).max() < 0.3
+
+
+def test_stream_is_causal_and_bounded(model, frames):
+    """A frame's streamed pose depends on past frames only; the window never grows."""
+    from livehps.capture.stream import StreamCapture
+
+    first, second = StreamCapture(model), StreamCapture(model)
+    for k in range(40):
+        a = first.push(frames[k], k / 10, k)
+        b = second.push(frames[k] if k <= 35 else frames[47 - k], k / 10, k)
+        if k == 35:
+            assert np.array_equal(a.poses, b.poses)
+    assert not np.array_equal(a.poses, b.poses)  # the inputs differ after frame 35
+    assert len(first.points) == model.config.window and a.latency_s > 0
+
+
+@pytest.mark.parametrize("protocol", ["udp", "tcp"])
+def test_stream_over_sockets(model, frames, protocol, tmp_path):
+    import threading
+
+    from livehps.capture.stream import StreamCapture, send_frames, source_frames
+
+    port = 47_900 + (protocol == "tcp")
+    ready = threading.Event()
+    received = []
+
+    def serve() -> None:
+        capture = StreamCapture(model)
+        for frame_id, stamp, points in source_frames(f"{protocol}://127.0.0.1:{port}", 10.0, 3.0, ready):
+            received.append((frame_id, stamp, len(points), capture.push(points, stamp, frame_id)))
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    ready.wait(5)
+    send_frames(frames[:12], port, protocol, fps=100.0)
+    thread.join(30)
+    assert [r[0] for r in received] == list(range(12))
+    assert [r[2] for r in received] == [len(f) for f in frames[:12]]
+    assert all(np.isfinite(r[3].joints).all() for r in received)
+
+
+def test_stream_directory_source_picks_up_new_files(frames, tmp_path):
+    import threading
+
+    from livehps.capture.stream import directory_frames
+
+    def writer() -> None:
+        for k in range(6):
+            np.save(tmp_path / f".{k:04d}.npy", frames[k])  # written under a hidden name, then renamed
+            (tmp_path / f".{k:04d}.npy").rename(tmp_path / f"{k:04d}.npy")
+            time.sleep(0.05)
+
+    import time
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    got = list(directory_frames(tmp_path, fps=20.0, idle_timeout_s=1.0))
+    thread.join()
+    assert [g[0] for g in got] == list(range(6))
+    assert all(np.allclose(g[2], frames[k]) for k, g in enumerate(got))
+
+
+def test_cli_stream_from_a_folder(frames, checkpoint, tmp_path):
+    source = tmp_path / "frames"
+    write_frames(source, frames[:10], "npy")
+    result = CliRunner().invoke(app, ["stream", str(source), "--out", str(tmp_path / "out"), "--checkpoint",
+                                      str(checkpoint), "--idle-timeout", "0.5"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "10 frames; processing latency median" in result.output
+    with np.load(tmp_path / "out" / "stream.npz") as data:
+        assert data["poses"].shape == (10, 72) and data["latency_s"].shape == (10,)

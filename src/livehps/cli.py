@@ -363,6 +363,53 @@ def render_command(
     typer.echo(f"wrote {save_bev({'captured pelvis': loaded['joints'][:, 0]}, out.with_suffix('.bev.png'))}")
 
 
+@app.command("stream")
+def stream_command(
+    source: Annotated[str, typer.Argument(help="A folder being written, udp://HOST:PORT or tcp://HOST:PORT.")],
+    out: Annotated[Path, typer.Option(help="Output folder: stream.npz (AMASS-style) when the stream ends.")],
+    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
+    fps: Annotated[float, typer.Option(help="Frame rate of a folder source (Hz).")] = 10.0,
+    idle_timeout: Annotated[float, typer.Option(help="Stop after this many seconds without a frame.")] = 5.0,
+    max_frames: Annotated[int, typer.Option(help="Stop after this many frames (0: no limit).")] = 0,
+    body_model: BodyModelOption = None,
+) -> None:
+    """Live capture: poses for frames as they arrive (causal sliding window), with latency figures."""
+    import numpy as np
+
+    from livehps.capture import CaptureInputError, load_model
+    from livehps.capture.stream import StreamCapture, latency_summary, source_frames
+
+    body = _load_body(body_model)
+    try:
+        capture = StreamCapture(load_model(checkpoint, body))
+        poses, trans, joints, times, latencies, betas = [], [], [], [], [], None
+        for frame_id, timestamp, points in source_frames(source, fps, idle_timeout):
+            pose = capture.push(points, timestamp, frame_id)
+            # keep only what the output file needs: (24, 3) + (3,) + (24, 3) per frame
+            poses.append(pose.poses)
+            trans.append(pose.trans)
+            joints.append(pose.joints)
+            times.append(timestamp)
+            latencies.append(pose.latency_s)
+            betas = pose.betas
+            if max_frames and len(poses) >= max_frames:
+                break
+    except (CaptureInputError, FileNotFoundError, OSError) as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
+    if not poses:
+        typer.echo(f"error: {source}: no frame arrived within {idle_timeout:g} s", err=True)
+        raise typer.Exit(2)
+    out.mkdir(parents=True, exist_ok=True)
+    rate = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else fps
+    np.savez(out / "stream.npz", poses=np.reshape(poses, (len(poses), -1)), trans=np.asarray(trans), betas=betas,
+             joints=np.asarray(joints), timestamps=np.asarray(times), mocap_framerate=np.float64(rate),
+             gender=np.array("neutral"), latency_s=np.asarray(latencies))  # fmt: skip
+    summary = latency_summary(latencies)
+    typer.echo(f"{summary['frames']} frames; processing latency median {summary['median_ms']:.1f} ms, "
+               f"p99 {summary['p99_ms']:.1f} ms -> {out / 'stream.npz'}")  # fmt: skip
+
+
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),

@@ -19,7 +19,9 @@ def load_model(checkpoint: str | Path | None = None, body=None):
 
     path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no such checkpoint" + ("" if checkpoint else " (the shipped default is missing)"))
+        raise FileNotFoundError(
+            f"{path}: no such checkpoint" + ("" if checkpoint else " (the shipped default is missing)")
+        )
     return model_from_checkpoint(path, body or BodyModel())
 
 

@@ -101,8 +101,14 @@ def save_bvh(result: CaptureResult, path: Path, body: BodyModel) -> Path:
             write(child, depth + 1)
         if not kids:  # End Site: 5 cm on along the incoming bone
             direction = offsets[joint] / max(np.linalg.norm(offsets[joint]), 1e-9) * 0.05
-            lines.extend([f"{pad}  End Site", pad + "  {",
-                          f"{pad}    OFFSET {direction[0]:.6f} {direction[1]:.6f} {direction[2]:.6f}", pad + "  }"])  # fmt: skip
+            lines.extend(
+                [
+                    f"{pad}  End Site",
+                    pad + "  {",
+                    f"{pad}    OFFSET {direction[0]:.6f} {direction[1]:.6f} {direction[2]:.6f}",
+                    pad + "  }",
+                ]
+            )
         lines.append(pad + "}")
 
     write(0, 0)

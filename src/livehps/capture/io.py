@@ -114,8 +114,13 @@ def _read_pcd(path: Path) -> np.ndarray:
     dtype_of = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4",
                 ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("I", 8): "<i8", ("U", 8): "<u8"}  # fmt: skip
     try:
-        dtype = np.dtype([(f"{name}_{k}" if c > 1 else name, dtype_of[(t, s)], ())
-                          for name, s, t, c in zip(fields, sizes, types, counts, strict=True) for k in range(c)])  # fmt: skip
+        dtype = np.dtype(
+            [
+                (f"{name}_{k}" if c > 1 else name, dtype_of[(t, s)], ())
+                for name, s, t, c in zip(fields, sizes, types, counts, strict=True)
+                for k in range(c)
+            ]
+        )
     except (KeyError, ValueError) as error:
         raise CaptureInputError(f"{path}: unsupported PCD field types {types}/{sizes}") from error
     if kind == "ascii":
@@ -334,7 +339,9 @@ def read_input(path: str | Path, fps: float = 10.0) -> PointSequence:
         return read_sequence_file(path, fps)
     if path.suffix.lower() in FRAME_SUFFIXES:
         raise CaptureInputError(f"{path}: one frame file; give the folder that holds the sequence's frames")
-    raise CaptureInputError(f"{path}: unknown input (a folder of {FRAME_SUFFIXES} frames or a {SEQUENCE_SUFFIXES} file)")
+    raise CaptureInputError(
+        f"{path}: unknown input (a folder of {FRAME_SUFFIXES} frames or a {SEQUENCE_SUFFIXES} file)"
+    )
 
 
 def synth_sequence(path: str | Path, sequence: int = 0) -> PointSequence:

@@ -29,6 +29,7 @@ FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)
 FLAG_EMPTY = 2  # an input frame with no point
 FLAG_SPARSE = 4  # fewer than SPARSE_POINTS points: the pose there is a guess from its neighbours
 SPARSE_POINTS = 16
+NO_VERTICES = torch.zeros(0, dtype=torch.long)  # the blending needs rotations and joints only
 
 
 @dataclass
@@ -128,7 +129,7 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: 
         chunk = starts[first : first + batch]
         window_points = torch.as_tensor(np.stack([points[s : s + length] for s in chunk]))
         window_loc = torch.as_tensor(np.stack([loc[s : s + length] for s in chunk]), dtype=torch.float32)
-        out = model.infer(window_points, window_loc)
+        out = model.infer(window_points, window_loc, NO_VERTICES)
         rotmat = out["rotmat"].double().numpy()
         pelvis = out["translation"].double().numpy()
         for k, start in enumerate(chunk):

@@ -58,9 +58,10 @@ class BodyModelHead(nn.Module):
         return self
 
     @torch.no_grad()
-    def infer(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
+    def infer(self, points: torch.Tensor, loc: torch.Tensor,
+              vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
         dtype = next(p for n, p in self.named_parameters() if not n.startswith("body")).dtype
-        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype)).items()}
+        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype), vertex_ids).items()}
         return {
             "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
             "betas": out["betas"], "trans": out["smpl_trans"], "translation": out["translation_kpo"],

@@ -290,10 +290,12 @@ class LiveHPSPlusPlus(nn.Module):
         return self
 
     @torch.no_grad()
-    def infer(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Inference API: pose (axis-angle and 6D), betas, SMPL translation, joints, vertices (float32)."""
+    def infer(self, points: torch.Tensor, loc: torch.Tensor,
+              vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        """Inference API: pose (axis-angle and 6D), betas, SMPL translation, joints, vertices (float32);
+        ``vertex_ids`` limits the vertices (an empty tensor skips them: capture needs none)."""
         dtype = next(self.tracker.parameters()).dtype
-        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype)).items()}
+        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype), vertex_ids).items()}
         return {
             "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
             "betas": out["betas"],

@@ -55,8 +55,8 @@ def render_capture(result_path: Path, out: Path, body, max_frames: int = 300) ->
     sensor's half-space, and the BEV trajectory with the current position."""
     import torch
 
-    from livehps.rotations import axis_angle_to_matrix
     from livehps.motion.retarget import Y_UP_TO_Z_UP
+    from livehps.rotations import axis_angle_to_matrix
 
     result = load_result(result_path)
     poses = result["poses"].reshape(len(result["poses"]), 24, 3)[:max_frames]

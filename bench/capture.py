@@ -1,0 +1,89 @@
+"""Capture speed: offline frames/s (target >= 300 for small) and streaming latency per frame at
+20 Hz over UDP on localhost (target p99 <= 50 ms for small), small and paper configs.
+
+Weights do not change the cost: the networks are freshly initialised unless the shipped
+checkpoint exists (then small uses it). Input: a 320-frame synthesised walker among objects.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import torch
+
+from livehps.body import BodyModel
+from livehps.capture import DEFAULT_CHECKPOINT, load_model
+from livehps.capture.io import PointSequence
+from livehps.capture.pipeline import capture_sequence
+from livehps.capture.stream import StreamCapture, latency_summary, send_frames, udp_frames
+from livehps.config import from_dict
+from livehps.lidar.sensor import load_sensor
+from livehps.models import build_model
+from livehps.motion.procedural import locomotion
+from livehps.scene.compose import generate_sequence
+from livehps.scene.config import SynthConfig
+from livehps.train.loop import model_config
+
+
+def walker_frames(body: BodyModel, n_frames: int) -> list[np.ndarray]:
+    config = from_dict(SynthConfig, {"frames_per_sequence": n_frames, "distance_m": [6.0, 12.0],
+                                     "static": {"count": [1, 2]}, "dynamic": {"count": [0, 1]}})  # fmt: skip
+    record = generate_sequence(config, load_sensor("os1-128"), body, [locomotion(7, body, seconds=40)], (9, 0, 0))
+    offsets = record["raw_offsets"]
+    return [record["raw_points"][offsets[k] : offsets[k + 1]].astype(np.float64) for k in range(n_frames)]
+
+
+def offline(model, frames: list[np.ndarray]) -> float:
+    sequence = PointSequence(frames, np.arange(len(frames)) / 10.0, [str(k) for k in range(len(frames))], 10.0)
+    capture_sequence(model, PointSequence(frames[:40], sequence.timestamps[:40], sequence.sources[:40], 10.0))
+    start = time.perf_counter()
+    result = capture_sequence(model, sequence)
+    return result.n_frames / (time.perf_counter() - start)
+
+
+def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 20.0) -> dict[str, float]:
+    """End-to-end latency: sender stamps wall-clock time; latency = pose emitted - frame sent."""
+    capture = StreamCapture(model)
+    for points in frames[:5]:  # warm-up
+        capture.push(points, 0.0, 0)
+    ready = threading.Event()
+    latencies = []
+
+    def receive() -> None:
+        for frame_id, stamp, points in udp_frames(port, idle_timeout_s=2.0, ready=ready):
+            capture.push(points, stamp, frame_id)
+            latencies.append(time.time() - stamp)
+
+    thread = threading.Thread(target=receive)
+    thread.start()
+    ready.wait()
+    send_frames(frames, port, "udp", fps, wall_clock=True)
+    thread.join()
+    return latency_summary(latencies)
+
+
+def main() -> None:
+    body = BodyModel()
+    torch.manual_seed(0)
+    frames = walker_frames(body, 320)
+    print(f"input: {len(frames)} frames, median {np.median([len(f) for f in frames]):.0f} points per frame")
+    for name in ("small", "paper"):
+        if name == "small" and DEFAULT_CHECKPOINT.exists():
+            model, label = load_model(None, body), "small (shipped checkpoint)"
+        else:
+            model, label = build_model("livehps++", model_config(name), body=body).eval(), name
+        rate = offline(model, frames)
+        target = " (target >= 300)" if name == "small" else ""
+        print(f"{label}: offline {rate:7.1f} frames/s{target}")
+        lat = streaming(model, frames[:200] if name == "small" else frames[:60])
+        target = " (target p99 <= 50)" if name == "small" else ""
+        print(
+            f"{label}: streaming at 20 Hz: median {lat['median_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms, "
+            f"max {lat['max_ms']:.1f} ms over {lat['frames']} frames{target}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,217 @@
+"""Live capture: frames arrive one by one, poses leave with bounded latency.
+
+A causal sliding window holds the last L preprocessed frames (a fixed-size ring: memory does not
+grow however long the stream runs); every new frame runs the network once on that window and
+emits the newest frame's pose. Until L frames have arrived the window is padded with the first.
+
+Sources: a directory being written (new frame files picked up in name order once their size is
+stable), and point frames over UDP or TCP on a local port, one message per frame:
+``b"LHPS"``, uint32 frame id, float64 timestamp (s), uint32 point count N, then N x 3 float32
+(little endian). A UDP datagram holds at most 5,400 points (65,507 bytes); use TCP for more.
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+import time
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from livehps.capture.io import FRAME_SUFFIXES, CaptureInputError, _checked, read_frame
+from livehps.capture.pipeline import NO_VERTICES
+from livehps.data.preprocess import normalise_frame
+
+HEADER = struct.Struct("<4sIdI")
+MAGIC = b"LHPS"
+UDP_MAX_POINTS = (65_507 - HEADER.size) // 12
+
+
+@dataclass
+class StreamPose:
+    """The pose of one streamed frame: axis-angle (24, 3), SMPL trans (3,), betas (10,), joints
+    (24, 3) global, the frame's timestamp (s) and the processing latency (s)."""
+
+    frame_id: int
+    timestamp: float
+    poses: np.ndarray
+    trans: np.ndarray
+    betas: np.ndarray
+    joints: np.ndarray
+    latency_s: float
+
+
+class StreamCapture:
+    """Causal sliding-window capture (see the module docstring)."""
+
+    def __init__(self, model, n_points: int = 256):
+        self.model = model
+        self.length = model.config.window
+        self.n_points = n_points
+        self.points: deque[np.ndarray] = deque(maxlen=self.length)
+        self.loc: deque[np.ndarray] = deque(maxlen=self.length)
+        self.last_loc: np.ndarray | None = None
+
+    @torch.no_grad()
+    def push(self, points: np.ndarray, timestamp: float, frame_id: int) -> StreamPose:
+        """Add one frame of world points (N, 3) and return its pose."""
+        started = time.perf_counter()
+        centred, loc, valid = normalise_frame(points, self.n_points)
+        if not valid:  # an empty frame: hold the last known position (Loc interpolation is not causal)
+            loc = self.last_loc if self.last_loc is not None else loc
+        self.last_loc = loc
+        self.points.append(centred.astype(np.float32))
+        self.loc.append(loc)
+        pad = self.length - len(self.points)
+        window_points = np.stack([self.points[0]] * pad + list(self.points))
+        window_loc = np.stack([self.loc[0]] * pad + list(self.loc))
+        window_loc = torch.as_tensor(window_loc, dtype=torch.float32)[None]
+        out = self.model.infer(torch.as_tensor(window_points)[None], window_loc, NO_VERTICES)
+        return StreamPose(frame_id, timestamp, out["pose_axis_angle"][0, -1].numpy(), out["trans"][0, -1].numpy(),
+                          out["betas"][0].numpy(), out["joints"][0, -1].numpy(),
+                          time.perf_counter() - started)  # fmt: skip
+
+
+def encode_frame(points: np.ndarray, timestamp: float, frame_id: int) -> bytes:
+    """One frame message of the stream protocol."""
+    return HEADER.pack(MAGIC, frame_id, timestamp, len(points)) + np.asarray(points, dtype="<f4").tobytes()
+
+
+def decode_frame(message: bytes, where: str) -> tuple[int, float, np.ndarray]:
+    if len(message) < HEADER.size:
+        raise CaptureInputError(f"{where}: message of {len(message)} bytes is shorter than the header")
+    magic, frame_id, timestamp, count = HEADER.unpack_from(message)
+    if magic != MAGIC:
+        raise CaptureInputError(f"{where}: message does not start with {MAGIC!r}")
+    if len(message) != HEADER.size + 12 * count:
+        raise CaptureInputError(f"{where} frame {frame_id}: header says {count} points, message holds "
+                                f"{(len(message) - HEADER.size) / 12:g}")  # fmt: skip
+    points = np.frombuffer(message, "<f4", 3 * count, HEADER.size).reshape(count, 3)
+    return frame_id, timestamp, _checked(points, f"{where} frame {frame_id}")
+
+
+def udp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0,
+               ready=None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+    """Frames from UDP datagrams until nothing arrives for ``idle_timeout_s``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server:
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+        server.bind((host, port))
+        server.settimeout(idle_timeout_s)
+        if ready is not None:
+            ready.set()
+        while True:
+            try:
+                message = server.recv(65_535)
+            except TimeoutError:
+                return
+            yield decode_frame(message, f"udp://{host}:{port}")
+
+
+def _recv_exactly(connection: socket.socket, size: int) -> bytes | None:
+    chunks, left = [], size
+    while left:
+        chunk = connection.recv(left)
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def tcp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0,
+               ready=None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+    """Frames from one TCP client until it disconnects."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as server:
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind((host, port))
+        server.listen(1)
+        server.settimeout(idle_timeout_s)
+        if ready is not None:
+            ready.set()
+        try:
+            connection, _ = server.accept()
+        except TimeoutError:
+            return
+        with connection:
+            connection.settimeout(idle_timeout_s)
+            while True:
+                header = _recv_exactly(connection, HEADER.size)
+                if header is None:
+                    return
+                count = HEADER.unpack(header)[3]
+                payload = _recv_exactly(connection, 12 * count)
+                if payload is None:
+                    raise CaptureInputError(f"tcp://{host}:{port}: connection closed inside a frame")
+                yield decode_frame(header + payload, f"tcp://{host}:{port}")
+
+
+def directory_frames(folder: Path, fps: float, idle_timeout_s: float = 5.0,
+                     poll_s: float = 0.01) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+    """Frame files appearing in ``folder`` (name order), until none is new for ``idle_timeout_s``.
+    A file is read once its size has stopped changing between two polls."""
+    seen: set[str] = set()
+    sizes: dict[str, int] = {}
+    frame_id, last_new = 0, time.monotonic()
+    while time.monotonic() - last_new < idle_timeout_s:
+        ready = []
+        for path in sorted(folder.iterdir()):
+            if path.name in seen or path.suffix.lower() not in FRAME_SUFFIXES or path.name.startswith("."):
+                continue
+            size = path.stat().st_size
+            if sizes.get(path.name) == size and size > 0:
+                ready.append(path)
+            sizes[path.name] = size
+        for path in ready:
+            seen.add(path.name)
+            last_new = time.monotonic()
+            yield frame_id, frame_id / fps, read_frame(path)
+            frame_id += 1
+        if not ready:
+            time.sleep(poll_s)
+
+
+def send_frames(frames: list[np.ndarray], port: int, protocol: str = "udp", fps: float = 20.0,
+                host: str = "127.0.0.1", wall_clock: bool = False) -> None:  # fmt: skip
+    """A test/bench client: send ``frames`` at ``fps`` (real time) with the stream protocol;
+    ``wall_clock`` stamps each frame with ``time.time()`` (end-to-end latency on one host)."""
+    kind = socket.SOCK_DGRAM if protocol == "udp" else socket.SOCK_STREAM
+    with socket.socket(socket.AF_INET, kind) as client:
+        if protocol == "tcp":
+            client.connect((host, port))
+        start = time.perf_counter()
+        for frame_id, points in enumerate(frames):
+            delay = start + frame_id / fps - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            message = encode_frame(points, time.time() if wall_clock else frame_id / fps, frame_id)
+            if protocol == "udp":
+                client.sendto(message, (host, port))
+            else:
+                client.sendall(message)
+
+
+def source_frames(
+    source: str, fps: float, idle_timeout_s: float, ready=None
+) -> Iterator[tuple[int, float, np.ndarray]]:
+    """``udp://HOST:PORT``, ``tcp://HOST:PORT`` or a folder path -> frames as they arrive."""
+    for scheme, reader in (("udp://", udp_frames), ("tcp://", tcp_frames)):
+        if source.startswith(scheme):
+            host, _, port = source[len(scheme) :].rpartition(":")
+            return reader(int(port), host or "127.0.0.1", idle_timeout_s, ready)
+    folder = Path(source)
+    if not folder.is_dir():
+        raise CaptureInputError(f"{source}: not a folder, udp://HOST:PORT or tcp://HOST:PORT")
+    if ready is not None:
+        ready.set()
+    return directory_frames(folder, fps, idle_timeout_s)
+
+
+def latency_summary(latencies: list[float]) -> dict[str, float]:
+    values = np.asarray(latencies) * 1000
+    return {"frames": len(values), "median_ms": float(np.median(values)), "p99_ms": float(np.percentile(values, 99)),
+            "max_ms": float(values.max())}  # fmt: skip

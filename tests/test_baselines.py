@@ -1,0 +1,109 @@
+"""Baselines (LiveHPS, LiDARCap) train through the same loop; the eval report is reproducible."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from livehps.body import BodyModel
+from livehps.cli import app
+from livehps.config import from_dict
+from livehps.data.storage import merge_split, part_path, write_part
+from livehps.lidar.sensor import load_sensor
+from livehps.models import available_models, build_model
+from livehps.models.baselines import farthest_point_indices, skeleton_adjacency
+from livehps.motion.procedural import locomotion, random_joint_motion
+from livehps.scene.compose import generate_sequence
+from livehps.scene.config import SynthConfig
+from livehps.train.config import Stage, TrainConfig
+from livehps.train.loop import model_config, save_model, train
+
+BASELINES = [("livehps", "livehps-small", "livehps-paper"), ("lidarcap", "lidarcap-small", "lidarcap-paper")]
+
+
+@pytest.fixture(scope="module")
+def body_b() -> BodyModel:
+    return BodyModel()
+
+
+@pytest.fixture(scope="module")
+def split_path(body_b, tmp_path_factory):
+    """A tiny synthesised split: 3 sequences of 16 frames (a walk and in-place motion, objects)."""
+    out = tmp_path_factory.mktemp("split")
+    config = from_dict(SynthConfig, {"frames_per_sequence": 16, "distance_m": [6.0, 9.0],
+                                     "static": {"count": [1, 1]}, "dynamic": {"count": [0, 0]}})  # fmt: skip
+    clips = [locomotion(0, body_b, seconds=4), random_joint_motion(1, body_b, seconds=4)]
+    for index in range(3):
+        record = generate_sequence(config, load_sensor("os1-128"), body_b, clips, (0, 0, index))
+        write_part(part_path(out, "test", index), record)
+    return merge_split(out, "test", [0, 1, 2])
+
+
+def test_registry_lists_every_model():
+    assert {"livehps++", "livehps", "lidarcap"} <= set(available_models())
+
+
+@pytest.mark.parametrize(("architecture", "small", "paper"), BASELINES)
+def test_baseline_shapes_and_paper_sizes(body_b, architecture, small, paper):
+    model = build_model(architecture, model_config(small, {}, architecture), body=body_b).eval()
+    points, loc = torch.randn(2, 8, 256, 3) * 0.3, torch.randn(2, 8, 3)
+    out = model.infer(points, loc)
+    assert out["pose_axis_angle"].shape == (2, 8, 24, 3) and out["betas"].shape == (2, 10)
+    assert out["joints"].shape == (2, 8, 24, 3) and out["trans"].shape == (2, 8, 3)
+    big = build_model(architecture, model_config(paper, {}, architecture), body=body_b)
+    n_params = sum(p.numel() for p in big.parameters())
+    assert n_params > 30e6  # the published widths (1024-d features)
+
+
+def test_lidarcap_has_no_translation_branch(body_b):
+    """LiDARCap's pelvis is the point mean (the 'Average' translation) and its shape the mean."""
+    model = build_model("lidarcap", model_config("lidarcap-small", {}, "lidarcap"), body=body_b).eval()
+    loc = torch.randn(1, 8, 3)
+    out = model(torch.randn(1, 8, 256, 3) * 0.3, loc)
+    assert torch.allclose(out["translation_kpo"], loc) and torch.count_nonzero(out["betas"]) == 0
+
+
+def test_pointnet2_building_blocks():
+    points = torch.tensor([[[0.0, 0, 0], [1, 0, 0], [0.1, 0, 0], [5, 0, 0]]])
+    assert farthest_point_indices(points, 3).tolist() == [[0, 3, 1]]
+    adjacency = skeleton_adjacency()
+    assert torch.allclose(adjacency, adjacency.T) and adjacency[0, 3] > 0 and adjacency[0, 4] == 0
+
+
+@pytest.mark.parametrize(("architecture", "small", "paper"), BASELINES)
+def test_baseline_loss_falls_on_a_tiny_split(tmp_path, split_path, body_b, architecture, small, paper):
+    stages = [Stage("all", 40, ["tbt", "kpo", "smpl"], ["tracker", "optimizer", "translation", "rotation", "shape"],
+                    lr=3e-3)]  # fmt: skip
+    config = TrainConfig(model=small, architecture=architecture, train_data=[str(split_path)], window=8,
+                         batch_size=4, stages=stages, warmup_steps=2, checkpoint_every=1000, threads=1)  # fmt: skip
+    torch.manual_seed(0)
+    first = train(config, tmp_path / "a", body=body_b, progress=False, stop_after=1)
+    last = train(config, tmp_path / "b", body=body_b, progress=False)
+    assert last["smpl_joints"] < 0.5 * first["smpl_joints"], (first, last)
+    assert last["tbt_joints"] < 0.5 * first["tbt_joints"]
+
+
+def test_eval_report_is_bit_reproducible(tmp_path, split_path, body_b):
+    """Two runs of `livehps eval` on two methods give identical tables and JSON."""
+    checkpoints = []
+    for architecture, small, _ in [("livehps++", "small", None), *BASELINES[:1]]:
+        torch.manual_seed(1)
+        model = build_model(architecture, model_config(small, {"window": 16}, architecture), body=body_b)
+        checkpoints.append(f"{architecture}={save_model(tmp_path / f'{architecture}.pt', model, architecture, body_b)}")
+    outputs = []
+    for run in ("one", "two"):
+        result = CliRunner().invoke(app, ["eval", "--checkpoint", ",".join(checkpoints), "--data", str(split_path),
+                                          "--out", str(tmp_path / run)])  # fmt: skip
+        assert result.exit_code == 0, result.output
+        outputs.append(((tmp_path / run / "results.json").read_bytes(), (tmp_path / run / "table.md").read_text()))
+    assert outputs[0] == outputs[1]
+    report = json.loads(outputs[0][0])
+    assert set(report) == {"livehps++", "livehps"}
+    rows = report["livehps"][f"{split_path.parent.name}/test"]["sequences"]
+    assert len(rows) == 3 and all(np.isfinite(r["j_err_pst"]) and r["j_err_pst"] > 0 for r in rows)
+    for name in ("bev_", "error_vs_noise.png", "error_vs_distance.png", "table.csv"):
+        assert any(p.name.startswith(name) for p in (tmp_path / "one").iterdir())
