@@ -107,3 +107,34 @@ def test_eval_report_is_bit_reproducible(tmp_path, split_path, body_b):
     assert len(rows) == 3 and all(np.isfinite(r["j_err_pst"]) and r["j_err_pst"] > 0 for r in rows)
     for name in ("bev_", "error_vs_noise.png", "error_vs_distance.png", "table.csv"):
         assert any(p.name.startswith(name) for p in (tmp_path / "one").iterdir())
+
+
+def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
+    """Two variants at a tiny equal budget; the table has their rows, the dropped stage's steps
+    move to fine-tuning, and the variants compute different things."""
+    from livehps.eval.ablate import variant_config
+
+    config = {"model": "small", "window": 16, "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 100,
+              "validate_every": 1000, "threads": 1, "model_overrides": {"window": 16},
+              "stages": [{"name": "guidance", "steps": 2, "losses": ["guidance"], "train": ["guidance"]},
+                         {"name": "nvp_kpo", "steps": 2, "losses": ["nvp", "kpo"], "train": ["velocity", "optimizer"]},
+                         {"name": "all", "steps": 2, "losses": ["distill", "tbt", "nvp", "kpo", "smpl"],
+                          "train": ["tracker", "velocity", "optimizer", "rotation", "shape"]}]}  # fmt: skip
+    import yaml
+
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(config))
+    from livehps.train.loop import train_config
+
+    base = train_config(str(tmp_path / "tiny.yaml"))
+    no_kpo = variant_config(base, {"optimizer": "none"})
+    assert [s.name for s in no_kpo.stages] == ["guidance", "all"] and no_kpo.stages[-1].steps == 4
+    assert no_kpo.stages[-1].losses == ["distill", "tbt", "smpl"]
+    result = CliRunner().invoke(app, ["ablate", "--out", str(tmp_path / "abl"), "--data", str(split_path),
+                                      "--test", str(split_path), "--config", str(tmp_path / "tiny.yaml"),
+                                      "--variants", "full,w/o NVP+KPO"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    table = (tmp_path / "abl" / "ablation.md").read_text()
+    assert "| full |" in table and "| w/o NVP+KPO |" in table
+    summaries = json.loads((tmp_path / "abl" / "ablation.json").read_text())
+    full, ablated = (next(iter(summaries[v].values())) for v in ("full", "w/o NVP+KPO"))
+    assert full["j_err_pst"] != ablated["j_err_pst"]

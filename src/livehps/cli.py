@@ -297,6 +297,31 @@ def eval_command(
             typer.echo(f"wrote {path}")
 
 
+@app.command("ablate")
+def ablate_command(
+    out: Annotated[Path, typer.Option(help="Output folder: one run per variant, ablation.md/.json, plots.")],
+    data: Annotated[str, typer.Option(help="Training split files, comma-separated.")],
+    test: Annotated[str, typer.Option(help="Test split files, comma-separated.")],
+    config: Annotated[str, typer.Option(help="Train config (the budget every variant gets).")] = "small",
+    variants: Annotated[str, typer.Option(help="Comma-separated Table 2 variants (default: all).")] = "",
+    window_sizes: Annotated[str, typer.Option(help="KPO windows to study, e.g. 1,4,8,16,32.")] = "",
+    body_model: BodyModelOption = None,
+) -> None:
+    """Train and evaluate the paper's ablations (Table 2) and the window-size study at one budget."""
+    from livehps.eval.ablate import VARIANTS, run_ablation
+    from livehps.train.loop import train_config
+
+    chosen = [v for v in variants.split(",") if v] or None
+    unknown = [v for v in chosen or [] if v not in VARIANTS]
+    if unknown:
+        typer.echo(f"error: unknown variant(s) {unknown}; known: {list(VARIANTS)}", err=True)
+        raise typer.Exit(2)
+    base = train_config(config, {"train_data": data.split(",")})
+    sizes = tuple(int(w) for w in window_sizes.split(",") if w)
+    run_ablation(base, test.split(","), out, chosen, sizes, _load_body(body_model))
+    typer.echo((out / "ablation.md").read_text())
+
+
 @app.command("capture")
 def capture_command(
     source: Annotated[Path, typer.Argument(help="A folder of per-frame clouds or one .npz/.h5 sequence.")],
@@ -413,13 +438,24 @@ def stream_command(
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
+    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
     body_model: BodyModelOption = None,
 ) -> None:
-    """The most end-to-end job on the embedded defaults (grows with the project)."""
-    from livehps.demo import run_demo
+    """Capture the shipped demo recording with the shipped model: exports, pictures, metrics vs GT."""
+    import time
 
-    for path in run_demo(out, _load_body(body_model)):
+    from livehps.demo import DEMO_SEQUENCE, run_demo
+
+    started = time.perf_counter()
+    written, metrics = run_demo(out, _load_body(body_model), checkpoint)
+    for path in written:
         typer.echo(f"wrote {path}")
+    typer.echo(f"demo ({DEMO_SEQUENCE.name}, {metrics['frames']} frames, standard metrics):")
+    typer.echo(f"  J/V Err (PS)  {metrics['j_err_ps']:.1f} / {metrics['v_err_ps']:.1f} mm   "
+               f"J/V Err (PST) {metrics['j_err_pst']:.1f} / {metrics['v_err_pst']:.1f} mm")  # fmt: skip
+    typer.echo(f"  Ang Err {metrics['ang_err']:.1f} deg   Accel Err {metrics['accel_err']:.2f} m/s^2   "
+               f"Jitter {metrics['jitter']:.2f} x 10^2 m/s^3   translation {metrics['trans_err']:.1f} mm")  # fmt: skip
+    typer.echo(f"done in {time.perf_counter() - started:.0f} s")
 
 
 def main() -> None:
