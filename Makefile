@@ -19,6 +19,7 @@ $(BASE): pyproject.toml scripts/system_deps.sh | $(PY)
 	touch $@
 
 $(DEV): $(BASE)
+	bash scripts/system_deps.sh dev
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $@
 

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Debian packages that Python dependencies need at run time (open3d's library links libusb).
+# Debian packages that Python dependencies need at run time (open3d's library links libusb);
+# with the argument `dev`, also what the tests need (chromium: the viewer test loads its page).
 # Installs the missing ones when run as root with apt-get; otherwise says exactly what to install.
 set -euo pipefail
 packages=(libusb-1.0-0)
+[ "${1:-}" = "dev" ] && packages+=(chromium)
 missing=()
 for package in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$package" 2>/dev/null | grep -q "install ok installed" || missing+=("$package")

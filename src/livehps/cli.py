@@ -435,6 +435,30 @@ def stream_command(
                f"p99 {summary['p99_ms']:.1f} ms -> {out / 'stream.npz'}")  # fmt: skip
 
 
+@app.command("view")
+def view_command(
+    result: Annotated[Path, typer.Argument(help="A motion .npz written by livehps capture.")],
+    port: Annotated[int, typer.Option(help="Web viewer port.")] = 8080,
+    host: Annotated[str, typer.Option(help="Interface to serve on (0.0.0.0 for other machines).")] = "127.0.0.1",
+    body_model: BodyModelOption = None,
+) -> None:
+    """Interactive web viewer (viser): points, mesh, skeleton, trajectory, with a timeline."""
+    import time
+
+    from livehps.viz.viewer import CaptureViewer
+
+    if not result.exists():
+        typer.echo(f"error: {result}: no such file", err=True)
+        raise typer.Exit(2)
+    viewer = CaptureViewer(result, _load_body(body_model), host, port)
+    typer.echo(f"viewer on http://{host}:{viewer.port} (Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        viewer.close()
+
+
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
