@@ -37,10 +37,12 @@ def test_viewer_page_receives_the_scene(tmp_path):
     viewer = CaptureViewer(tmp_path / "motion.npz", body, port=0)
     try:
         screenshot = tmp_path / "view.png"
-        browser = subprocess.run([CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-                                  "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=15000",
-                                  f"--screenshot={screenshot}", f"http://127.0.0.1:{viewer.port}"],
-                                 capture_output=True, timeout=120)  # fmt: skip
+        flags = ["--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+                 "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=15000"]  # fmt: skip
+        url = f"http://127.0.0.1:{viewer.port}"
+        browser = subprocess.run(
+            [CHROMIUM, *flags, f"--screenshot={screenshot}", url], capture_output=True, timeout=120
+        )
         assert browser.returncode == 0, browser.stderr.decode()[-2000:]
         deadline = time.time() + 5
         while viewer.connections == 0 and time.time() < deadline:
