@@ -100,7 +100,7 @@ def motion_render(
 def motion_import(
     source: Path,
     out: Annotated[Path, typer.Option(help="Output clip .npz.")],
-    mapping: Annotated[str, typer.Option(help="BVH joint names: cmu or mixamo.")] = "cmu",
+    mapping: Annotated[str, typer.Option(help="BVH joint names: cmu, mixamo or smpl (our export).")] = "cmu",
     body_model: BodyModelOption = None,
 ) -> None:
     """Import a BVH, DeepMimic .txt, AMASS .npz or SURREAL .mat file as a clip on the body model."""
@@ -231,20 +231,22 @@ def synth_render(
 def train_command(
     out: Annotated[Path, typer.Option(help="Run folder: checkpoint.pt, tensorboard/.")],
     config: Annotated[str, typer.Option(help="Train config name (configs/train) or YAML path.")] = "small",
-    data: Annotated[str, typer.Option(help="Training split files, comma-separated (<split>.h5).")] = "",
-    val: Annotated[str, typer.Option(help="Validation split files, comma-separated.")] = "",
+    data: Annotated[str, typer.Option(help="Training data, comma-separated: <split>.h5 or SOURCE:PATH.")] = "",
+    val: Annotated[str, typer.Option(help="Validation data, comma-separated (as --data).")] = "",
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.pt.")] = False,
     body_model: BodyModelOption = None,
 ) -> None:
     """Train a model with the staged schedule (torchrun for several processes)."""
+    from livehps.data.sources import resolve_data
     from livehps.train.loop import train, train_config
 
+    body = _load_body(body_model)
     overrides = {}
-    if data:
-        overrides["train_data"] = data.split(",")
-    if val:
-        overrides["val_data"] = val.split(",")
     try:
+        if data:
+            overrides["train_data"] = resolve_data(data.split(","), out / "data", body)
+        if val:
+            overrides["val_data"] = resolve_data(val.split(","), out / "data", body)
         cfg = train_config(config, overrides)
     except (ValueError, FileNotFoundError) as error:
         typer.echo(f"error: {error}", err=True)
@@ -252,7 +254,7 @@ def train_command(
     if not cfg.train_data:
         typer.echo("error: no training data (--data DIR/train.h5)", err=True)
         raise typer.Exit(2)
-    result = train(cfg, out, resume=resume, body=_load_body(body_model))
+    result = train(cfg, out, resume=resume, body=body)
     typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
 
 
@@ -271,12 +273,15 @@ def _methods(checkpoints: str, body) -> dict:
 @app.command("eval")
 def eval_command(
     checkpoint: Annotated[str, typer.Option(help="Checkpoints, comma-separated, each [NAME=]PATH.")],
-    data: Annotated[str, typer.Option(help="Split files (<split>.h5), comma-separated.")],
+    data: Annotated[str, typer.Option(help="Test data, comma-separated: <split>.h5 or SOURCE:PATH.")],
     paper_compatible: Annotated[bool, typer.Option(help="The LiveHPS code's metric definitions.")] = False,
     out: Annotated[Path | None, typer.Option(help="Write table.md/.csv, results.json and plots here.")] = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Evaluate methods on splits: the paper's Table 1 (J/V Err PS and PST, Ang/Accel Err, Jitter...)."""
+    import tempfile
+
+    from livehps.data.sources import resolve_data
     from livehps.data.storage import SynthSplit
     from livehps.eval.report import evaluate_detailed, markdown_table, split_label, write_report
     from livehps.train.loop import CheckpointError
@@ -284,8 +289,10 @@ def eval_command(
     body = _load_body(body_model)
     try:
         methods = _methods(checkpoint, body)
-        results = {name: {split_label(path): evaluate_detailed(model, SynthSplit(path), paper_compatible)
-                          for path in data.split(",")} for name, model in methods.items()}  # fmt: skip
+        with tempfile.TemporaryDirectory() as cache:
+            paths = resolve_data(data.split(","), Path(cache), body)
+            results = {name: {split_label(path): evaluate_detailed(model, SynthSplit(path), paper_compatible)
+                              for path in paths} for name, model in methods.items()}  # fmt: skip
     except (CheckpointError, FileNotFoundError, ValueError, OSError) as error:
         typer.echo(f"error: {error}", err=True)
         raise typer.Exit(2) from error
@@ -295,6 +302,28 @@ def eval_command(
     if out is not None:
         for path in write_report(results, out, note):
             typer.echo(f"wrote {path}")
+
+
+data_app = typer.Typer(help="Datasets: check a copy of a real dataset.", no_args_is_help=True)
+app.add_typer(data_app, name="data")
+
+
+@data_app.command("check")
+def data_check(
+    spec: Annotated[str, typer.Argument(help="SOURCE:PATH, e.g. sloper4d:seq003_labels.pkl (sources: see docs).")],
+    body_model: BodyModelOption = None,
+) -> None:
+    """Validate a user's copy of a dataset (files, keys, shapes, frame counts, NaNs) and summarise it."""
+    from livehps.data.sources import DatasetFormatError, check
+
+    try:
+        summary = check(spec, _load_body(body_model))
+    except (DatasetFormatError, FileNotFoundError) as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
+    typer.echo(f"{spec}: OK: {summary['sequences']} sequences, {summary['frames']} frames at {summary['fps']} Hz, "
+               f"median {summary['points_per_frame_median']:.0f} points per frame, {summary['empty_frames']} empty "
+               f"frames, shortest sequence {summary['shortest_sequence']} frames")  # fmt: skip
 
 
 @app.command("ablate")

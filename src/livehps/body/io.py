@@ -91,7 +91,13 @@ _SPARSE = {"csc_matrix", "csr_matrix", "coo_matrix"}
 
 
 class _RestrictedUnpickler(pickle.Unpickler):
+    smpl_types = True  # chumpy and scipy-sparse (SMPL files); off: numpy arrays and builtins only
+
     def find_class(self, module: str, name: str):
+        if not self.smpl_types and (module, name) in _ALLOWED:
+            return super().find_class(module, name)
+        if not self.smpl_types:
+            raise pickle.UnpicklingError(f"refusing to unpickle {module}.{name}: only numpy arrays and builtins")
         if module.startswith("chumpy"):
             return _ChumpyArray
         if (module, name) in _ALLOWED:
@@ -103,9 +109,12 @@ class _RestrictedUnpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"refusing to unpickle {module}.{name}: not an SMPL array type")
 
 
-def restricted_pickle_load(raw: bytes) -> object:
-    """Unpickle ``raw`` allowing only numpy, scipy-sparse and chumpy (as numpy) objects."""
-    return _RestrictedUnpickler(io.BytesIO(raw), encoding="latin1").load()
+def restricted_pickle_load(raw: bytes, smpl_types: bool = True) -> object:
+    """Unpickle ``raw`` allowing only numpy, scipy-sparse and chumpy (as numpy) objects;
+    ``smpl_types=False``: numpy arrays and builtins only (dataset pickles)."""
+    unpickler = _RestrictedUnpickler(io.BytesIO(raw), encoding="latin1")
+    unpickler.smpl_types = smpl_types
+    return unpickler.load()
 
 
 def _to_numpy(value: object) -> np.ndarray:

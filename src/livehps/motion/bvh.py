@@ -15,6 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
+from livehps.body.skeleton import JOINT_NAMES
 from livehps.motion.clip import MotionClip, MotionFileError
 from livehps.motion.retarget import Y_UP_TO_Z_UP, SourceMotion, retarget
 
@@ -26,7 +27,8 @@ MIXAMO_MAPPING = {0: "Hips", 1: "LeftUpLeg", 2: "RightUpLeg", 3: "Spine", 4: "Le
                   6: "Spine1", 7: "LeftFoot", 8: "RightFoot", 9: "Spine2", 10: "LeftToeBase", 11: "RightToeBase",
                   12: "Neck", 13: "LeftShoulder", 14: "RightShoulder", 15: "Head", 16: "LeftArm", 17: "RightArm",
                   18: "LeftForeArm", 19: "RightForeArm", 20: "LeftHand", 21: "RightHand"}  # fmt: skip
-MAPPINGS = {"cmu": CMU_MAPPING, "mixamo": MIXAMO_MAPPING}
+SMPL_MAPPING = dict(enumerate(JOINT_NAMES))  # our own BVH export (livehps capture)
+MAPPINGS = {"cmu": CMU_MAPPING, "mixamo": MIXAMO_MAPPING, "smpl": SMPL_MAPPING}
 REQUIRED = (0, 1, 2, 4, 5, 7, 8, 12)  # SMPL joints a mapping must name (pelvis, legs, neck)
 
 
