@@ -103,8 +103,8 @@ def test_noisemotion_groups_surreal_frames(tmp_path, walk, body_s):
     n_surreal = 3 * 16 + 2
     pose = np.zeros((72, n_surreal))
     pose[50, :] = np.linspace(0, 1, n_surreal)  # left elbow bends over the clip
-    savemat(surreal / "clip01.mat", {"pose": pose, "shape": np.zeros((10, n_surreal)), "trans": np.zeros((3, n_surreal)),
-                                     "zrot": np.array([[0.3]])})  # fmt: skip
+    arrays = {"pose": pose, "shape": np.zeros((10, n_surreal)), "trans": np.zeros((3, n_surreal)), "zrot": [[0.3]]}
+    savemat(surreal / "clip01.mat", arrays)
     record = {"points": [walk["points"][t] for t in range(16)], "trans": walk["trans"], "target_name": "clip01"}
     np.save(tmp_path / "view0.npy", np.array(record, dtype=object), allow_pickle=True)
     (loaded,) = load_source(f"noisemotion:{tmp_path}", body_s)

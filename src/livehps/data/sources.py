@@ -5,13 +5,13 @@ preprocessed exactly as our synthesis (FPS 256, Loc, GT joints on the body model
 cached as one split file, so training, evaluation and capture read every source the same way.
 A spec is ``SOURCE:PATH[?key=value&...]``; a bare ``*.h5`` path is one of our synthesis splits.
 
-| source | path | notes |
-| --- | --- | --- |
-| ``freemotion`` | test pickle | list of per-frame dicts; each LiDAR view k = ``pc_k``/``T_k`` is a sequence; views 2/3 get the GT global orientation pre-multiplied by ``rot1``/``rot2``; ``T`` is the pelvis position; 10 Hz |
-| ``freemotion-obj`` | same | only the motion ids listed in ``?select=LIST`` (one per line): the object-interaction subset |
-| ``sloper4d`` | ``*_labels.pkl`` | the second person's ``opt_pose``/``opt_trans``/``beta`` and ``point_clouds`` (world, at ``point_frame``); ``framerate`` (20 Hz); ``?crop=1`` applies the toolkit's rule (largest DBSCAN cluster, eps 0.3 m; valid with > 50 points and >= 0.6 m tall) |
-| ``noisemotion`` | folder of per-view ``.npy`` | dicts with ``points``, ``trans``, ``target_name``; GT poses from the SURREAL clip ``target_name`` (``?surreal=DIR``, default ``PATH/surreal``); point frame i = SURREAL frames 3i..3i+2 (GT: 3i+1), 10 Hz |
-| ``surreal`` / ``amass`` | folder of ``.mat`` / ``.npz`` | motion only: ray-cast by our simulator (``?config=clean`` by default) |
+Sources (layouts and choices in docs/data_sources.md):
+- ``freemotion``: the test pickle; each LiDAR view is a sequence (views 2/3: GT global
+  orientation pre-multiplied by ``rot1``/``rot2``); ``freemotion-obj``: ``?select=LIST`` subset;
+- ``sloper4d``: ``*_labels.pkl``, the second person, 20 Hz; ``?crop=1``: the toolkit's crop rule;
+- ``noisemotion``: per-view ``.npy`` + SURREAL clips (``?surreal=DIR``), point frame i = SURREAL
+  frames 3i..3i+2 (GT 3i+1), 10 Hz;
+- ``surreal`` / ``amass``: motion only, ray-cast by our simulator (``?config=clean``).
 
 Pickles are read with the restricted unpickler (numpy arrays and builtins only).
 """
@@ -65,7 +65,9 @@ def _key(record: dict, key: str, where: str, shape: tuple | None = None) -> np.n
         found = sorted(record) if isinstance(record, dict) else type(record).__name__
         raise DatasetFormatError(f"{where}: missing key {key!r} (found {found})")
     value = np.asarray(record[key])
-    if shape is not None and (value.ndim != len(shape) or any(s not in (None, v) for s, v in zip(shape, value.shape))):
+    if shape is not None and (
+        value.ndim != len(shape) or any(s not in (None, v) for s, v in zip(shape, value.shape, strict=True))
+    ):
         raise DatasetFormatError(f"{where}: key {key!r} has shape {value.shape}, expected {shape}")
     if np.issubdtype(value.dtype, np.number) and not np.isfinite(value).all():
         raise DatasetFormatError(f"{where}: key {key!r} holds NaN/Inf")

@@ -59,6 +59,7 @@ class TrainConfig:
     bf16: bool = False  # autocast matmuls to bfloat16 (CPU and GPU)
     vertex_stride: int = 1  # vertex loss on every k-th vertex (1 = all, the paper; >1 a cheaper CPU estimate)
     checkpoint_every: int = 200
+    keep_every: int = 0  # also keep a weights-only copy checkpoint-<step>.pt every N steps (0: none)
     validate_every: int = 200
     val_windows: int = 64
     seed: int = 0

@@ -14,7 +14,8 @@ KEYS = ("points", "loc", "human_points", "n_human", "valid", "poses", "betas", "
 
 
 class WindowDataset(Dataset):
-    """Every ``window``-frame stretch (``stride`` apart) of every sequence of one or more splits.
+    """Every ``window``-frame stretch (``stride`` apart) of every sequence of one or more splits,
+    except stretches where no frame holds a point (the person hidden throughout).
 
     Items: points (L, 256, 3), loc (L, 3), human_points (L, 256, 3) centred on human_loc (L, 3),
     joints (L, 24, 3) global, translation (L, 3) = the GT pelvis, rot6d (L, 24, 6), poses (L, 24, 3),
@@ -24,9 +25,13 @@ class WindowDataset(Dataset):
     def __init__(self, paths: list[str], window: int = 32, stride: int | None = None):
         self.splits = [SynthSplit(path) for path in paths]
         self.window = window
-        self.index = [
-            (k, s, start) for k, split in enumerate(self.splits) for s, start in split.windows(window, stride or window)
-        ]
+        self.index = []
+        for k, split in enumerate(self.splits):
+            valid = split.h5["valid"][:]
+            for sequence, start in split.windows(window, stride or window):
+                first = int(split.seq_offsets[sequence]) + start
+                if valid[first : first + window].any():  # a window without one point teaches nothing
+                    self.index.append((k, sequence, start))
         if not self.index:
             raise ValueError(f"{paths}: no sequence has {window} frames")
 

@@ -277,6 +277,8 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         bar.set_postfix(stage=stage.name, loss=f"{last['loss']:.4f}")
         if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
             save_checkpoint(checkpoint, wrapped, optimizer, step, config, model_cfg, body)
+        if rank == 0 and config.keep_every and step % config.keep_every == 0:
+            save_model(out / f"checkpoint-{step}.pt", wrapped, config.architecture, body, {"step": step})
         if val_dataset is not None and rank == 0 and (step % config.validate_every == 0 or step == total):
             figures = validate(model, val_dataset, config)
             last.update(figures)
