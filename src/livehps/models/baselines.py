@@ -24,49 +24,10 @@ from livehps.body import BodyModel
 from livehps.body.skeleton import PARENTS
 from livehps.data.preprocess import translation_offset
 from livehps.models.config import ModelConfig
+from livehps.models.head import BodyModelHead
 from livehps.models.layers import mlp
 from livehps.models.livehps_pp import N_JOINTS, BodyTracker, SolverBlock
 from livehps.models.registry import register
-from livehps.rotations import matrix_to_axis_angle, rot6d_to_matrix
-
-
-class BodyModelHead(nn.Module):
-    """Shared tail of every model: 6D rotations + betas + pelvis position -> SMPL joints/vertices,
-    and the inference API (pose axis-angle/6D/matrices, betas, trans, joints, vertices)."""
-
-    body: BodyModel
-
-    def pose_body(self, rot6d: torch.Tensor, betas: torch.Tensor, translation: torch.Tensor,
-                  vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
-        batch, length = rot6d.shape[:2]
-        rotmat = rot6d_to_matrix(rot6d)
-        frames = batch * length
-        betas_frames = betas[:, None].expand(-1, length, -1).reshape(frames, -1)
-        pelvis_rest = self.body.rest_joints(betas_frames.to(self.body.v_template.dtype))[:, 0]
-        smpl_trans = translation.reshape(frames, 3) - pelvis_rest.to(translation.dtype)
-        posed = self.body(rotmat.reshape(frames, N_JOINTS, 3, 3), betas_frames, smpl_trans, vertex_ids)
-        return {
-            "rot6d": rot6d, "rotmat": rotmat, "betas": betas, "smpl_trans": smpl_trans.view(batch, length, 3),
-            "smpl_joints": posed.joints.view(batch, length, N_JOINTS, 3),
-            "vertices": posed.vertices.view(batch, length, -1, 3),
-        }  # fmt: skip
-
-    def cast_weights(self, dtype: torch.dtype = torch.bfloat16):
-        for name, module in self.named_children():
-            if name != "body":
-                module.to(dtype)
-        return self
-
-    @torch.no_grad()
-    def infer(self, points: torch.Tensor, loc: torch.Tensor,
-              vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
-        dtype = next(p for n, p in self.named_parameters() if not n.startswith("body")).dtype
-        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype), vertex_ids).items()}
-        return {
-            "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
-            "betas": out["betas"], "trans": out["smpl_trans"], "translation": out["translation_kpo"],
-            "joints": out["smpl_joints"], "vertices": out["vertices"],
-        }  # fmt: skip
 
 
 class TranslationAttention(nn.Module):

@@ -17,9 +17,9 @@ from livehps.body import BodyModel
 from livehps.data.preprocess import trajectory as trajectory_of
 from livehps.data.preprocess import translation_offset
 from livehps.models.config import ModelConfig
+from livehps.models.head import BodyModelHead
 from livehps.models.layers import PointNet, mlp, sinusoidal_encoding
 from livehps.models.registry import register
-from livehps.rotations import matrix_to_axis_angle, rot6d_to_matrix
 
 N_JOINTS = 24
 
@@ -187,7 +187,7 @@ class SolverBlock(nn.Module):
 
 
 @register("livehps++")
-class LiveHPSPlusPlus(nn.Module):
+class LiveHPSPlusPlus(BodyModelHead):
     """The full network; ``forward`` gives every intermediate that a loss or a metric needs."""
 
     def __init__(self, config: ModelConfig, body: BodyModel | None = None):
@@ -262,43 +262,5 @@ class LiveHPSPlusPlus(nn.Module):
     def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor,
               vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
         """SMPL solver + body model: 24 x 6D rotations and one beta per window from the refined joints."""
-        batch, length = joints.shape[:2]
         local = joints - joints[:, :, :1]
-        rot6d = self.rotation(local, feature)
-        betas = self.shape(local, feature)
-        rotmat = rot6d_to_matrix(rot6d)
-        frames = batch * length
-        betas_frames = betas[:, None].expand(-1, length, -1).reshape(frames, -1)
-        pelvis_rest = self.body.rest_joints(betas_frames.to(self.body.v_template.dtype))[:, 0]
-        smpl_trans = translation.reshape(frames, 3) - pelvis_rest.to(translation.dtype)
-        posed = self.body(rotmat.reshape(frames, N_JOINTS, 3, 3), betas_frames, smpl_trans, vertex_ids)
-        return {
-            "rot6d": rot6d, "rotmat": rotmat, "betas": betas,
-            "smpl_trans": smpl_trans.view(batch, length, 3),
-            "smpl_joints": posed.joints.view(batch, length, N_JOINTS, 3),
-            "vertices": posed.vertices.view(batch, length, -1, 3),
-        }  # fmt: skip
-
-    def cast_weights(self, dtype: torch.dtype = torch.bfloat16) -> LiveHPSPlusPlus:
-        """Network weights to ``dtype`` for inference (the body model stays float32); returns self.
-
-        Casting the weights once beats autocast under inference mode, which re-casts every call.
-        """
-        for name, module in self.named_children():
-            if name != "body":
-                module.to(dtype)
-        return self
-
-    @torch.no_grad()
-    def infer(self, points: torch.Tensor, loc: torch.Tensor,
-              vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
-        """Inference API: pose (axis-angle and 6D), betas, SMPL translation, joints, vertices (float32);
-        ``vertex_ids`` limits the vertices (an empty tensor skips them: capture needs none)."""
-        dtype = next(self.tracker.parameters()).dtype
-        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype), vertex_ids).items()}
-        return {
-            "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
-            "betas": out["betas"],
-            "trans": out["smpl_trans"], "translation": out["translation_kpo"], "joints": out["smpl_joints"],
-            "vertices": out["vertices"],
-        }  # fmt: skip
+        return self.pose_body(self.rotation(local, feature), self.shape(local, feature), translation, vertex_ids)

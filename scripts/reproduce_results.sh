@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
+# On the 2-core CPU of this project: synthesis ~3 min, each training run 20-60 min, evaluation ~5 min.
+set -euo pipefail
+D=${1:-runs/results}
+L=.venv/bin/livehps
+mkdir -p "$D/runs"
+# 1. data: NoiseMotion-style and clean splits; clips are split by clip group with split_seed 0 in
+#    every config, so no test clip is in any training split
+$L synth --config noisemotion --out "$D/noisemotion" --workers 2 --sequences train=240,val=16,test=16
+$L synth --config clean --out "$D/clean" --workers 2 --sequences train=80,val=8,test=16
+TRAIN="$D/noisemotion/train.h5,$D/clean/train.h5"
+VAL="$D/noisemotion/val.h5"
+# 2. the default model and the baselines, same data, same budget (1,600 steps x batch 8)
+$L train --config default --out "$D/runs/livehps_pp" --data "$TRAIN" --val "$VAL"
+$L train --config livehps-baseline --out "$D/runs/livehps" --data "$TRAIN" --val "$VAL"
+$L train --config lidarcap-baseline --out "$D/runs/lidarcap" --data "$TRAIN" --val "$VAL"
+# 3. Table 1, standard and paper-compatible metrics
+CK="LiveHPS++=$D/runs/livehps_pp/checkpoint.pt,LiveHPS=$D/runs/livehps/checkpoint.pt,LiDARCap=$D/runs/lidarcap/checkpoint.pt"
+TEST="$D/noisemotion/test.h5,$D/clean/test.h5"
+$L eval --checkpoint "$CK" --data "$TEST" --out "$D/table1"
+$L eval --checkpoint "$CK" --data "$TEST" --paper-compatible --out "$D/table1_paper"
+# 4. the shipped weights: the default run without optimiser state or guidance network
+.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.train.loop import model_from_checkpoint, save_model; \
+m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
+  "$D/runs/livehps_pp/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt
