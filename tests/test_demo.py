@@ -1,0 +1,39 @@
+"""The shipped demo recording and default model: reproducible from our code, and the demo runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from livehps.capture import DEFAULT_CHECKPOINT, load_model
+from livehps.demo import DEMO_SEQUENCE, build_demo_sequence, run_demo
+
+# the shipped model scores 488 mm / 341 mm on the demo (docs/results.md); an untrained network
+# scores 700-2,900 mm / 530-2,900 mm: these bounds tell the two apart
+DEMO_J_ERR_PST_MAX_MM = 600.0
+DEMO_TRANS_ERR_MAX_MM = 450.0
+
+
+def test_demo_recording_is_what_the_synthesis_makes(tmp_path):
+    rebuilt = build_demo_sequence(tmp_path / "demo.npz")
+    with np.load(DEMO_SEQUENCE) as shipped, np.load(rebuilt) as fresh:
+        assert sorted(shipped.files) == sorted(fresh.files)
+        for key in shipped.files:
+            assert np.array_equal(shipped[key], fresh[key]), key
+
+
+def test_shipped_checkpoint_loads_weights_only():
+    state = torch.load(DEFAULT_CHECKPOINT, weights_only=True)
+    assert state["architecture"] == "livehps++" and "optimizer" not in state
+    assert DEFAULT_CHECKPOINT.stat().st_size < 50e6
+    model = load_model()
+    assert not model.training and model.guidance is None
+
+
+def test_demo_runs_and_scores(tmp_path):
+    written, metrics = run_demo(tmp_path, render_frames=4)
+    names = {p.name for p in written}
+    assert {"motion.npz", "motion.bvh", "motion.glb", "motion.gif", "bev.png"} <= names
+    assert metrics["frames"] == 96
+    assert metrics["j_err_pst"] < DEMO_J_ERR_PST_MAX_MM  # the shipped model, not an untrained one
+    assert metrics["trans_err"] < DEMO_TRANS_ERR_MAX_MM
