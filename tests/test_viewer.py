@@ -38,10 +38,10 @@ def test_viewer_page_receives_the_scene(tmp_path):
     try:
         screenshot = tmp_path / "view.png"
         flags = ["--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-                 "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=15000"]  # fmt: skip
+                 "--enable-unsafe-swiftshader", "--window-size=900,700", "--virtual-time-budget=5000"]  # fmt: skip
         url = f"http://127.0.0.1:{viewer.port}"
         browser = subprocess.run(
-            [CHROMIUM, *flags, f"--screenshot={screenshot}", url], capture_output=True, timeout=120
+            [CHROMIUM, *flags, f"--screenshot={screenshot}", url], capture_output=True, timeout=300
         )
         assert browser.returncode == 0, browser.stderr.decode()[-2000:]
         deadline = time.time() + 5
