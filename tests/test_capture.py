@@ -143,10 +143,10 @@ def test_blended_windows_have_no_seams(model, frames):
     """Jitter next to window borders is no larger than inside windows; plain concatenation of
     non-overlapping windows shows a seam at the border (the test can tell them apart)."""
     sequence = PointSequence(frames[:64], np.arange(48) / 10.0, [f"f{k}" for k in range(48)], 10.0)
-    blended = jerk(capture_sequence(model, sequence, stride=8).joints)
+    blended = jerk(capture_sequence(model, sequence).joints)  # the default: stride 16
     cut = jerk(capture_sequence(model, sequence, stride=32, blend="none").joints[: 32 + 16])
     centre = np.arange(len(blended)) + 1.5  # a third difference spans frames t .. t+3
-    near_border = np.abs((centre % 8) - 0) < 2  # stride 8: a window starts or ends every 8 frames
+    near_border = np.abs((centre % 16) - 0) < 2  # stride 16: a window starts or ends every 16 frames
     assert blended[near_border].mean() <= 1.25 * blended[~near_border].mean()
     seam = np.abs(centre - 16) < 2  # windows [0, 32) and [16, 48): flat weights change at 16 and 32
     assert cut[seam].mean() > 1.5 * blended[seam].mean()

@@ -360,7 +360,7 @@ def capture_command(
     crop: Annotated[bool, typer.Option(help="Raw full scans: find, track and crop every person.")] = False,
     formats: Annotated[str, typer.Option(help="Comma-separated: npz, bvh, glb.")] = "npz,bvh,glb",
     meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
-    stride: Annotated[int | None, typer.Option(help="Frames between overlapping windows (default L/4).")] = None,
+    stride: Annotated[int | None, typer.Option(help="Frames between overlapping windows (default L/2).")] = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Capture SMPL motion (pose, shape, translation) from a LiDAR recording."""

@@ -5,7 +5,7 @@
    frames (the paper's handling of frames without points) and flagged in the output.
 2. Every frame is preprocessed as in training (FPS to 256 points, tiling of small frames, Loc);
    empty frames get their Loc interpolated from the nearest observed frames.
-3. Overlapping windows of the model's length L (``stride`` apart, default L/4) are run in
+3. Overlapping windows of the model's length L (``stride`` apart, default L/2) are run in
    batches; each frame's outputs are blended over the windows that cover it with a Hann-shaped
    weight that vanishes towards window borders, so no seam appears where windows meet.
    Rotations are blended as weighted means of rotation matrices projected back onto SO(3)
@@ -154,7 +154,7 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     """Capture one person's motion from ``sequence`` (the person already cropped)."""
     started = time.perf_counter()
     length = model.config.window
-    stride = stride or max(1, length // 4)
+    stride = stride or max(1, length // 2)  # Hann weights at half overlap sum to ~1: seamless, 2x the frames of L/4
     fps = sequence.fps
     slots, grid_times = time_grid(sequence.timestamps, fps)
     n_slots = len(grid_times)
