@@ -1,5 +1,5 @@
 """Inference latency per 32-frame window at batch 1 (targets: small <= 30 ms; paper fp32 <= 300 ms,
-bf16 weights <= 120 ms) and peak memory."""
+bf16 weights <= 120 ms), the baselines' latencies, and peak memory."""
 
 from __future__ import annotations
 
@@ -34,6 +34,13 @@ def main() -> None:
         if name == "paper":
             bf16 = latency(model.cast_weights(torch.bfloat16), 5)
             print(f"paper bf16 weights: {bf16:7.1f} ms per window (target <= 120)")
+    for architecture in ("livehps", "lidarcap"):
+        for name in ("small", "paper"):
+            model = build_model(
+                architecture, model_config(f"{architecture}-{name}", None, architecture), body=body
+            ).eval()
+            ms = latency(model, 20 if name == "small" else 3)
+            print(f"{architecture} {name}: {ms:7.1f} ms per 32-frame window (fp32)")
     print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 
