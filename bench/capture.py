@@ -17,7 +17,7 @@ from livehps.body import BodyModel
 from livehps.capture import DEFAULT_CHECKPOINT, load_model
 from livehps.capture.io import PointSequence
 from livehps.capture.pipeline import capture_sequence
-from livehps.capture.stream import StreamCapture, latency_summary, send_frames, udp_frames
+from livehps.capture.stream import StreamCapture, latency_summary, latest_frames, send_frames, udp_frames
 from livehps.config import from_dict
 from livehps.lidar.sensor import load_sensor
 from livehps.models import build_model
@@ -44,24 +44,31 @@ def offline(model, frames: list[np.ndarray]) -> float:
 
 
 def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 20.0) -> dict[str, float]:
-    """End-to-end latency: sender stamps wall-clock time; latency = pose emitted - frame sent."""
+    """End-to-end latency: sender stamps wall-clock time; latency = pose emitted - frame sent.
+    Frames that queue up while the network runs join the window; the newest gets the pose."""
     capture = StreamCapture(model)
     for points in frames[:5]:  # warm-up
         capture.push(points, 0.0, 0)
     ready = threading.Event()
     latencies = []
 
+    posed = []
+
     def receive() -> None:
-        for frame_id, stamp, points in udp_frames(port, idle_timeout_s=2.0, ready=ready):
+        for batch in latest_frames(udp_frames(port, idle_timeout_s=2.0, ready=ready)):
+            for _, _, points in batch[:-1]:
+                capture.add(points)
+            frame_id, stamp, points = batch[-1]
             capture.push(points, stamp, frame_id)
             latencies.append(time.time() - stamp)
+            posed.append(len(batch))
 
     thread = threading.Thread(target=receive)
     thread.start()
     ready.wait()
     send_frames(frames, port, "udp", fps, wall_clock=True)
     thread.join()
-    return latency_summary(latencies)
+    return latency_summary(latencies) | {"received": sum(posed)}
 
 
 def main() -> None:

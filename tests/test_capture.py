@@ -367,11 +367,18 @@ def test_stream_directory_source_picks_up_new_files(frames, tmp_path):
 
 
 def test_cli_stream_from_a_folder(frames, checkpoint, tmp_path):
+    """--every-frame poses all frames; by default frames that queued up join the window and only
+    the newest is posed (bounded latency), the last frame always among the posed."""
     source = tmp_path / "frames"
     write_frames(source, frames[:10], "npy")
-    result = CliRunner().invoke(app, ["stream", str(source), "--out", str(tmp_path / "out"), "--checkpoint",
-                                      str(checkpoint), "--idle-timeout", "0.5"])  # fmt: skip
+    common = ["stream", str(source), "--checkpoint", str(checkpoint), "--idle-timeout", "0.5"]
+    result = CliRunner().invoke(app, [*common, "--out", str(tmp_path / "all"), "--every-frame"])
     assert result.exit_code == 0, result.output
-    assert "10 frames; processing latency median" in result.output
-    with np.load(tmp_path / "out" / "stream.npz") as data:
+    assert "10 frames posed of 10 received; processing latency median" in result.output
+    with np.load(tmp_path / "all" / "stream.npz") as data:
         assert data["poses"].shape == (10, 72) and data["latency_s"].shape == (10,)
+    result = CliRunner().invoke(app, [*common, "--out", str(tmp_path / "latest")])
+    assert result.exit_code == 0, result.output
+    with np.load(tmp_path / "latest" / "stream.npz") as data:
+        posed, last = len(data["poses"]), int(data["frame_id"][-1])
+    assert f"{posed} frames posed of 10 received" in result.output and 1 <= posed <= 10 and last == 9

@@ -425,28 +425,39 @@ def stream_command(
     fps: Annotated[float, typer.Option(help="Frame rate of a folder source (Hz).")] = 10.0,
     idle_timeout: Annotated[float, typer.Option(help="Stop after this many seconds without a frame.")] = 5.0,
     max_frames: Annotated[int, typer.Option(help="Stop after this many frames (0: no limit).")] = 0,
+    every_frame: Annotated[bool, typer.Option(help="A pose for every frame even when falling behind.")] = False,
     body_model: BodyModelOption = None,
 ) -> None:
-    """Live capture: poses for frames as they arrive (causal sliding window), with latency figures."""
+    """Live capture: poses for frames as they arrive (causal sliding window), with latency figures.
+
+    When processing falls behind, frames that queued up join the window but only the newest gets
+    a pose (bounded latency); --every-frame poses all of them instead."""
     import numpy as np
 
     from livehps.capture import CaptureInputError, load_model
-    from livehps.capture.stream import StreamCapture, latency_summary, source_frames
+    from livehps.capture.stream import StreamCapture, latency_summary, latest_frames, source_frames
 
     body = _load_body(body_model)
     try:
         capture = StreamCapture(load_model(checkpoint, body))
-        poses, trans, joints, times, latencies, betas = [], [], [], [], [], None
-        for frame_id, timestamp, points in source_frames(source, fps, idle_timeout):
+        poses, trans, joints, times, latencies, frame_ids, betas, seen = [], [], [], [], [], [], None, 0
+        frames = source_frames(source, fps, idle_timeout)
+        batches = ([frame] for frame in frames) if every_frame else latest_frames(frames)
+        for batch in batches:
+            for _, _, points in batch[:-1]:
+                capture.add(points)
+            frame_id, timestamp, points = batch[-1]
             pose = capture.push(points, timestamp, frame_id)
+            seen += len(batch)
             # keep only what the output file needs: (24, 3) + (3,) + (24, 3) per frame
             poses.append(pose.poses)
             trans.append(pose.trans)
             joints.append(pose.joints)
             times.append(timestamp)
             latencies.append(pose.latency_s)
+            frame_ids.append(frame_id)
             betas = pose.betas
-            if max_frames and len(poses) >= max_frames:
+            if max_frames and seen >= max_frames:
                 break
     except (CaptureInputError, FileNotFoundError, OSError) as error:
         typer.echo(f"error: {error}", err=True)
@@ -458,10 +469,10 @@ def stream_command(
     rate = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else fps
     np.savez(out / "stream.npz", poses=np.reshape(poses, (len(poses), -1)), trans=np.asarray(trans), betas=betas,
              joints=np.asarray(joints), timestamps=np.asarray(times), mocap_framerate=np.float64(rate),
-             gender=np.array("neutral"), latency_s=np.asarray(latencies))  # fmt: skip
+             gender=np.array("neutral"), latency_s=np.asarray(latencies), frame_id=np.asarray(frame_ids))  # fmt: skip
     summary = latency_summary(latencies)
-    typer.echo(f"{summary['frames']} frames; processing latency median {summary['median_ms']:.1f} ms, "
-               f"p99 {summary['p99_ms']:.1f} ms -> {out / 'stream.npz'}")  # fmt: skip
+    typer.echo(f"{summary['frames']} frames posed of {seen} received; processing latency median "
+               f"{summary['median_ms']:.1f} ms, p99 {summary['p99_ms']:.1f} ms -> {out / 'stream.npz'}")  # fmt: skip
 
 
 @app.command("view")

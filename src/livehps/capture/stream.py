@@ -57,16 +57,19 @@ class StreamCapture:
         self.loc: deque[np.ndarray] = deque(maxlen=self.length)
         self.last_loc: np.ndarray | None = None
 
-    @torch.no_grad()
-    def push(self, points: np.ndarray, timestamp: float, frame_id: int) -> StreamPose:
-        """Add one frame of world points (N, 3) and return its pose."""
-        started = time.perf_counter()
+    def add(self, points: np.ndarray) -> None:
+        """Preprocess one frame of world points (N, 3) into the window (no network run)."""
         centred, loc, valid = normalise_frame(points, self.n_points)
         if not valid:  # an empty frame: hold the last known position (Loc interpolation is not causal)
             loc = self.last_loc if self.last_loc is not None else loc
         self.last_loc = loc
         self.points.append(centred.astype(np.float32))
         self.loc.append(loc)
+
+    @torch.no_grad()
+    def pose(self, timestamp: float, frame_id: int, started: float | None = None) -> StreamPose:
+        """Run the network on the window; the pose of its newest frame."""
+        started = time.perf_counter() if started is None else started
         pad = self.length - len(self.points)
         window_points = np.stack([self.points[0]] * pad + list(self.points))
         window_loc = np.stack([self.loc[0]] * pad + list(self.loc))
@@ -75,6 +78,46 @@ class StreamCapture:
         return StreamPose(frame_id, timestamp, out["pose_axis_angle"][0, -1].numpy(), out["trans"][0, -1].numpy(),
                           out["betas"][0].numpy(), out["joints"][0, -1].numpy(),
                           time.perf_counter() - started)  # fmt: skip
+
+    def push(self, points: np.ndarray, timestamp: float, frame_id: int) -> StreamPose:
+        """Add one frame and return its pose."""
+        started = time.perf_counter()
+        self.add(points)
+        return self.pose(timestamp, frame_id, started)
+
+
+def latest_frames(frames: Iterator[tuple[int, float, np.ndarray]]) -> Iterator[list[tuple[int, float, np.ndarray]]]:
+    """Read ``frames`` on a thread; yield every frame that arrived since the last yield (at least
+    one). A consumer that adds them all to its window but runs the network on the newest keeps its
+    latency bounded by one network run when it cannot keep up (the older frames get no pose)."""
+    import queue
+    import threading
+
+    arrived: queue.Queue = queue.Queue()
+    done = object()
+
+    def read() -> None:
+        try:
+            for frame in frames:
+                arrived.put(frame)
+        except Exception as error:  # handed to the consumer, raised there
+            arrived.put(error)
+        arrived.put(done)
+
+    threading.Thread(target=read, daemon=True).start()
+    while True:
+        batch = [arrived.get()]
+        while not arrived.empty():
+            batch.append(arrived.get())
+        finished = any(item is done for item in batch)
+        errors = [item for item in batch if isinstance(item, Exception)]
+        if errors:
+            raise errors[0]
+        batch = [item for item in batch if item is not done]
+        if batch:
+            yield batch
+        if finished:
+            return
 
 
 def encode_frame(points: np.ndarray, timestamp: float, frame_id: int) -> bytes:
