@@ -8,7 +8,7 @@ import torch
 from livehps.capture import DEFAULT_CHECKPOINT, load_model
 from livehps.demo import DEMO_SEQUENCE, build_demo_sequence, run_demo
 
-# the shipped model scores 488 mm / 341 mm on the demo (docs/results.md); an untrained network
+# the shipped model scores 489 mm / 341 mm on the demo (docs/results.md); an untrained network
 # scores 700-2,900 mm / 530-2,900 mm: these bounds tell the two apart
 DEMO_J_ERR_PST_MAX_MM = 600.0
 DEMO_TRANS_ERR_MAX_MM = 450.0
