@@ -45,7 +45,10 @@ def offline(model, frames: list[np.ndarray]) -> float:
 
 def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 20.0) -> dict[str, float]:
     """End-to-end latency: sender stamps wall-clock time; latency = pose emitted - frame sent.
-    Frames that queue up while the network runs join the window; the newest gets the pose."""
+    Frames that queue up while the network runs join the window; the newest gets the pose.
+    One torch thread, as ``livehps stream``'s default (a 2-thread pool gave 3x the p99 here)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     capture = StreamCapture(model)
     for points in frames[:5]:  # warm-up
         capture.push(points, 0.0, 0)
@@ -68,6 +71,7 @@ def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 
     ready.wait()
     send_frames(frames, port, "udp", fps, wall_clock=True)
     thread.join()
+    torch.set_num_threads(threads)
     return latency_summary(latencies) | {"received": sum(posed)}
 
 
@@ -88,7 +92,7 @@ def main() -> None:
         target = " (target p99 <= 50)" if name == "small" else ""
         print(
             f"{label}: streaming at 20 Hz: median {lat['median_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms, "
-            f"max {lat['max_ms']:.1f} ms over {lat['frames']} frames{target}"
+            f"max {lat['max_ms']:.1f} ms; {lat['frames']} of {lat['received']} frames posed{target}"
         )
 
 

@@ -426,6 +426,7 @@ def stream_command(
     idle_timeout: Annotated[float, typer.Option(help="Stop after this many seconds without a frame.")] = 5.0,
     max_frames: Annotated[int, typer.Option(help="Stop after this many frames (0: no limit).")] = 0,
     every_frame: Annotated[bool, typer.Option(help="A pose for every frame even when falling behind.")] = False,
+    threads: Annotated[int, typer.Option(help="Torch threads (1 keeps latency spikes lowest).")] = 1,
     body_model: BodyModelOption = None,
 ) -> None:
     """Live capture: poses for frames as they arrive (causal sliding window), with latency figures.
@@ -433,10 +434,12 @@ def stream_command(
     When processing falls behind, frames that queued up join the window but only the newest gets
     a pose (bounded latency); --every-frame poses all of them instead."""
     import numpy as np
+    import torch
 
     from livehps.capture import CaptureInputError, load_model
     from livehps.capture.stream import StreamCapture, latency_summary, latest_frames, source_frames
 
+    torch.set_num_threads(threads)  # a batch-1 window gains little from a pool that the reader thread preempts
     body = _load_body(body_model)
     try:
         capture = StreamCapture(load_model(checkpoint, body))
