@@ -7,7 +7,6 @@ import numpy as np
 from livehps.body import BodyModel
 from livehps.lidar.raycast import HUMAN, PERSON, MeshInstance, cast_rays, ground_quad
 from livehps.lidar.sensor import load_sensor
-from livehps.motion.ops import offset_path
 from livehps.motion.procedural import locomotion, random_joint_motion
 from livehps.scene.compose import place_motion, pose_frames
 
@@ -26,7 +25,6 @@ def two_people_scans(body: BodyModel, n_frames: int = 20, fps: float = 10.0, see
         place_motion(walk, body, np.array([7.0, -2.5]), rng),
         place_motion(still, body, np.array([8.0, 3.0]), rng),
     ]
-    people = [offset_path(p, np.zeros(3)) for p in people]
     posed = [pose_frames(p, body) for p in people]
     origin = np.array([0.0, 0.0, sensor.mounting_height_m])
     directions, _ = sensor.ray_directions()
