@@ -138,3 +138,44 @@ def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
     summaries = json.loads((tmp_path / "abl" / "ablation.json").read_text())
     full, ablated = (next(iter(summaries[v].values())) for v in ("full", "w/o NVP+KPO"))
     assert full["j_err_pst"] != ablated["j_err_pst"]
+
+
+def test_simulated_imus_follow_the_motion(body_b):
+    """Noise-free readings: segment orientations are the FK global rotations; a segment moving at
+    constant velocity reads zero acceleration; noisy readings stay within the noise model."""
+    from livehps.data.imu import global_rotations, simulate_imus
+
+    clip = locomotion(2, body_b, seconds=2, fps=10.0)
+    with torch.no_grad():
+        joints = body_b(torch.as_tensor(clip.poses, dtype=torch.float32), None,
+                        torch.as_tensor(clip.trans, dtype=torch.float32)).joints.numpy()  # fmt: skip
+    clean = simulate_imus(clip.poses, joints, 10.0, seed=None)
+    assert clean.shape == (clip.n_frames, 4, 12)
+    assert np.allclose(clean[:, 0, :9].reshape(-1, 3, 3), global_rotations(clip.poses)[:, 18], atol=1e-5)
+    still = np.repeat(clip.poses[:1], 10, 0)
+    moving = joints[:1] + np.arange(10)[:, None, None] * np.array([0.1, 0.0, 0.0])  # 1 m/s, no acceleration
+    assert np.abs(simulate_imus(still, moving, 10.0, seed=None)[:, :, 9:]).max() < 1e-3
+    noisy = simulate_imus(clip.poses, joints, 10.0, seed=3)
+    assert 0.1 < np.abs(noisy[:, :, 9:] - clean[:, :, 9:]).std() < 0.6  # 0.3 m/s^2 per axis
+
+
+def test_lip_trains_with_imus_and_is_refused_by_capture(tmp_path, split_path, body_b):
+    from livehps.capture.io import PointSequence
+    from livehps.capture.pipeline import capture_sequence
+
+    stages = [Stage("all", 40, ["tbt", "smpl"], ["tracker", "imu", "rotation", "shape"], lr=3e-3)]
+    config = TrainConfig(model="lip-small", architecture="lip", train_data=[str(split_path)], window=8,
+                         batch_size=4, stages=stages, warmup_steps=2, checkpoint_every=1000, threads=1)  # fmt: skip
+    torch.manual_seed(0)
+    first = train(config, tmp_path / "a", body=body_b, progress=False, stop_after=1)
+    last = train(config, tmp_path / "b", body=body_b, progress=False)
+    assert last["smpl_joints"] < 0.5 * first["smpl_joints"], (first, last)
+    model = build_model("lip", model_config("lip-small", {"window": 16}, "lip"), body=body_b).eval()
+    with pytest.raises(ValueError, match="needs IMU"):
+        model.infer(torch.zeros(1, 16, 256, 3), torch.zeros(1, 16, 3))
+    with pytest.raises(ValueError, match="IMU readings"):
+        capture_sequence(model, PointSequence([np.ones((5, 3))] * 16, np.arange(16) / 10.0, ["f"] * 16, 10.0))
+    lip_path = save_model(tmp_path / "lip.pt", model, "lip", body_b)
+    result = CliRunner().invoke(app, ["eval", "--checkpoint", f"LIP={lip_path}", "--data", str(split_path)])
+    assert result.exit_code == 0, result.output
+    assert "| LIP |" in result.output

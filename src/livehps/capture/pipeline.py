@@ -152,6 +152,8 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int, batch: 
 def capture_sequence(model, sequence: PointSequence, stride: int | None = None, batch: int = 16,
                      blend: str = "hann") -> CaptureResult:  # fmt: skip
     """Capture one person's motion from ``sequence`` (the person already cropped)."""
+    if getattr(model, "uses_imu", False):
+        raise ValueError("this model (LIP) needs IMU readings with the points; capture reads point clouds only")
     started = time.perf_counter()
     length = model.config.window
     stride = stride or max(1, length // 2)  # Hann weights at half overlap sum to ~1: seamless, 2x the frames of L/4

@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from livehps.body import BodyModel
+from livehps.data.imu import simulate_imus
 from livehps.data.preprocess import fill_missing_loc
 from livehps.data.storage import SynthSplit
 from livehps.eval.metrics import SequenceMetrics, sequence_metrics, summarise
@@ -52,9 +53,13 @@ def predict_sequence(model, split: SynthSplit, sequence: int) -> dict[str, np.nd
     trans = np.zeros((n_frames, 3))
     filled = np.zeros(n_frames, dtype=bool)
     for start in starts:
-        window = split.window(sequence, start, length, ("points", "loc", "valid"))
+        window = split.window(sequence, start, length, ("points", "loc", "valid", "poses", "joints"))
         loc = fill_missing_loc(window["loc"], window["valid"])
-        out = model.infer(torch.as_tensor(window["points"])[None], torch.as_tensor(loc)[None])
+        inputs = {}
+        if getattr(model, "uses_imu", False):  # LIP: IMU readings simulated from the ground truth
+            imu = simulate_imus(window["poses"], window["joints"], float(window["fps"]), sequence * 10_007 + start)
+            inputs["imu"] = torch.as_tensor(imu)[None]
+        out = model.infer(torch.as_tensor(window["points"])[None], torch.as_tensor(loc)[None], **inputs)
         new = ~filled[start : start + length]
         frames = np.arange(start, start + length)[new]
         poses[frames] = out["pose_axis_angle"][0].numpy()[new]

@@ -3,6 +3,10 @@
 - ``livehps`` (LiveHPS, CVPR 2024; REFERENCE section 2): frame-normalised point body tracker
   (PointNet + bi-GRU) -> joint refinement block -> per-frame translation by cross-attention of
   the refined joints to the points -> rotation block (24 x 6D) -> shape block (one beta).
+- ``lip`` (LIP, LiDAR-aided inertial poser): LiDAR plus 4 IMUs (forearms, lower legs; simulated
+  from the ground truth, ``data/imu.py``): per-frame PointNet feature + an IMU embedding -> bi-GRU
+  -> joints and translation offset -> rotation block (24 x 6D) -> shape block. It needs IMU
+  readings: evaluation simulates them, capture (points only) refuses the model.
 - ``lidarcap`` (LiDARCap, CVPR 2022): PointNet++ set abstraction per frame -> 2-layer bi-GRU ->
   24 joints -> ST-GCN over the SMPL skeleton and time -> 24 x 6D. LiDARCap estimates no shape
   and no translation: betas are the mean shape (zeros) and the pelvis is put at the point mean
@@ -82,6 +86,41 @@ class LiveHPS(BodyModelHead):
         out = {"feature": feature, "joints_tbt": joints_local + loc[:, :, None], "translation_tbt": loc,
                "offset_tbt": torch.zeros_like(loc), "joints_kpo": joints, "joints_refined": joints,
                "translation_kpo": translation, "offset_kpo": translation_offset(loc, translation)}  # fmt: skip
+        root_relative = joints - joints[:, :, :1]
+        out.update(self.pose_body(self.rotation(root_relative, feature), self.shape(root_relative, feature),
+                                  translation, vertex_ids))  # fmt: skip
+        return out
+
+
+@register("lip")
+class LIP(BodyModelHead):
+    """LiDAR + IMU fusion: IMU features added to the frame's point feature before the bi-GRU."""
+
+    uses_imu = True
+
+    def __init__(self, config: ModelConfig, body: BodyModel | None = None):
+        super().__init__()
+        self.config = config
+        self.body = body or BodyModel()
+        self.tracker = BodyTracker(config, use_trajectory=False)
+        self.imu = mlp([4 * 12, config.feature_dim, config.feature_dim])
+        self.rotation = SolverBlock(config, 6, pooled=False)
+        self.shape = SolverBlock(config, self.body.n_betas, pooled=True)
+
+    def forward(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None,
+                imu: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        """points (B, L, P, 3), loc (B, L, 3), imu (B, L, 4, 12) orientation (9) + acceleration (3)."""
+        if imu is None:
+            raise ValueError("LIP needs IMU readings (imu=(B, L, 4, 12))")
+        batch, length, n_points, _ = points.shape
+        _, frame = self.tracker.points(points.reshape(batch * length, n_points, 3))
+        frame = frame.view(batch, length, -1) + self.imu(imu.flatten(2))
+        feature, _ = self.tracker.gru(frame)
+        joints = self.tracker.joints(feature).view(batch, length, N_JOINTS, 3) + loc[:, :, None]
+        translation = loc - self.tracker.offset(feature)
+        out = {"feature": feature, "joints_tbt": joints, "translation_tbt": translation,
+               "offset_tbt": loc - translation, "joints_kpo": joints, "translation_kpo": translation,
+               "offset_kpo": loc - translation}  # fmt: skip
         root_relative = joints - joints[:, :, :1]
         out.update(self.pose_body(self.rotation(root_relative, feature), self.shape(root_relative, feature),
                                   translation, vertex_ids))  # fmt: skip

@@ -41,13 +41,16 @@ class BodyModelHead(nn.Module):
         return self
 
     @torch.no_grad()
-    def infer(self, points: torch.Tensor, loc: torch.Tensor,
-              vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+    def infer(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None,
+              **inputs: torch.Tensor) -> dict[str, torch.Tensor]:  # fmt: skip
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> pose (axis-angle, 6D, matrices),
         betas, SMPL trans, pelvis translation, joints, vertices (float32); ``vertex_ids`` limits
-        the vertices (an empty tensor skips them: capture needs none)."""
+        the vertices (an empty tensor skips them: capture needs none); ``inputs``: a model's extra
+        inputs (LIP: ``imu`` (B, L, 4, 12))."""
         dtype = next(p for n, p in self.named_parameters() if not n.startswith("body")).dtype
-        out = {key: value.float() for key, value in self.forward(points.to(dtype), loc.to(dtype), vertex_ids).items()}
+        extra = {key: value.to(dtype) for key, value in inputs.items()}
+        out = self.forward(points.to(dtype), loc.to(dtype), vertex_ids, **extra)
+        out = {key: value.float() for key, value in out.items()}
         return {
             "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
             "betas": out["betas"], "trans": out["smpl_trans"], "translation": out["translation_kpo"],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-MODULES = ("guidance", "tracker", "velocity", "optimizer", "translation", "rotation", "shape")
+MODULES = ("guidance", "tracker", "imu", "velocity", "optimizer", "translation", "rotation", "shape")
 LOSS_GROUPS = ("guidance", "distill", "tbt", "nvp", "kpo", "smpl")
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from livehps.data.imu import simulate_imus
 from livehps.data.preprocess import fill_missing_loc
 from livehps.data.storage import SynthSplit
 from livehps.rotations import axis_angle_to_matrix, matrix_to_rot6d
@@ -41,11 +42,12 @@ class WindowDataset(Dataset):
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
         split, sequence, start = self.index[item]
         raw = self.splits[split].window(sequence, start, self.window, KEYS)
-        return window_tensors(raw)
+        return window_tensors(raw, imu_seed=(split * 100_003 + sequence) * 10_007 + start)
 
 
-def window_tensors(raw: dict) -> dict[str, torch.Tensor]:
-    """Stored arrays of one window -> the tensors the losses use."""
+def window_tensors(raw: dict, imu_seed: int | None = 0) -> dict[str, torch.Tensor]:
+    """Stored arrays of one window -> the tensors the losses use (and simulated IMU readings for
+    LIP, their noise seeded by ``imu_seed``)."""
     loc = fill_missing_loc(raw["loc"], raw["valid"])
     human = raw["human_points"].astype(np.float32)
     has_human = raw["n_human"] > 0
@@ -66,4 +68,5 @@ def window_tensors(raw: dict) -> dict[str, torch.Tensor]:
         "valid": torch.as_tensor(raw["valid"]),
         "has_human": torch.as_tensor(has_human),
         "fps": torch.tensor(float(raw["fps"])),
+        "imu": torch.as_tensor(simulate_imus(raw["poses"], raw["joints"], float(raw["fps"]), imu_seed)),
     }

@@ -106,6 +106,11 @@ def gt_vertices(
     return out.vertices.view(batch_size, length, -1, 3)
 
 
+def extra_inputs(model: nn.Module, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Inputs beyond the points that a model takes (LIP: the simulated IMU readings)."""
+    return {"imu": batch["imu"]} if getattr(model, "uses_imu", False) else {}
+
+
 def step_losses(
     model: nn.Module, batch: dict[str, torch.Tensor], stage: Stage, weights: LossWeights, vertex_stride: int = 1
 ) -> dict[str, torch.Tensor]:
@@ -124,7 +129,7 @@ def step_losses(
         if "distill" in terms and core.guidance is not None:
             with torch.no_grad():
                 teacher = core.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
-        out = model(batch["points"], batch["loc"], vertex_ids)
+        out = model(batch["points"], batch["loc"], vertex_ids, **extra_inputs(core, batch))
         vertices = gt_vertices(core.body, batch, vertex_ids) if "smpl" in terms else None
         losses.update(network_losses(out, batch, vertices, weights, terms, teacher))
     return losses
@@ -202,7 +207,7 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
         items = [dataset[i] for i in range(start, min(start + config.batch_size, len(dataset), config.val_windows))]
         batch = {key: torch.stack([item[key] for item in items]) for key in items[0]}
-        out = core(batch["points"], batch["loc"])
+        out = core(batch["points"], batch["loc"], **extra_inputs(core, batch))
         errors.append((out["smpl_joints"] - batch["joints"]).norm(dim=-1).mean())
         local = out["smpl_joints"] - out["smpl_joints"][:, :, :1]
         aligned.append((local - (batch["joints"] - batch["joints"][:, :, :1])).norm(dim=-1).mean())
