@@ -15,8 +15,9 @@ VAL="$D/noisemotion/val.h5"
 $L train --config default --out "$D/runs/livehps_pp" --data "$TRAIN" --val "$VAL"
 $L train --config livehps-baseline --out "$D/runs/livehps" --data "$TRAIN" --val "$VAL"
 $L train --config lidarcap-baseline --out "$D/runs/lidarcap" --data "$TRAIN" --val "$VAL"
+$L train --config lip-baseline --out "$D/runs/lip" --data "$TRAIN" --val "$VAL"  # IMUs simulated from GT
 # 3. Table 1, standard and paper-compatible metrics
-CK="LiveHPS++=$D/runs/livehps_pp/checkpoint.pt,LiveHPS=$D/runs/livehps/checkpoint.pt,LiDARCap=$D/runs/lidarcap/checkpoint.pt"
+CK="LiveHPS++=$D/runs/livehps_pp/checkpoint.pt,LiveHPS=$D/runs/livehps/checkpoint.pt,LiDARCap=$D/runs/lidarcap/checkpoint.pt,LIP=$D/runs/lip/checkpoint.pt"
 TEST="$D/noisemotion/test.h5,$D/clean/test.h5"
 $L eval --checkpoint "$CK" --data "$TEST" --out "$D/table1"
 $L eval --checkpoint "$CK" --data "$TEST" --paper-compatible --out "$D/table1_paper"
