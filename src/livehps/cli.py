@@ -283,7 +283,8 @@ def eval_command(
 
     from livehps.data.sources import resolve_data
     from livehps.data.storage import SynthSplit
-    from livehps.eval.report import evaluate_detailed, markdown_table, split_label, write_report
+    from livehps.eval.evaluate import evaluate_detailed
+    from livehps.eval.report import markdown_table, split_label, write_report
     from livehps.train.loop import CheckpointError
 
     body = _load_body(body_model)

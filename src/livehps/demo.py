@@ -45,14 +45,12 @@ def build_demo_sequence(path: Path = DEMO_SEQUENCE, body_path: str | None = None
     return path
 
 
-def demo_metrics(result, gt: dict[str, np.ndarray], body: BodyModel) -> dict[str, float]:
-    """The paper's metrics of a capture against the demo's ground truth (standard definitions)."""
+def demo_metrics(result, truth: dict[str, np.ndarray], body: BodyModel) -> dict[str, float]:
+    """The paper's metrics of a capture against the demo's posed ground truth (standard definitions)."""
     from livehps.eval.evaluate import posed
     from livehps.eval.metrics import sequence_metrics
 
-    n_frames = result.n_frames
-    pred = posed(body, result.poses, np.repeat(result.betas[None], n_frames, 0), result.trans)
-    truth = posed(body, gt["gt_poses"], np.repeat(gt["gt_betas"][None], n_frames, 0), gt["gt_trans"])
+    pred = posed(body, result.poses, np.repeat(result.betas[None], result.n_frames, 0), result.trans)
     return sequence_metrics(pred, truth, result.fps).as_dict()
 
 
@@ -68,13 +66,13 @@ def run_demo(out: Path, body: BodyModel | None = None, checkpoint: Path | None =
     sequence = read_input(DEMO_SEQUENCE)
     (result,) = capture(sequence, model=model)
     written = write_outputs(result, sequence.frames, sequence.timestamps, out, "motion", body)
-    with np.load(DEMO_SEQUENCE, allow_pickle=False) as data:
-        gt = {key: data[key] for key in data.files}
-    metrics = demo_metrics(result, gt, body)
     from livehps.eval.evaluate import posed
 
-    gt_pelvis = posed(body, gt["gt_poses"], np.repeat(gt["gt_betas"][None], result.n_frames, 0), gt["gt_trans"])
-    trajectories = {"ground truth": gt_pelvis["joints"][:, 0], "LiveHPS++ (shipped)": result.joints[:, 0]}
+    with np.load(DEMO_SEQUENCE, allow_pickle=False) as data:
+        gt = {key: data[key] for key in data.files}
+    truth = posed(body, gt["gt_poses"], np.repeat(gt["gt_betas"][None], result.n_frames, 0), gt["gt_trans"])
+    metrics = demo_metrics(result, truth, body)
+    trajectories = {"ground truth": truth["joints"][:, 0], "LiveHPS++ (shipped)": result.joints[:, 0]}
     written.append(save_bev(trajectories, out / "bev.png", np.concatenate(sequence.frames)))
     written.append(render_capture(out / "motion.npz", out / "motion.gif", body, max_frames=render_frames))
     return written, metrics

@@ -13,7 +13,8 @@ import json
 from pathlib import Path
 
 from livehps.data.storage import SynthSplit
-from livehps.eval.report import COLUMNS, evaluate_detailed, split_label
+from livehps.eval.evaluate import evaluate_detailed
+from livehps.eval.report import COLUMNS, split_label
 from livehps.train.config import TrainConfig
 from livehps.train.loop import model_from_checkpoint, train
 

@@ -7,6 +7,8 @@ prediction). Ground truth: the stored SMPL parameters posed on the same body mod
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 import torch
 
@@ -69,18 +71,47 @@ def predict_sequence(model, split: SynthSplit, sequence: int) -> dict[str, np.nd
     return {"poses": poses, "betas": betas, "trans": trans}
 
 
-def evaluate_split(model, split: SynthSplit, paper_compatible: bool = False) -> tuple[list[SequenceMetrics], dict]:
-    """Metrics of every sequence of ``split`` and their frame-weighted summary."""
+@dataclass
+class SplitResult:
+    """One method on one split: summary, per-sequence metrics, and per-frame details for plots."""
+
+    summary: dict
+    sequences: list[dict]  # per-sequence rows: metrics, noise ratio, distance
+    metrics: list[SequenceMetrics] = field(default_factory=list)
+    pelvis: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (pred, gt) (T, 3) per sequence
+    frame_error_mm: list[np.ndarray] = field(default_factory=list)  # (T,) global joint error
+    noise_ratio: list[np.ndarray] = field(default_factory=list)
+    distance: list[np.ndarray] = field(default_factory=list)
+
+
+def evaluate_detailed(model, split: SynthSplit, paper_compatible: bool = False) -> SplitResult:
+    """Every sequence of ``split``: metrics plus the per-frame data of the plots."""
     body = model.body
-    per_sequence = []
+    result = SplitResult({}, [])
     for sequence in range(split.n_sequences):
         prediction = predict_sequence(model, split, sequence)
         if prediction is None:
             continue
-        gt = split.window(sequence, 0, split.sequence_length(sequence), ("poses", "betas", "trans"))
+        n_frames = split.sequence_length(sequence)
+        gt = split.window(sequence, 0, n_frames, ("poses", "betas", "trans", "noise_ratio", "distance"))
         pred_posed = posed(body, prediction["poses"], prediction["betas"], prediction["trans"])
         gt_posed = posed(body, gt["poses"], gt["betas"], gt["trans"])
-        per_sequence.append(sequence_metrics(pred_posed, gt_posed, float(gt["fps"]), paper_compatible))
-    if not per_sequence:
+        metrics = sequence_metrics(pred_posed, gt_posed, float(gt["fps"]), paper_compatible)
+        result.metrics.append(metrics)
+        result.sequences.append({"sequence": sequence, **metrics.as_dict(),
+                                 "noise_ratio": float(gt["noise_ratio"].mean()),
+                                 "distance_m": float(gt["distance"].mean())})  # fmt: skip
+        result.pelvis.append((pred_posed["joints"][:, 0], gt_posed["joints"][:, 0]))
+        result.frame_error_mm.append(1000 * np.linalg.norm(pred_posed["joints"] - gt_posed["joints"], axis=-1).mean(1))
+        result.noise_ratio.append(np.asarray(gt["noise_ratio"], dtype=np.float64))
+        result.distance.append(np.asarray(gt["distance"], dtype=np.float64))
+    if not result.metrics:
         raise ValueError(f"{split.path}: no sequence is as long as the model's window ({model.config.window})")
-    return per_sequence, summarise(per_sequence)
+    result.summary = summarise(result.metrics)
+    return result
+
+
+def evaluate_split(model, split: SynthSplit, paper_compatible: bool = False) -> tuple[list[SequenceMetrics], dict]:
+    """Metrics of every sequence of ``split`` and their frame-weighted summary."""
+    result = evaluate_detailed(model, split, paper_compatible)
+    return result.metrics, result.summary

@@ -6,58 +6,15 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from livehps.data.storage import SynthSplit
-from livehps.eval.evaluate import posed, predict_sequence
-from livehps.eval.metrics import sequence_metrics, summarise
+from livehps.eval.evaluate import SplitResult
 
 COLUMNS = [("j_err_ps", "J Err (PS) mm"), ("v_err_ps", "V Err (PS) mm"), ("j_err_pst", "J Err (PST) mm"),
            ("v_err_pst", "V Err (PST) mm"), ("ang_err", "Ang Err deg"), ("accel_err", "Accel Err m/s^2"),
            ("jitter", "Jitter 10^2 m/s^3"), ("pa_mpjpe", "PA-MPJPE mm"), ("trans_err", "Transl. mm")]  # fmt: skip
-
-
-@dataclass
-class SplitResult:
-    """One method on one split: summary, per-sequence metrics, and per-frame details for plots."""
-
-    summary: dict
-    sequences: list[dict]
-    pelvis: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (pred, gt) (T, 3) per sequence
-    frame_error_mm: list[np.ndarray] = field(default_factory=list)  # (T,) global joint error
-    noise_ratio: list[np.ndarray] = field(default_factory=list)
-    distance: list[np.ndarray] = field(default_factory=list)
-
-
-def evaluate_detailed(model, split: SynthSplit, paper_compatible: bool = False) -> SplitResult:
-    """Every sequence of ``split``: metrics plus the per-frame data of the plots."""
-    body = model.body
-    result = SplitResult({}, [])
-    per_sequence = []
-    for sequence in range(split.n_sequences):
-        prediction = predict_sequence(model, split, sequence)
-        if prediction is None:
-            continue
-        n_frames = split.sequence_length(sequence)
-        gt = split.window(sequence, 0, n_frames, ("poses", "betas", "trans", "noise_ratio", "distance"))
-        pred_posed = posed(body, prediction["poses"], prediction["betas"], prediction["trans"])
-        gt_posed = posed(body, gt["poses"], gt["betas"], gt["trans"])
-        metrics = sequence_metrics(pred_posed, gt_posed, float(gt["fps"]), paper_compatible)
-        per_sequence.append(metrics)
-        result.sequences.append({"sequence": sequence, **metrics.as_dict(),
-                                 "noise_ratio": float(gt["noise_ratio"].mean()),
-                                 "distance_m": float(gt["distance"].mean())})  # fmt: skip
-        result.pelvis.append((pred_posed["joints"][:, 0], gt_posed["joints"][:, 0]))
-        result.frame_error_mm.append(1000 * np.linalg.norm(pred_posed["joints"] - gt_posed["joints"], axis=-1).mean(1))
-        result.noise_ratio.append(np.asarray(gt["noise_ratio"], dtype=np.float64))
-        result.distance.append(np.asarray(gt["distance"], dtype=np.float64))
-    if not per_sequence:
-        raise ValueError(f"{split.path}: no sequence is as long as the model's window ({model.config.window})")
-    result.summary = summarise(per_sequence)
-    return result
 
 
 def split_label(path: str | Path) -> str:
