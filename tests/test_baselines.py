@@ -110,16 +110,17 @@ def test_eval_report_is_bit_reproducible(tmp_path, split_path, body_b):
 
 
 def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
-    """Two variants at a tiny equal budget; the table has their rows, the dropped stage's steps
-    move to fine-tuning, and the variants compute different things."""
+    """Three variants at a tiny equal budget; the table has their rows, the dropped stage's steps
+    move to fine-tuning, the variants compute different things, a translation head is trained."""
     from livehps.eval.ablate import variant_config
 
     config = {"model": "small", "window": 16, "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 100,
               "validate_every": 1000, "threads": 1, "model_overrides": {"window": 16},
               "stages": [{"name": "guidance", "steps": 2, "losses": ["guidance"], "train": ["guidance"]},
-                         {"name": "nvp_kpo", "steps": 2, "losses": ["nvp", "kpo"], "train": ["velocity", "optimizer"]},
+                         {"name": "nvp_kpo", "steps": 2, "losses": ["nvp", "kpo"],
+                          "train": ["velocity", "optimizer", "translation"]},
                          {"name": "all", "steps": 2, "losses": ["distill", "tbt", "nvp", "kpo", "smpl"],
-                          "train": ["tracker", "velocity", "optimizer", "rotation", "shape"]}]}  # fmt: skip
+                          "train": ["tracker", "velocity", "optimizer", "translation", "rotation", "shape"]}]}  # fmt: skip
     import yaml
 
     (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(config))
@@ -131,13 +132,20 @@ def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
     assert no_kpo.stages[-1].losses == ["distill", "tbt", "smpl"]
     result = CliRunner().invoke(app, ["ablate", "--out", str(tmp_path / "abl"), "--data", str(split_path),
                                       "--test", str(split_path), "--config", str(tmp_path / "tiny.yaml"),
-                                      "--variants", "full,w/o NVP+KPO"])  # fmt: skip
+                                      "--variants", "full,w/o NVP+KPO,LiveHPS translation"])  # fmt: skip
     assert result.exit_code == 0, result.output
     table = (tmp_path / "abl" / "ablation.md").read_text()
     assert "| full |" in table and "| w/o NVP+KPO |" in table
     summaries = json.loads((tmp_path / "abl" / "ablation.json").read_text())
     full, ablated = (next(iter(summaries[v].values())) for v in ("full", "w/o NVP+KPO"))
     assert full["j_err_pst"] != ablated["j_err_pst"]
+    assert "| LiveHPS translation |" in table
+    trained = torch.load(tmp_path / "abl" / "livehps_translation" / "checkpoint.pt", weights_only=True)
+    assert trained["model_config"]["translation"] == "livehps"
+    torch.manual_seed(0)
+    initial = build_model("livehps++", model_config("small", {"window": 16, "translation": "livehps"})).state_dict()
+    head = [k for k in trained["model"] if k.startswith("translation.") and k.endswith("weight")]
+    assert head and any(not torch.equal(trained["model"][k], initial[k]) for k in head)
 
 
 def test_simulated_imus_follow_the_motion(body_b):

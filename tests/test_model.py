@@ -147,6 +147,47 @@ def test_ablation_switches_change_the_computation(body32, sequences):
         small(optimizer="medium")
 
 
+def test_translation_variants_replace_only_the_translation(body32, sequences):
+    """Table 2's translation rows: the same pose path, another translation estimator."""
+    batch = windows(sequences, 8)
+    torch.manual_seed(0)
+    full = build_model("livehps++", small(), body=body32).eval()
+    state = {k: v for k, v in full.state_dict().items()}
+    with torch.no_grad():
+        ours = full(batch["points"], batch["loc"])
+    fit = Stage("kpo", 1, ["nvp", "kpo"], ["velocity", "optimizer", "translation"])
+    for mode in ("average", "lip", "livehps"):
+        model = build_model("livehps++", small(translation=mode), body=body32)
+        assert model.load_state_dict(state, strict=False).missing_keys == [
+            k for k in model.state_dict() if k.startswith("translation.")
+        ]
+        with torch.no_grad():
+            out = model.eval()(batch["points"], batch["loc"])
+        # the joints are refined exactly as in the full model; the translation is not KPO's
+        assert torch.allclose(out["joints_kpo"], ours["joints_kpo"], atol=1e-5), mode
+        assert "velocity_translation" not in out
+        assert not torch.allclose(out["translation_kpo"], ours["translation_kpo"], atol=1e-3), mode
+        assert torch.allclose(out["smpl_joints"][:, :, 0], out["translation_kpo"], atol=1e-4)
+        if mode == "average":
+            assert model.translation is None and torch.equal(out["translation_kpo"], batch["loc"])
+            continue
+        # the estimator is trained by the KPO translation term; LiveHPS's reads the refined joints,
+        # so that term reaches the KPO too, LIP's reads the tracker's feature only
+        model.train()
+        set_trainable(model, fit.train)
+        model.zero_grad()
+        losses = step_losses(model, batch, fit, LossWeights())
+        assert "velocity_translation" not in losses
+        losses["kpo_translation"].backward()
+        assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.translation.parameters()), mode
+        kpo_moved = any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.optimizer.parameters())
+        assert kpo_moved == (mode == "livehps"), mode
+    with pytest.raises(ValueError, match="translation"):
+        small(translation="gps")
+    with pytest.raises(ValueError, match="needs an optimizer"):
+        small(translation="livehps", optimizer="none")
+
+
 def test_small_model_overfits_two_windows(body32, sequences):
     """<= 2 minutes: the refined joints reach < 20 mm on the windows it trains on."""
     torch.manual_seed(0)

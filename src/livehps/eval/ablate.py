@@ -26,6 +26,9 @@ VARIANTS: dict[str, dict] = {
     "sequence-wise norm.": {"normalisation": "sequence"},
     "short-term optimizer": {"optimizer": "short"},
     "long-term optimizer": {"optimizer": "long"},
+    "Average translation": {"translation": "average"},
+    "LIP translation": {"translation": "lip"},
+    "LiveHPS translation": {"translation": "livehps"},
 }
 WINDOW_SIZES = (1, 4, 8, 16, 32)  # KPO candidate window (frames), the paper's window-size study
 

@@ -30,32 +30,8 @@ from livehps.data.preprocess import translation_offset
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead
 from livehps.models.layers import mlp
-from livehps.models.livehps_pp import N_JOINTS, BodyTracker, SolverBlock
+from livehps.models.livehps_pp import N_JOINTS, BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.registry import register
-
-
-class TranslationAttention(nn.Module):
-    """LiveHPS's translation head: queries = refined joints ++ frame feature, keys = points ++
-    frame feature, one transformer decoder layer, per-joint MLP, flattened MLP -> offset (3,)."""
-
-    def __init__(self, config: ModelConfig):
-        super().__init__()
-        d = config.attention_dim
-        self.embed = mlp([3 + config.feature_dim, 4 * d, d])  # shared by queries and keys
-        self.decoder = nn.TransformerDecoderLayer(d, config.attention_heads, 16 * d, dropout=config.dropout,
-                                                  batch_first=True)  # fmt: skip
-        self.per_joint = mlp([d, d // 2, d // 4], final_activation=True)
-        self.head = mlp([N_JOINTS * (d // 4), 4 * d, 2 * d, 3])
-
-    def forward(self, joints: torch.Tensor, points: torch.Tensor, feature: torch.Tensor) -> torch.Tensor:
-        """joints (B, L, 24, 3) and points (B, L, P, 3) in the frame's normalised coordinates,
-        feature (B, L, F) -> offset Loc - T (B, L, 3)."""
-        batch, length, n_points = points.shape[:3]
-        frame = feature[:, :, None]
-        queries = self.embed(torch.cat([joints, frame.expand(-1, -1, N_JOINTS, -1)], -1))
-        keys = self.embed(torch.cat([points, frame.expand(-1, -1, n_points, -1)], -1))
-        decoded = self.decoder(queries.flatten(0, 1), keys.flatten(0, 1))
-        return self.head(self.per_joint(decoded).reshape(batch, length, -1))
 
 
 @register("livehps")

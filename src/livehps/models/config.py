@@ -35,6 +35,7 @@ class ModelConfig:
     use_guidance: bool = True  # the distillation teacher (training only)
     optimizer: str = "kpo"
     kpo_window: int = 32
+    translation: str = "kpo"
     dropout: float = 0.0  # attention dropout forces PyTorch's slow attention path on CPU
 
     def __post_init__(self) -> None:
@@ -42,3 +43,7 @@ class ModelConfig:
             raise ValueError(f"normalisation {self.normalisation!r}: use trajectory, frame or sequence")
         if self.optimizer not in ("kpo", "short", "long", "none"):
             raise ValueError(f"optimizer {self.optimizer!r}: use kpo, short, long or none")
+        if self.translation not in ("kpo", "average", "lip", "livehps"):
+            raise ValueError(f"translation {self.translation!r}: use kpo, average, lip or livehps")
+        if self.translation in ("lip", "livehps") and self.optimizer == "none":
+            raise ValueError(f"translation {self.translation!r} is trained with the KPO losses: it needs an optimizer")

@@ -43,15 +43,18 @@ class BodyTracker(nn.Module):
         self.offset = mlp([width, width // 4, 3])
 
     def forward(self, points: torch.Tensor, trajectory: torch.Tensor | None) -> dict[str, torch.Tensor]:
-        """points (B, L, P, 3) normalised; trajectory (B, L, 3) -> feature (B, L, F), point features
-        (B, L, P, C), joints (B, L, 24, 3) and offset (B, L, 3) in the normalised frame."""
+        """points (B, L, P, 3) normalised; trajectory (B, L, 3) -> feature (B, L, F) (fused with the
+        trajectory; ``temporal_feature`` before the fusion), point features (B, L, P, C), joints
+        (B, L, 24, 3) and offset (B, L, 3) in the normalised frame."""
         batch, length, n_points, _ = points.shape
         point_features, global_features = self.points(points.reshape(batch * length, n_points, 3))
-        feature, _ = self.gru(global_features.view(batch, length, -1))
+        temporal_feature, _ = self.gru(global_features.view(batch, length, -1))
+        feature = temporal_feature
         if self.fusion is not None:
-            feature = self.fusion(torch.cat([feature, self.trajectory(trajectory)], dim=-1))
+            feature = self.fusion(torch.cat([temporal_feature, self.trajectory(trajectory)], dim=-1))
         return {
             "feature": feature,
+            "temporal_feature": temporal_feature,
             "point_features": point_features.view(batch, length, n_points, -1),
             "joints": self.joints(feature).view(batch, length, N_JOINTS, 3),
             "offset": self.offset(feature),
@@ -77,9 +80,11 @@ class VelocityPredictor(nn.Module):
 
     def forward(self, positions: torch.Tensor, feature: torch.Tensor, points: torch.Tensor,
                 point_features: torch.Tensor) -> torch.Tensor:  # fmt: skip
-        """positions (B, L, 25, 3) joints + translation in the normalised frame -> velocities (B, L, 25, 3)."""
+        """positions (B, L, 25, 3) joints + translation (or 24: joints only) in the normalised frame ->
+        velocities of the same shape."""
         batch, length, tokens, _ = positions.shape
-        queries = self.query(torch.cat([positions, feature[:, :, None].expand(-1, -1, tokens, -1)], -1)) + self.token
+        queries = self.query(torch.cat([positions, feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
+        queries = queries + self.token[:tokens]
         keys = self.key(torch.cat([points, point_features], -1))
         queries = queries.reshape(batch * length, tokens, -1)
         keys = keys.reshape(batch * length, points.shape[2], -1)
@@ -124,7 +129,7 @@ class PoseOptimizer(nn.Module):
 
     def forward(self, positions: torch.Tensor, velocities: torch.Tensor, feature: torch.Tensor,
                 ref: torch.Tensor) -> torch.Tensor:  # fmt: skip
-        """positions (B, L, 25, 3) global; velocities (B, L, 25, 3) per frame -> refined (B, L, 25, 3)."""
+        """positions (B, L, 25 or 24, 3) global; velocities (same shape) per frame -> refined (same shape)."""
         batch, length, tokens, _ = positions.shape
         # P(t) = sum_{s < t} K(s): the candidate from t_i for t_j is X(t_i) + P(t_j) - P(t_i)
         integrated = torch.cat([torch.zeros_like(velocities[:, :1]), velocities[:, :-1].cumsum(1)], dim=1)
@@ -137,13 +142,37 @@ class PoseOptimizer(nn.Module):
         )
         keys = self.candidate(torch.cat([candidates - own, steps], dim=-1))  # (B, L_j, L_i, 25, d)
         query = self.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
-        query = query + self.token  # (B, L, 25, d)
+        query = query + self.token[:tokens]  # (B, L, 25, d)
         logits = torch.einsum("bjnd,bjind->bjin", query, keys) / keys.shape[-1] ** 0.5
         mask = self.candidate_mask(length, positions.device)[None, :, :, None]
         weights = logits.masked_fill(~mask, float("-inf")).softmax(dim=2)
         combined = torch.einsum("bjin,bjinc->bjnc", weights, candidates)
         context = torch.einsum("bjin,bjind->bjnd", weights, keys)
         return combined + self.correction(torch.cat([query, context], dim=-1))
+
+
+class TranslationAttention(nn.Module):
+    """LiveHPS's translation head: queries = refined joints ++ frame feature, keys = points ++
+    frame feature, one transformer decoder layer, per-joint MLP, flattened MLP -> offset (3,)."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        d = config.attention_dim
+        self.embed = mlp([3 + config.feature_dim, 4 * d, d])  # shared by queries and keys
+        self.decoder = nn.TransformerDecoderLayer(d, config.attention_heads, 16 * d, dropout=config.dropout,
+                                                  batch_first=True)  # fmt: skip
+        self.per_joint = mlp([d, d // 2, d // 4], final_activation=True)
+        self.head = mlp([N_JOINTS * (d // 4), 4 * d, 2 * d, 3])
+
+    def forward(self, joints: torch.Tensor, points: torch.Tensor, feature: torch.Tensor) -> torch.Tensor:
+        """joints (B, L, 24, 3) and points (B, L, P, 3) in the frame's normalised coordinates,
+        feature (B, L, F) -> offset Loc - T (B, L, 3)."""
+        batch, length, n_points = points.shape[:3]
+        frame = feature[:, :, None]
+        queries = self.embed(torch.cat([joints, frame.expand(-1, -1, N_JOINTS, -1)], -1))
+        keys = self.embed(torch.cat([points, frame.expand(-1, -1, n_points, -1)], -1))
+        decoded = self.decoder(queries.flatten(0, 1), keys.flatten(0, 1))
+        return self.head(self.per_joint(decoded).reshape(batch, length, -1))
 
 
 class SolverBlock(nn.Module):
@@ -202,6 +231,12 @@ class LiveHPSPlusPlus(BodyModelHead):
             self.optimizer = PoseOptimizer(config)
         else:
             self.velocity = self.optimizer = None
+        if config.translation == "lip":
+            self.translation = mlp([config.feature_dim, config.feature_dim // 4, 3])
+        elif config.translation == "livehps":
+            self.translation = TranslationAttention(config)
+        else:
+            self.translation = None
         self.rotation = SolverBlock(config, 6, pooled=False)
         self.shape = SolverBlock(config, self.body.n_betas, pooled=True)
 
@@ -247,17 +282,32 @@ class LiveHPSPlusPlus(BodyModelHead):
             "translation_tbt": translation,
             "offset_tbt": tracked["offset"],
         }
+        refine_translation = self.config.translation == "kpo"
         if self.optimizer is not None:
-            positions = torch.cat([joints, translation[:, :, None]], dim=2)
+            positions = torch.cat([joints, translation[:, :, None]], dim=2) if refine_translation else joints
             velocities = self.velocity(
                 positions - ref[:, :, None], feature, tracked["network_points"], tracked["point_features"]
             )
             refined = self.optimizer(positions, velocities, feature, ref)
-            out.update(velocity=velocities[:, :, :N_JOINTS], velocity_translation=velocities[:, :, N_JOINTS])
-            joints, translation = refined[:, :, :N_JOINTS], refined[:, :, N_JOINTS]
+            out["velocity"] = velocities[:, :, :N_JOINTS]
+            joints = refined[:, :, :N_JOINTS]
+            if refine_translation:
+                out["velocity_translation"] = velocities[:, :, N_JOINTS]
+                translation = refined[:, :, N_JOINTS]
+        if not refine_translation:
+            translation = self.estimate_translation(points, loc, joints, tracked)
         out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=translation_offset(loc, translation))
         out.update(self.solve(joints, translation, feature, vertex_ids))
         return out
+
+    def estimate_translation(self, points: torch.Tensor, loc: torch.Tensor, joints: torch.Tensor,
+                             tracked: dict[str, torch.Tensor]) -> torch.Tensor:  # fmt: skip
+        """A Table-2 translation estimator in place of ours (``config.translation``) -> T (B, L, 3)."""
+        if self.config.translation == "average":
+            return loc
+        if self.config.translation == "lip":
+            return loc - self.translation(tracked["temporal_feature"])
+        return loc - self.translation(joints - loc[:, :, None], points, tracked["feature"])
 
     def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor,
               vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip

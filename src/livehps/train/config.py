@@ -28,7 +28,8 @@ class Stage:
 
 
 def paper_stages(scale: float = 1.0) -> list[Stage]:
-    """Guidance -> TBT (distilled) -> NVP + KPO -> solver -> end-to-end fine-tuning."""
+    """Guidance -> TBT (distilled) -> NVP + KPO -> solver -> end-to-end fine-tuning. ``translation``
+    (a Table-2 translation estimator, absent in the full model) trains with the KPO losses."""
 
     def steps(n: int) -> int:
         return max(1, int(n * scale))
@@ -36,10 +37,10 @@ def paper_stages(scale: float = 1.0) -> list[Stage]:
     return [
         Stage("guidance", steps(1000), ["guidance"], ["guidance"]),
         Stage("tbt", steps(1000), ["distill", "tbt"], ["tracker"]),
-        Stage("nvp_kpo", steps(1000), ["nvp", "kpo"], ["velocity", "optimizer"]),
+        Stage("nvp_kpo", steps(1000), ["nvp", "kpo"], ["velocity", "optimizer", "translation"]),
         Stage("solver", steps(1000), ["smpl"], ["rotation", "shape"]),
         Stage("finetune", steps(1000), ["distill", "tbt", "nvp", "kpo", "smpl"],
-              ["tracker", "velocity", "optimizer", "rotation", "shape"], lr=2e-4),
+              ["tracker", "velocity", "optimizer", "translation", "rotation", "shape"], lr=2e-4),
     ]  # fmt: skip
 
 

@@ -84,10 +84,11 @@ def network_losses(
     if "nvp" in terms and "velocity" in out:
         velocity = batch["joints"][:, 1:] - batch["joints"][:, :-1]
         losses["velocity"] = weights.velocity * sse(out["velocity"][:, :-1], velocity, 2)
-        velocity_t = batch["translation"][:, 1:] - batch["translation"][:, :-1]
-        losses["velocity_translation"] = weights.velocity_translation * sse(
-            out["velocity_translation"][:, :-1], velocity_t, 1
-        )
+        if "velocity_translation" in out:  # absent when another estimator gives the translation
+            velocity_t = batch["translation"][:, 1:] - batch["translation"][:, :-1]
+            losses["velocity_translation"] = weights.velocity_translation * sse(
+                out["velocity_translation"][:, :-1], velocity_t, 1
+            )
     if "kpo" in terms and ("velocity" in out or "joints_refined" in out):
         losses["kpo_joints"] = weights.kpo_joints * sse(out["joints_kpo"], batch["joints"], 2)
         losses["kpo_translation"] = weights.kpo_translation * sse(out["translation_kpo"], batch["translation"], 1)

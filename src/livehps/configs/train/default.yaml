@@ -14,6 +14,6 @@ threads: 2
 stages:
   - {name: guidance, steps: 600, losses: [guidance], train: [guidance], lr: 0.001}
   - {name: tbt, steps: 400, losses: [distill, tbt], train: [tracker], lr: 0.001}
-  - {name: nvp_kpo, steps: 200, losses: [nvp, kpo], train: [velocity, optimizer], lr: 0.001}
+  - {name: nvp_kpo, steps: 200, losses: [nvp, kpo], train: [velocity, optimizer, translation], lr: 0.001}
   - {name: solver, steps: 200, losses: [smpl], train: [rotation, shape], lr: 0.001}
-  - {name: finetune, steps: 200, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, rotation, shape], lr: 0.0002}
+  - {name: finetune, steps: 200, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}

@@ -10,6 +10,6 @@ bf16: true
 stages:
   - {name: guidance, steps: 20000, losses: [guidance], train: [guidance], lr: 0.001}
   - {name: tbt, steps: 20000, losses: [distill, tbt], train: [tracker], lr: 0.001}
-  - {name: nvp_kpo, steps: 15000, losses: [nvp, kpo], train: [velocity, optimizer], lr: 0.001}
+  - {name: nvp_kpo, steps: 15000, losses: [nvp, kpo], train: [velocity, optimizer, translation], lr: 0.001}
   - {name: solver, steps: 15000, losses: [smpl], train: [rotation, shape], lr: 0.001}
-  - {name: finetune, steps: 30000, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, rotation, shape], lr: 0.0002}
+  - {name: finetune, steps: 30000, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}
