@@ -120,7 +120,8 @@ def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
                          {"name": "nvp_kpo", "steps": 2, "losses": ["nvp", "kpo"],
                           "train": ["velocity", "optimizer", "translation"]},
                          {"name": "all", "steps": 2, "losses": ["distill", "tbt", "nvp", "kpo", "smpl"],
-                          "train": ["tracker", "velocity", "optimizer", "translation", "rotation", "shape"]}]}  # fmt: skip
+                          "train": ["tracker", "velocity", "optimizer", "translation", "rotation", "shape"]}],
+              }  # fmt: skip
     import yaml
 
     (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(config))
