@@ -147,6 +147,33 @@ def test_ablation_switches_change_the_computation(body32, sequences):
         small(optimizer="medium")
 
 
+def test_kpo_matches_explicit_candidates(body32):
+    """The factorised KPO equals Eq. 10 written out: every candidate X(t_i) + P(t_j) - P(t_i)
+    materialised, embedded and attended to; and exact velocities give exact candidates."""
+    torch.manual_seed(0)
+    kpo = build_model("livehps++", small(kpo_window=3), body=body32).optimizer
+    positions, velocities = torch.randn(2, 6, 25, 3), 0.1 * torch.randn(2, 6, 25, 3)
+    feature, ref = torch.randn(2, 6, 128), torch.randn(2, 6, 3)
+    integrated = torch.cat([torch.zeros_like(velocities[:, :1]), velocities[:, :-1].cumsum(1)], 1)
+    candidates = torch.stack([torch.stack([positions[:, i] + integrated[:, j] - integrated[:, i] for i in range(6)], 1)
+                              for j in range(6)], 1)  # (B, L_j, L_i, 25, 3)  # fmt: skip
+    steps = torch.tensor([[(i - j) / 6 for i in range(6)] for j in range(6)])[None, :, :, None, None]
+    keys = kpo.candidate(torch.cat([candidates - positions[:, :, None], steps.expand(2, 6, 6, 25, 1)], -1))
+    query = kpo.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, 25, -1)], -1))
+    query = query + kpo.token
+    logits = torch.einsum("bjnd,bjind->bjin", query, keys) / keys.shape[-1] ** 0.5
+    mask = kpo.candidate_mask(6, "cpu")[None, :, :, None]
+    weights = logits.masked_fill(~mask, float("-inf")).softmax(2)
+    expected = torch.einsum("bjin,bjinc->bjnc", weights, candidates) + kpo.correction(
+        torch.cat([query, torch.einsum("bjin,bjind->bjnd", weights, keys)], -1)
+    )
+    assert torch.allclose(kpo(positions, velocities, feature, ref), expected, atol=1e-5)
+    # exact velocities of a trajectory: every candidate is the true position, so is their mean
+    path = torch.randn(2, 1, 25, 3) + 0.05 * torch.arange(6.0)[None, :, None, None] ** 2
+    exact = torch.cat([path[:, 1:] - path[:, :-1], torch.zeros_like(path[:, :1])], 1)
+    assert torch.allclose(kpo(path, exact, feature, ref), path, atol=1e-5)  # the correction starts at zero
+
+
 def test_translation_variants_replace_only_the_translation(body32, sequences):
     """Table 2's translation rows: the same pose path, another translation estimator."""
     batch = windows(sequences, 8)

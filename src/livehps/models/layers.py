@@ -28,24 +28,46 @@ def sinusoidal_encoding(length: int, dim: int, device=None, dtype=None) -> torch
     return encoding.to(dtype) if dtype is not None else encoding
 
 
+def pointwise(in_dim: int, out_dim: int, activation: bool = True) -> nn.Sequential:
+    """A shared per-point layer (PointNet's 1x1 convolution) on channels-last (M, C) rows:
+    Linear + BatchNorm (+ ReLU). A matmul on (M, C) runs ~1.3x faster on CPU than Conv1d on (N, C, P)."""
+    layers: list[nn.Module] = [nn.Linear(in_dim, out_dim), nn.BatchNorm1d(out_dim)]
+    return nn.Sequential(*layers, nn.ReLU()) if activation else nn.Sequential(*layers)
+
+
+def apply_pointwise(layer: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """(N, P, C_in) -> (N, P, C_out): BatchNorm statistics over all N x P points."""
+    return layer(x.reshape(-1, x.shape[-1])).view(*x.shape[:-1], -1)
+
+
+def max_pool(x: torch.Tensor) -> torch.Tensor:
+    """(N, P, C) -> (N, C), max over the points. ``max`` keeps the arg-max, so its backward is a
+    scatter (~2.6x faster on CPU than ``amax``'s, which compares every point with the maximum)."""
+    return x.max(dim=1).values
+
+
+def squeeze_conv_weights(state_dict: dict, prefix: str, *args) -> None:
+    """Load-state-dict pre-hook: checkpoints from before the channels-last layers stored the
+    per-point layers as Conv1d weights (out, in, 1); those are the same numbers as Linear's."""
+    for key, value in list(state_dict.items()):
+        if key.startswith(prefix) and key.endswith(".weight") and value.dim() == 3 and value.shape[-1] == 1:
+            state_dict[key] = value[..., 0]
+
+
 class TNet(nn.Module):
     """PointNet's learned k x k transform, initialised to the identity."""
 
     def __init__(self, k: int):
         super().__init__()
         self.k = k
-        self.features = nn.Sequential(
-            nn.Conv1d(k, 64, 1), nn.BatchNorm1d(64), nn.ReLU(),
-            nn.Conv1d(64, 128, 1), nn.BatchNorm1d(128), nn.ReLU(),
-            nn.Conv1d(128, 512, 1), nn.BatchNorm1d(512), nn.ReLU(),
-        )  # fmt: skip
+        self.features = nn.Sequential(*pointwise(k, 64), *pointwise(64, 128), *pointwise(128, 512))
         self.head = mlp([512, 256, k * k])
         nn.init.zeros_(self.head[-1].weight)
         nn.init.zeros_(self.head[-1].bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, k, P) -> (N, k, k)."""
-        transform = self.head(self.features(x).amax(-1)).view(-1, self.k, self.k)
+        """(N, P, k) -> (N, k, k)."""
+        transform = self.head(max_pool(apply_pointwise(self.features, x))).view(-1, self.k, self.k)
         return transform + torch.eye(self.k, device=x.device, dtype=transform.dtype)
 
 
@@ -57,20 +79,17 @@ class PointNet(nn.Module):
         self.input_transform = TNet(3) if input_transforms else None
         self.feature_transform = TNet(point_dims[0]) if input_transforms else None
         dims = [3, *point_dims]
-        self.point_layers = nn.ModuleList(
-            nn.Sequential(nn.Conv1d(a, b, 1), nn.BatchNorm1d(b), nn.ReLU())
-            for a, b in zip(dims[:-1], dims[1:], strict=True)
-        )
-        self.global_layer = nn.Sequential(nn.Conv1d(dims[-1], feature_dim, 1), nn.BatchNorm1d(feature_dim))
+        self.point_layers = nn.ModuleList(pointwise(a, b) for a, b in zip(dims[:-1], dims[1:], strict=True))
+        self.global_layer = pointwise(dims[-1], feature_dim, activation=False)
         self.point_dim = dims[-1]
+        self._register_load_state_dict_pre_hook(squeeze_conv_weights)
 
     def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = points.transpose(1, 2)  # (N, 3, P)
+        x = points
         if self.input_transform is not None:
-            x = torch.bmm(self.input_transform(x).transpose(1, 2), x)
+            x = torch.bmm(x, self.input_transform(x))
         for index, layer in enumerate(self.point_layers):
-            x = layer(x)
+            x = apply_pointwise(layer, x)
             if index == 0 and self.feature_transform is not None:
-                x = torch.bmm(self.feature_transform(x).transpose(1, 2), x)
-        point_features = x.transpose(1, 2)
-        return point_features, self.global_layer(x).amax(-1)
+                x = torch.bmm(x, self.feature_transform(x))
+        return x, max_pool(apply_pointwise(self.global_layer, x))

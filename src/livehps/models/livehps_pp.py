@@ -133,21 +133,27 @@ class PoseOptimizer(nn.Module):
         batch, length, tokens, _ = positions.shape
         # P(t) = sum_{s < t} K(s): the candidate from t_i for t_j is X(t_i) + P(t_j) - P(t_i)
         integrated = torch.cat([torch.zeros_like(velocities[:, :1]), velocities[:, :-1].cumsum(1)], dim=1)
-        start = positions - integrated  # X(t_i) - P(t_i)
-        candidates = start[:, None] + integrated[:, :, None]  # (B, L_j, L_i, 25, 3)
-        own = positions[:, :, None]
+        start = (positions - integrated).transpose(1, 2)  # X(t_i) - P(t_i), (B, 25, L_i, 3)
+        # The candidate MLP's first layer is linear in [candidate - own, (t_i - t_j) / L], so it splits
+        # into a per-source, a per-target and a per-step term: the same keys without materialising
+        # the (B, L_j, 25, L_i, 4) candidate inputs (layout (B, L_j, 25, L_i, .) keeps the matmuls copy-free).
+        first, rest = self.candidate[0], self.candidate[1:]
+        w_position, w_step = first.weight[:, :3], first.weight[:, 3]
         offsets = torch.arange(length, device=positions.device, dtype=positions.dtype)
-        steps = ((offsets[None, :] - offsets[:, None]) / length)[None, :, :, None, None].expand(
-            batch, -1, -1, tokens, 1
+        steps = (offsets[None, :] - offsets[:, None]) / length  # (L_j, L_i)
+        keys = rest(
+            (start @ w_position.T)[:, None]  # (B, 1, 25, L_i, d)
+            + ((integrated - positions) @ w_position.T + first.bias)[:, :, :, None]  # (B, L_j, 25, 1, d)
+            + (steps[..., None] * w_step)[None, :, None]  # (1, L_j, 1, L_i, d)
         )
-        keys = self.candidate(torch.cat([candidates - own, steps], dim=-1))  # (B, L_j, L_i, 25, d)
         query = self.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
-        query = query + self.token[:tokens]  # (B, L, 25, d)
-        logits = torch.einsum("bjnd,bjind->bjin", query, keys) / keys.shape[-1] ** 0.5
-        mask = self.candidate_mask(length, positions.device)[None, :, :, None]
-        weights = logits.masked_fill(~mask, float("-inf")).softmax(dim=2)
-        combined = torch.einsum("bjin,bjinc->bjnc", weights, candidates)
-        context = torch.einsum("bjin,bjind->bjnd", weights, keys)
+        query = query + self.token[:tokens]  # (B, L_j, 25, d)
+        logits = (keys @ query[..., None])[..., 0] / keys.shape[-1] ** 0.5  # (B, L_j, 25, L_i)
+        mask = self.candidate_mask(length, positions.device)[None, :, None, :]
+        weights = logits.masked_fill(~mask, float("-inf")).softmax(dim=-1)[..., None, :]  # (B, L_j, 25, 1, L_i)
+        # the weights sum to 1: sum_i w_i (start_i + P(t_j)) = sum_i w_i start_i + P(t_j)
+        combined = (weights @ start[:, None])[..., 0, :] + integrated
+        context = (weights @ keys)[..., 0, :]
         return combined + self.correction(torch.cat([query, context], dim=-1))
 
 
@@ -219,6 +225,8 @@ class SolverBlock(nn.Module):
 class LiveHPSPlusPlus(BodyModelHead):
     """The full network; ``forward`` gives every intermediate that a loss or a metric needs."""
 
+    partial_forward = True  # forward(..., until=...) (see forward)
+
     def __init__(self, config: ModelConfig, body: BodyModel | None = None):
         super().__init__()
         self.config = config
@@ -268,10 +276,11 @@ class LiveHPSPlusPlus(BodyModelHead):
         return self.guidance(points, trajectory)
 
     def forward(
-        self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None
+        self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None, until: str = "smpl"
     ) -> dict[str, torch.Tensor]:
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres);
-        ``vertex_ids`` limits the output vertices to a subset (a cheaper vertex loss)."""
+        ``vertex_ids`` limits the output vertices to a subset (a cheaper vertex loss); ``until``
+        (``tbt``, ``kpo``, ``smpl``) stops after that module: a training stage runs what its losses need."""
         tracked = self.track(points, loc)
         ref, feature = tracked["ref"], tracked["feature"]
         joints = tracked["joints"] + ref[:, :, None]
@@ -282,6 +291,8 @@ class LiveHPSPlusPlus(BodyModelHead):
             "translation_tbt": translation,
             "offset_tbt": tracked["offset"],
         }
+        if until == "tbt":
+            return out
         refine_translation = self.config.translation == "kpo"
         if self.optimizer is not None:
             positions = torch.cat([joints, translation[:, :, None]], dim=2) if refine_translation else joints
@@ -297,6 +308,8 @@ class LiveHPSPlusPlus(BodyModelHead):
         if not refine_translation:
             translation = self.estimate_translation(points, loc, joints, tracked)
         out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=translation_offset(loc, translation))
+        if until == "kpo":
+            return out
         out.update(self.solve(joints, translation, feature, vertex_ids))
         return out
 

@@ -129,7 +129,10 @@ def step_losses(
         if "distill" in terms and core.guidance is not None:
             with torch.no_grad():
                 teacher = core.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
-        out = model(batch["points"], batch["loc"], vertex_ids, **extra_inputs(core, batch))
+        inputs = extra_inputs(core, batch)
+        if getattr(core, "partial_forward", False):  # no module past the last one a loss reads
+            inputs["until"] = "smpl" if "smpl" in terms else "kpo" if terms & {"nvp", "kpo"} else "tbt"
+        out = model(batch["points"], batch["loc"], vertex_ids, **inputs)
         vertices = gt_vertices(core.body, batch, vertex_ids) if "smpl" in terms else None
         losses.update(network_losses(out, batch, vertices, weights, terms, teacher))
     return losses
