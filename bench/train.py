@@ -62,7 +62,7 @@ def main() -> None:
         for label, stage in STAGES.items():
             if name == "paper" and label != "finetune":
                 continue
-            seconds = step_time(model, batch, stage, config.vertex_stride, repeats=3 if name == "small" else 1)
+            seconds = step_time(model, batch, stage, config.vertex_stride, repeats=5 if name == "small" else 1)
             total_steps += stage.steps
             total_seconds += stage.steps * seconds
             print(f"  train step, batch 8, stage {label:9s}: {seconds:6.2f} s -> {8 / seconds:5.1f} windows/s")

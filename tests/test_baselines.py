@@ -111,7 +111,8 @@ def test_eval_report_is_bit_reproducible(tmp_path, split_path, body_b):
 
 def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
     """Three variants at a tiny equal budget; the table has their rows, the dropped stage's steps
-    move to fine-tuning, the variants compute different things, a translation head is trained."""
+    move to fine-tuning, the variants compute different things, a translation head is trained;
+    the window study reuses a run whose config it repeats."""
     from livehps.eval.ablate import variant_config
 
     config = {"model": "small", "window": 16, "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 100,
@@ -133,7 +134,8 @@ def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
     assert no_kpo.stages[-1].losses == ["distill", "tbt", "smpl"]
     result = CliRunner().invoke(app, ["ablate", "--out", str(tmp_path / "abl"), "--data", str(split_path),
                                       "--test", str(split_path), "--config", str(tmp_path / "tiny.yaml"),
-                                      "--variants", "full,w/o NVP+KPO,LiveHPS translation"])  # fmt: skip
+                                      "--variants", "full,w/o NVP+KPO,LiveHPS translation",
+                                      "--window-sizes", "32"])  # fmt: skip
     assert result.exit_code == 0, result.output
     table = (tmp_path / "abl" / "ablation.md").read_text()
     assert "| full |" in table and "| w/o NVP+KPO |" in table
@@ -141,6 +143,9 @@ def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
     full, ablated = (next(iter(summaries[v].values())) for v in ("full", "w/o NVP+KPO"))
     assert full["j_err_pst"] != ablated["j_err_pst"]
     assert "| LiveHPS translation |" in table
+    # the model's own KPO window is the full variant: no second run, the same figures, a plot
+    assert summaries["KPO window 32"] == summaries["full"] and not (tmp_path / "abl" / "kpo_window_32").exists()
+    assert (tmp_path / "abl" / "window_size.png").stat().st_size > 5000
     trained = torch.load(tmp_path / "abl" / "livehps_translation" / "checkpoint.pt", weights_only=True)
     assert trained["model_config"]["translation"] == "livehps"
     torch.manual_seed(0)
