@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
-# On the 2-core CPU of this project: synthesis ~3 min, each training run 20-60 min, evaluation ~5 min.
+# On the 2-core CPU of this project: synthesis ~3 min, each training run 10-60 min, evaluation ~5 min,
+# the ablations ~2 h.
 set -euo pipefail
 D=${1:-runs/results}
 L=.venv/bin/livehps
@@ -25,3 +26,8 @@ $L eval --checkpoint "$CK" --data "$TEST" --paper-compatible --out "$D/table1_pa
 .venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.train.loop import model_from_checkpoint, save_model; \
 m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
   "$D/runs/livehps_pp/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt
+# 5. Table 2 ablations and the KPO window study at the default budget (docs/results.md "Ablations";
+#    ~8-11 min per variant here; the KPO window 32 row is the full model's run)
+$L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
+  --variants "full,Average translation,LIP translation,LiveHPS translation,w/o TBT,w/o NVP+KPO,short-term optimizer,long-term optimizer,frame-wise norm.,sequence-wise norm." \
+  --window-sizes 1,8,32

@@ -81,6 +81,13 @@ def test_registry_and_module_shapes(body32, sequences):
     assert torch.allclose(out["smpl_joints"][:, :, 0], out["translation_kpo"], atol=1e-4)
     inferred = model.eval().infer(batch["points"], batch["loc"])
     assert inferred["pose_axis_angle"].shape == (b, length, 24, 3) and inferred["trans"].shape == (b, length, 3)
+    # a training stage's partial forward: the same numbers, and nothing past the module it stops at
+    with torch.no_grad():
+        whole = model(batch["points"], batch["loc"])
+        for until, last in (("tbt", "offset_tbt"), ("kpo", "translation_kpo")):
+            part = model(batch["points"], batch["loc"], until=until)
+            assert last in part and "rot6d" not in part and torch.equal(part[last], whole[last])
+        assert "velocity" not in model(batch["points"], batch["loc"], until="tbt")
 
 
 def test_paper_config_builds_and_runs(body32):
