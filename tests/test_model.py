@@ -181,6 +181,47 @@ def test_kpo_matches_explicit_candidates(body32):
     assert torch.allclose(kpo(path, exact, feature, ref), path, atol=1e-5)  # the correction starts at zero
 
 
+def test_inference_shortcuts_match_the_training_computation(body32):
+    """Eval-mode PointNet (BatchNorm folded into its Linear, max-pool by amax) and the solver's
+    per-frame share of ``spatial_in`` give the numbers of the modules as written."""
+    from livehps.models.layers import PointNet
+
+    torch.manual_seed(0)
+    net = PointNet((16, 32), 48, input_transforms=True)
+    with torch.no_grad():  # non-trivial running statistics, as after training
+        for module in net.modules():
+            if isinstance(module, torch.nn.BatchNorm1d):
+                module.running_mean.normal_()
+                module.running_var.uniform_(0.5, 2.0)
+                module.weight.normal_()
+                module.bias.normal_()
+    points = torch.randn(3, 40, 3)
+    net.eval()
+    per_point, pooled = net(points)
+
+    def reference(points):  # the Sequential modules called as they are, max with indices
+        x = torch.bmm(points, net.input_transform.head(net.input_transform.features(points.reshape(-1, 3))
+                      .view(3, 40, -1).max(1).values).view(-1, 3, 3) + torch.eye(3))  # fmt: skip
+        for index, layer in enumerate(net.point_layers):
+            x = layer(x.reshape(-1, x.shape[-1])).view(3, 40, -1)
+            if index == 0:
+                tnet = net.feature_transform
+                x = torch.bmm(x, tnet.head(tnet.features(x.reshape(-1, 16)).view(3, 40, -1).max(1).values)
+                              .view(-1, 16, 16) + torch.eye(16))  # fmt: skip
+        return x, net.global_layer(x.reshape(-1, 32)).view(3, 40, -1).max(1).values
+
+    with torch.no_grad():
+        expected_points, expected_pooled = reference(points)
+        assert torch.allclose(per_point, expected_points, atol=1e-4)
+        assert torch.allclose(pooled, expected_pooled, atol=1e-4)
+    assert net(points)[1].grad_fn is not None  # the gradient path still runs (max, not the folded rows)
+    block = build_model("livehps++", small(), body=body32).rotation
+    embed, feature_dim = small().joint_embed, small().feature_dim
+    per_joint, joints, feature = torch.randn(2, 5, 24, embed), torch.randn(2, 5, 24, 3), torch.randn(2, 5, feature_dim)
+    expected = block.spatial_in(torch.cat([per_joint, joints, feature[:, :, None].expand(-1, -1, 24, -1)], -1))
+    assert torch.allclose(block.spatial_tokens(per_joint, joints, feature), expected, atol=1e-5)
+
+
 def test_translation_variants_replace_only_the_translation(body32, sequences):
     """Table 2's translation rows: the same pose path, another translation estimator."""
     batch = windows(sequences, 8)

@@ -11,6 +11,7 @@ leaves open are listed in docs/model.md.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from livehps.body import BodyModel
@@ -213,12 +214,22 @@ class SolverBlock(nn.Module):
         x = self.temporal_in(torch.cat([joints.flatten(2), feature], -1))
         x = self.temporal(x + sinusoidal_encoding(length, x.shape[-1], x.device, x.dtype))
         per_joint = self.to_joints(x).view(batch, length, N_JOINTS, -1)
-        tokens = self.spatial_in(torch.cat([per_joint, joints, feature[:, :, None].expand(-1, -1, N_JOINTS, -1)], -1))
+        tokens = self.spatial_tokens(per_joint, joints, feature)
         tokens = self.spatial((tokens + self.joint_embedding).view(batch * length, N_JOINTS, -1))
         tokens = tokens.view(batch, length, N_JOINTS, -1)
         if self.pooled:
             return self.head(tokens.amax(dim=(1, 2)))
         return self.head(tokens)
+
+    def spatial_tokens(self, per_joint: torch.Tensor, joints: torch.Tensor, feature: torch.Tensor) -> torch.Tensor:
+        """``spatial_in`` of [per-joint embedding, joint, frame feature] (B, L, 24, s), with the
+        frame feature's share computed once per frame rather than for each of the 24 joints (the
+        same numbers; ~10 % of a paper-sized solver's work)."""
+        weight = self.spatial_in.weight
+        joint_part = weight[:, : per_joint.shape[-1] + 3]
+        frame_part = weight[:, per_joint.shape[-1] + 3 :]
+        per_frame = F.linear(feature, frame_part, self.spatial_in.bias)
+        return F.linear(torch.cat([per_joint, joints], -1), joint_part) + per_frame[:, :, None]
 
 
 @register("livehps++")
