@@ -314,6 +314,27 @@ def tiny_train_yaml(tmp_path, data, steps=(3, 3)) -> str:
     return str(path)
 
 
+def test_validation_reports_the_paper_metrics(tmp_path, sequences, body32):
+    """Validation gives the standard metrics per window: J Err (PST) is the global SMPL joint error
+    and J Err (PS) the root-aligned one, as computed directly from the model's output."""
+    from livehps.train.config import TrainConfig
+    from livehps.train.data import WindowDataset
+    from livehps.train.loop import validate
+
+    torch.manual_seed(0)
+    dataset = WindowDataset([str(make_split(tmp_path, sequences))], window=8, stride=8)
+    model = build_model("livehps++", small(window=8), body=body32).eval()
+    figures = validate(model, dataset, TrainConfig(batch_size=3, val_windows=4))
+    batch = {key: torch.stack([dataset[i][key] for i in range(4)]) for key in dataset[0]}
+    with torch.no_grad():
+        joints = model(batch["points"], batch["loc"])["smpl_joints"]
+    direct = 1000 * float((joints - batch["joints"]).norm(dim=-1).mean())
+    local = (joints - joints[:, :, :1]) - (batch["joints"] - batch["joints"][:, :, :1])
+    assert figures["j_err_pst"] == pytest.approx(direct, rel=1e-3) and figures["joint_error_mm"] == figures["j_err_pst"]
+    assert figures["j_err_ps"] == pytest.approx(1000 * float(local.norm(dim=-1).mean()), rel=1e-3)
+    assert figures["v_err_ps"] > 0 and 0 < figures["ang_err"] < 180 and figures["jitter"] > 0
+
+
 def test_killed_training_resumes_to_the_same_weights(tmp_path, sequences):
     config = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(4, 6))
     command = [sys.executable, "-m", "livehps.cli", "train", "--config", config]

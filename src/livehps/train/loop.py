@@ -202,23 +202,38 @@ def model_from_checkpoint(path: str | os.PathLike, body: BodyModel | None = None
 
 @torch.no_grad()
 def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> dict[str, float]:
-    """Joint errors (mm) on up to ``val_windows`` windows: global SMPL joints and root-aligned."""
+    """The paper's metrics (standard definitions, ``eval/metrics.py``) on up to ``val_windows``
+    windows, each window a sequence: ``j_err_ps`` ... ``jitter``; plus ``joint_error_mm`` (global
+    SMPL joints) and ``joint_error_root_mm`` (root-aligned), the names earlier logs used."""
+    from livehps.eval.evaluate import posed
+    from livehps.eval.metrics import sequence_metrics, summarise
+    from livehps.rotations import matrix_to_axis_angle
+
     core = model.module if hasattr(model, "module") else model
     modes = {module: module.training for module in core.modules()}
     core.eval()
-    errors, aligned = [], []
-    for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
-        items = [dataset[i] for i in range(start, min(start + config.batch_size, len(dataset), config.val_windows))]
-        batch = {key: torch.stack([item[key] for item in items]) for key in items[0]}
-        out = core(batch["points"], batch["loc"], **extra_inputs(core, batch))
-        errors.append((out["smpl_joints"] - batch["joints"]).norm(dim=-1).mean())
-        local = out["smpl_joints"] - out["smpl_joints"][:, :, :1]
-        aligned.append((local - (batch["joints"] - batch["joints"][:, :, :1])).norm(dim=-1).mean())
+    metrics = []
+    with torch.no_grad():
+        for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
+            stop = min(start + config.batch_size, len(dataset), config.val_windows)
+            items = [dataset[i] for i in range(start, stop)]
+            batch = {key: torch.stack([item[key] for item in items]) for key in items[0]}
+            out = core(batch["points"], batch["loc"], torch.empty(0, dtype=torch.long), **extra_inputs(core, batch))
+            poses = matrix_to_axis_angle(out["rotmat"].float())
+            for k in range(len(items)):
+                length = poses.shape[1]
+                pred = posed(core.body, poses[k].numpy(), out["betas"][k, None].expand(length, -1).float().numpy(),
+                             out["smpl_trans"][k].float().numpy())  # fmt: skip
+                gt = posed(core.body, batch["poses"][k].numpy(), batch["betas"][k, None].expand(length, -1).numpy(),
+                           batch["smpl_trans"][k].numpy())  # fmt: skip
+                metrics.append(sequence_metrics(pred, gt, float(batch["fps"][k])))
     for module, mode in modes.items():
         module.train(mode)
-    return {
-        "joint_error_mm": 1000 * float(torch.stack(errors).mean()),
-        "joint_error_root_mm": 1000 * float(torch.stack(aligned).mean()),
+    summary = summarise(metrics)
+    keys = ("j_err_ps", "v_err_ps", "j_err_pst", "v_err_pst", "ang_err", "accel_err", "jitter", "pa_mpjpe")
+    return {key: summary[key] for key in keys} | {
+        "joint_error_mm": summary["j_err_pst"],
+        "joint_error_root_mm": summary["j_err_ps"],
     }
 
 
