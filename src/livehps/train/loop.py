@@ -213,20 +213,19 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     modes = {module: module.training for module in core.modules()}
     core.eval()
     metrics = []
-    with torch.no_grad():
-        for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
-            stop = min(start + config.batch_size, len(dataset), config.val_windows)
-            items = [dataset[i] for i in range(start, stop)]
-            batch = {key: torch.stack([item[key] for item in items]) for key in items[0]}
-            out = core(batch["points"], batch["loc"], torch.empty(0, dtype=torch.long), **extra_inputs(core, batch))
-            poses = matrix_to_axis_angle(out["rotmat"].float())
-            for k in range(len(items)):
-                length = poses.shape[1]
-                pred = posed(core.body, poses[k].numpy(), out["betas"][k, None].expand(length, -1).float().numpy(),
-                             out["smpl_trans"][k].float().numpy())  # fmt: skip
-                gt = posed(core.body, batch["poses"][k].numpy(), batch["betas"][k, None].expand(length, -1).numpy(),
-                           batch["smpl_trans"][k].numpy())  # fmt: skip
-                metrics.append(sequence_metrics(pred, gt, float(batch["fps"][k])))
+    for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
+        stop = min(start + config.batch_size, len(dataset), config.val_windows)
+        items = [dataset[i] for i in range(start, stop)]
+        batch = {key: torch.stack([item[key] for item in items]) for key in items[0]}
+        out = core(batch["points"], batch["loc"], torch.empty(0, dtype=torch.long), **extra_inputs(core, batch))
+        poses = matrix_to_axis_angle(out["rotmat"].float())
+        for k in range(len(items)):
+            length = poses.shape[1]
+            pred = posed(core.body, poses[k].numpy(), out["betas"][k, None].expand(length, -1).float().numpy(),
+                         out["smpl_trans"][k].float().numpy())  # fmt: skip
+            gt = posed(core.body, batch["poses"][k].numpy(), batch["betas"][k, None].expand(length, -1).numpy(),
+                       batch["smpl_trans"][k].numpy())  # fmt: skip
+            metrics.append(sequence_metrics(pred, gt, float(batch["fps"][k])))
     for module, mode in modes.items():
         module.train(mode)
     summary = summarise(metrics)
