@@ -212,6 +212,12 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     core = model.module if hasattr(model, "module") else model
     modes = {module: module.training for module in core.modules()}
     core.eval()
+
+    def window_body(poses: torch.Tensor, betas: torch.Tensor, trans: torch.Tensor) -> dict:
+        """One window's (L, 24, 3) poses on its one (10,) beta, (L, 3) trans -> ``posed`` arrays."""
+        frame_betas = betas[None].expand(len(poses), -1).float().numpy()
+        return posed(core.body, poses.numpy(), frame_betas, trans.float().numpy())
+
     metrics = []
     for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
         stop = min(start + config.batch_size, len(dataset), config.val_windows)
@@ -220,11 +226,8 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
         out = core(batch["points"], batch["loc"], torch.empty(0, dtype=torch.long), **extra_inputs(core, batch))
         poses = matrix_to_axis_angle(out["rotmat"].float())
         for k in range(len(items)):
-            length = poses.shape[1]
-            pred = posed(core.body, poses[k].numpy(), out["betas"][k, None].expand(length, -1).float().numpy(),
-                         out["smpl_trans"][k].float().numpy())  # fmt: skip
-            gt = posed(core.body, batch["poses"][k].numpy(), batch["betas"][k, None].expand(length, -1).numpy(),
-                       batch["smpl_trans"][k].numpy())  # fmt: skip
+            pred = window_body(poses[k], out["betas"][k], out["smpl_trans"][k])
+            gt = window_body(batch["poses"][k], batch["betas"][k], batch["smpl_trans"][k])
             metrics.append(sequence_metrics(pred, gt, float(batch["fps"][k])))
     for module, mode in modes.items():
         module.train(mode)
