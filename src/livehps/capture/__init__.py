@@ -12,9 +12,11 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "weight
 __all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "load_model", "read_input"]
 
 
-def load_model(checkpoint: str | Path | None = None, body=None):
-    """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode."""
+def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = False):
+    """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode;
+    ``refine``: with test-time refinement (``models/refine.py``) after every window."""
     from livehps.body import BodyModel
+    from livehps.models.refine import Refinement
     from livehps.train.loop import model_from_checkpoint
 
     path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
@@ -22,7 +24,9 @@ def load_model(checkpoint: str | Path | None = None, body=None):
         raise FileNotFoundError(
             f"{path}: no such checkpoint" + ("" if checkpoint else " (the shipped default is missing)")
         )
-    return model_from_checkpoint(path, body or BodyModel())
+    model = model_from_checkpoint(path, body or BodyModel())
+    model.refinement = Refinement() if refine else None
+    return model
 
 
 def capture(source, checkpoint: str | Path | None = None, fps: float = 10.0, crop: bool = False,

@@ -27,6 +27,7 @@ from torch import nn
 from livehps.body import BodyModel
 from livehps.body.skeleton import PARENTS
 from livehps.data.preprocess import translation_offset
+from livehps.models import frames
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead
 from livehps.models.layers import mlp
@@ -52,6 +53,7 @@ class LiveHPS(BodyModelHead):
 
     def forward(self, points: torch.Tensor, loc: torch.Tensor,
                 vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        points, loc, to_world = self.to_model_frame(points, loc)
         tracked = self.tracker(points, None)
         feature = tracked["feature"]
         joints_local = tracked["joints"]
@@ -62,10 +64,10 @@ class LiveHPS(BodyModelHead):
         out = {"feature": feature, "joints_tbt": joints_local + loc[:, :, None], "translation_tbt": loc,
                "offset_tbt": torch.zeros_like(loc), "joints_kpo": joints, "joints_refined": joints,
                "translation_kpo": translation, "offset_kpo": translation_offset(loc, translation)}  # fmt: skip
-        root_relative = joints - joints[:, :, :1]
-        out.update(self.pose_body(self.rotation(root_relative, feature), self.shape(root_relative, feature),
-                                  translation, vertex_ids))  # fmt: skip
-        return out
+        root_relative, torso = self.solver_joints(joints)
+        rot6d = self.root_from_torso(self.rotation(root_relative, feature), torso)
+        out.update(self.pose_body(rot6d, self.shape(root_relative, feature), translation, vertex_ids))
+        return out if to_world is None else frames.outputs_to_world(out, to_world)
 
 
 @register("lip")

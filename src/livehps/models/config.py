@@ -37,6 +37,9 @@ class ModelConfig:
     kpo_window: int = 32
     translation: str = "kpo"
     dropout: float = 0.0  # attention dropout forces PyTorch's slow attention path on CPU
+    # beyond the paper (models/frames.py; the paper: world, input)
+    frame: str = "world"  # world | sensor: predict in the sensor-relative frame (window rotated about Z)
+    solver_frame: str = "input"  # input | torso: the SMPL solver reads the joints in their torso frame
 
     def __post_init__(self) -> None:
         if self.normalisation not in ("trajectory", "frame", "sequence"):
@@ -45,5 +48,9 @@ class ModelConfig:
             raise ValueError(f"optimizer {self.optimizer!r}: use kpo, short, long or none")
         if self.translation not in ("kpo", "average", "lip", "livehps"):
             raise ValueError(f"translation {self.translation!r}: use kpo, average, lip or livehps")
+        if self.frame not in ("world", "sensor"):
+            raise ValueError(f"frame {self.frame!r}: use world or sensor")
+        if self.solver_frame not in ("input", "torso"):
+            raise ValueError(f"solver_frame {self.solver_frame!r}: use input or torso")
         if self.translation in ("lip", "livehps") and self.optimizer == "none":
             raise ValueError(f"translation {self.translation!r} is trained with the KPO losses: it needs an optimizer")

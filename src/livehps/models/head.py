@@ -8,7 +8,8 @@ from torch import nn
 
 from livehps.body import BodyModel
 from livehps.body.skeleton import N_JOINTS
-from livehps.rotations import matrix_to_axis_angle, rot6d_to_matrix
+from livehps.models import frames
+from livehps.rotations import matrix_to_axis_angle, matrix_to_rot6d, rot6d_to_matrix
 
 
 class BodyModelHead(nn.Module):
@@ -16,6 +17,38 @@ class BodyModelHead(nn.Module):
     pelvis position), ``infer`` and ``cast_weights``. Models set ``self.body`` and ``self.config``."""
 
     body: BodyModel
+
+    def to_model_frame(self, points: torch.Tensor, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
+                                                                              torch.Tensor | None]:  # fmt: skip
+        """(points, loc, rotation to the world) in the frame the model predicts in (``config.frame``):
+        unchanged and None for ``world``; rotated about Z by minus the window's sensor azimuth for
+        ``sensor`` (points are centred per frame, so rotating them about Z keeps them centred)."""
+        if getattr(self.config, "frame", "world") != "sensor":
+            return points, loc, None
+        yaw = frames.sensor_yaw(loc.float())
+        to_model = frames.yaw_matrix(-yaw)
+        return frames.rotate_points(points, to_model), frames.rotate_points(loc, to_model), frames.yaw_matrix(yaw)
+
+    def solver_joints(self, joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(B, L, 24, 3) joints -> (pelvis-relative joints as the solver reads them, torso frame or
+        None): in the torso frame (``config.solver_frame = "torso"``) or as they are."""
+        local = joints - joints[:, :, :1]
+        if getattr(self.config, "solver_frame", "input") != "torso":
+            return local, None
+        rest = self.body.rest_joints(torch.zeros(1, self.body.n_betas, dtype=self.body.v_template.dtype))[0]
+        torso = frames.torso_frame(local, rest - rest[:1])
+        return local @ torso, torso  # row vectors: torso^T @ x
+
+    @staticmethod
+    def root_from_torso(rot6d: torch.Tensor, torso: torch.Tensor | None) -> torch.Tensor:
+        """(B, L, 24, 6) solver outputs in the torso frame -> rotations: each output is a residual
+        about the identity (a zero output is the rest pose, not a random rotation), and the root's
+        is composed with the torso frame."""
+        if torso is None:
+            return rot6d
+        rot6d = rot6d + matrix_to_rot6d(torch.eye(3, dtype=rot6d.dtype, device=rot6d.device))
+        root = torso @ rot6d_to_matrix(rot6d[:, :, 0])
+        return torch.cat([matrix_to_rot6d(root)[:, :, None], rot6d[:, :, 1:]], dim=2)
 
     def pose_body(self, rot6d: torch.Tensor, betas: torch.Tensor, translation: torch.Tensor,
                   vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
@@ -51,6 +84,21 @@ class BodyModelHead(nn.Module):
         extra = {key: value.to(dtype) for key, value in inputs.items()}
         out = self.forward(points.to(dtype), loc.to(dtype), vertex_ids, **extra)
         out = {key: value.float() for key, value in out.items()}
+        refinement = getattr(self, "refinement", None)
+        if refinement is not None:  # test-time refinement (models/refine.py), then the body posed again
+            from livehps.models.refine import refine_window
+
+            rot6d, betas, translation = refine_window(
+                self.body,
+                out["rot6d"],
+                out["betas"],
+                out["translation_kpo"],
+                out["joints_kpo"],
+                points + loc[:, :, None],
+                refinement,
+            )
+            out |= self.pose_body(rot6d, betas, translation, vertex_ids)
+            out["translation_kpo"] = translation
         return {
             "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
             "betas": out["betas"], "trans": out["smpl_trans"], "translation": out["translation_kpo"],

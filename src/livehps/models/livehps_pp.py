@@ -17,6 +17,7 @@ from torch import nn
 from livehps.body import BodyModel
 from livehps.data.preprocess import trajectory as trajectory_of
 from livehps.data.preprocess import translation_offset
+from livehps.models import frames
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead
 from livehps.models.layers import PointNet, mlp, sinusoidal_encoding
@@ -280,11 +281,17 @@ class LiveHPSPlusPlus(BodyModelHead):
         """The guidance network on GT-sampled human points and the GT trajectory (training only)."""
         if self.guidance is None:
             raise RuntimeError("this model was built without a guidance network (use_guidance: false)")
+        points, human_loc, to_world = self.to_model_frame(human_points, human_loc)
+        if to_world is not None:
+            gt_translation = frames.rotate_points(gt_translation, to_world.transpose(1, 2))
         trajectory = trajectory_of(gt_translation, time_axis=1) if self.config.normalisation == "trajectory" else None
-        points = human_points
         if self.config.normalisation == "sequence":
-            points = human_points + (human_loc - human_loc[:, :1])[:, :, None]
-        return self.guidance(points, trajectory)
+            points = points + (human_loc - human_loc[:, :1])[:, :, None]
+        guided = self.guidance(points, trajectory)
+        if to_world is not None:  # joints and offset are vectors relative to the frame's centre
+            guided["joints"] = frames.rotate_points(guided["joints"], to_world)
+            guided["offset"] = frames.rotate_points(guided["offset"], to_world)
+        return guided
 
     def forward(
         self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None, until: str = "smpl"
@@ -292,6 +299,13 @@ class LiveHPSPlusPlus(BodyModelHead):
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres);
         ``vertex_ids`` limits the output vertices to a subset (a cheaper vertex loss); ``until``
         (``tbt``, ``kpo``, ``smpl``) stops after that module: a training stage runs what its losses need."""
+        points, loc, to_world = self.to_model_frame(points, loc)
+        out = self.forward_in_frame(points, loc, vertex_ids, until)
+        return out if to_world is None else frames.outputs_to_world(out, to_world)
+
+    def forward_in_frame(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None,
+                         until: str) -> dict[str, torch.Tensor]:  # fmt: skip
+        """``forward`` in the model's own frame (``to_model_frame``)."""
         tracked = self.track(points, loc)
         ref, feature = tracked["ref"], tracked["feature"]
         joints = tracked["joints"] + ref[:, :, None]
@@ -336,5 +350,6 @@ class LiveHPSPlusPlus(BodyModelHead):
     def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor,
               vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
         """SMPL solver + body model: 24 x 6D rotations and one beta per window from the refined joints."""
-        local = joints - joints[:, :, :1]
-        return self.pose_body(self.rotation(local, feature), self.shape(local, feature), translation, vertex_ids)
+        local, torso = self.solver_joints(joints)
+        rot6d = self.root_from_torso(self.rotation(local, feature), torso)
+        return self.pose_body(rot6d, self.shape(local, feature), translation, vertex_ids)

@@ -15,3 +15,6 @@ solver_heads: 4
 normalisation: frame
 optimizer: none
 use_guidance: false
+# the same frames as LiveHPS++ small (docs/model.md "Frames"), so the comparison is of the methods
+frame: sensor
+solver_frame: torso

@@ -14,3 +14,6 @@ spatial_dim: 32
 spatial_ff: 64
 solver_layers: 1
 solver_heads: 4
+# beyond the paper (docs/model.md "Frames"): predict in the sensor-relative frame, solve in the torso frame
+frame: sensor
+solver_frame: torso

@@ -1,0 +1,88 @@
+"""One windowing path for every user of a model over a sequence (capture, evaluation, validation
+of a whole split): overlapping windows of the model's length L, ``stride`` apart (default L/2),
+run in batches; each frame's outputs are blended over the windows that cover it with a Hann-shaped
+weight that vanishes towards window borders, so no seam appears where windows meet. Rotations are
+blended as weighted means of rotation matrices projected back onto SO(3) (chordal mean);
+translations linearly; betas are one weighted mean for the whole sequence. Sequences shorter than
+L are padded by repeating their last frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+NO_VERTICES = torch.zeros(0, dtype=torch.long)  # the blending needs rotations and joints only
+
+
+def window_weights(length: int, blend: str = "hann") -> np.ndarray:
+    """(L,) blending weight: ``hann``, a Hann window raised so that every frame keeps a little
+    weight; ``none``, flat (with ``stride = L`` that is plain concatenation, for comparison)."""
+    if blend == "none":
+        return np.ones(length)
+    return 0.02 + np.sin(np.pi * (np.arange(length) + 0.5) / length) ** 2
+
+
+def window_starts(n_frames: int, length: int, stride: int) -> list[int]:
+    """Starts of windows with ``stride`` covering all frames; the last ends at the sequence end."""
+    starts = list(range(0, max(n_frames - length, 0) + 1, stride))
+    if starts[-1] + length < n_frames:
+        starts.append(n_frames - length)
+    return starts
+
+
+def project_to_rotation(matrices: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> nearest rotation matrices (SVD; the chordal mean of a weighted sum)."""
+    u, _, vt = np.linalg.svd(matrices)
+    det = np.linalg.det(u @ vt)
+    u[..., :, -1] *= det[..., None]
+    return u @ vt
+
+
+@torch.no_grad()
+def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None = None, batch: int = 16,
+                blend: str = "hann", extra: Callable[[list[int]], dict] | None = None,
+                ) -> dict[str, np.ndarray]:  # fmt: skip
+    """Blend the model over overlapping windows of points (T, P, 3) centred per frame and loc (T, 3):
+    rotation matrices (T, 24, 3, 3), translation (T, 3) of the pelvis, betas (10,), per-frame
+    agreement spread between windows (T,) metres. ``extra(starts)``: a model's extra inputs for
+    the windows starting at ``starts`` (LIP: ``imu`` (B, L, 4, 12))."""
+    length = model.config.window
+    stride = stride or max(1, length // 2)  # Hann weights at half overlap sum to ~1: seamless, 2x the frames of L/4
+    n_frames = len(points)
+    if n_frames < length:  # pad by holding the last frame
+        pad = length - n_frames
+        points = np.concatenate([points, np.repeat(points[-1:], pad, 0)])
+        loc = np.concatenate([loc, np.repeat(loc[-1:], pad, 0)])
+    total = len(points)
+    starts = window_starts(total, length, stride)
+    weight = window_weights(length, blend)
+    rot_sum = np.zeros((total, 24, 3, 3))
+    pelvis_sum = np.zeros((total, 3))
+    pelvis_sq = np.zeros(total)
+    weight_sum = np.zeros(total)
+    betas_sum = np.zeros(model.body.n_betas)
+    for first in range(0, len(starts), batch):
+        chunk = starts[first : first + batch]
+        window_points = torch.as_tensor(np.stack([points[s : s + length] for s in chunk]))
+        window_loc = torch.as_tensor(np.stack([loc[s : s + length] for s in chunk]), dtype=torch.float32)
+        out = model.infer(window_points, window_loc, NO_VERTICES, **(extra(chunk) if extra else {}))
+        rotmat = out["rotmat"].double().numpy()
+        pelvis = out["translation"].double().numpy()
+        for k, start in enumerate(chunk):
+            span = slice(start, start + length)
+            rot_sum[span] += weight[:, None, None, None] * rotmat[k]
+            pelvis_sum[span] += weight[:, None] * pelvis[k]
+            pelvis_sq[span] += weight * (pelvis[k] ** 2).sum(-1)
+            weight_sum[span] += weight
+            betas_sum += weight.sum() * out["betas"][k].double().numpy()
+    mean_pelvis = pelvis_sum / weight_sum[:, None]
+    spread = np.sqrt(np.maximum(pelvis_sq / weight_sum - (mean_pelvis**2).sum(-1), 0.0))
+    return {
+        "rotmat": project_to_rotation(rot_sum / weight_sum[:, None, None, None])[:n_frames],
+        "pelvis": mean_pelvis[:n_frames],
+        "betas": betas_sum / (weight.sum() * len(starts)),
+        "spread": spread[:n_frames],
+    }

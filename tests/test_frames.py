@@ -1,0 +1,108 @@
+"""Sensor-relative and torso frames (models/frames.py): the geometry, and what it buys a model."""
+
+import dataclasses
+
+import pytest
+import torch
+
+from livehps.body import BodyModel
+from livehps.models import build_model, frames
+from livehps.rotations import axis_angle_to_matrix
+from livehps.train.loop import model_config
+
+
+@pytest.fixture(scope="module")
+def body() -> BodyModel:
+    return BodyModel()
+
+
+def window(seed: int = 0, batch: int = 2, length: int = 8) -> tuple[torch.Tensor, torch.Tensor]:
+    generator = torch.Generator().manual_seed(seed)
+    points = 0.3 * torch.randn(batch, length, 256, 3, generator=generator)
+    loc = torch.tensor([[6.0, 3.0, 1.0], [-2.0, -7.0, 0.9]])[:batch, None] + 0.05 * torch.randn(
+        batch, length, 3, generator=generator
+    )
+    return points, loc
+
+
+@pytest.mark.parametrize("architecture", ["livehps++", "livehps"])
+def test_sensor_frame_model_is_equivariant_to_turning_the_scene_about_the_sensor(body, architecture):
+    """Rotating the whole window about the sensor's vertical axis rotates every output with it:
+    exact by construction in the sensor frame, not so in the world frame."""
+    torch.manual_seed(0)
+    name = "small" if architecture == "livehps++" else "livehps-small"
+    config = dataclasses.replace(model_config(name, architecture=architecture), frame="sensor", solver_frame="torso")
+    model = build_model(architecture, config, body=body).eval()
+    world = build_model(architecture, dataclasses.replace(config, frame="world"), body=body).eval()
+    world.load_state_dict(model.state_dict())
+    points, loc = window()
+    turn = frames.yaw_matrix(torch.tensor([0.9, -2.1]))
+    with torch.no_grad():
+        out = model(points, loc)
+        turned = model(frames.rotate_points(points, turn), frames.rotate_points(loc, turn))
+        world_out = world(points, loc)
+        world_turned = world(frames.rotate_points(points, turn), frames.rotate_points(loc, turn))
+    for key in ("joints_tbt", "joints_kpo", "translation_kpo", "smpl_joints", "vertices"):
+        if key in out:
+            assert torch.allclose(frames.rotate_points(out[key], turn), turned[key], atol=1e-4), key
+    root = turn[:, None] @ out["rotmat"][:, :, 0]
+    assert torch.allclose(root, turned["rotmat"][:, :, 0], atol=1e-4)
+    assert torch.allclose(out["rotmat"][:, :, 1:], turned["rotmat"][:, :, 1:], atol=1e-4)
+    # SMPL trans follows the posed pelvis: the body posed from (rotmat, betas, smpl_trans) is the output
+    rest_pelvis = body.rest_joints(out["betas"])[:, 0]
+    assert torch.allclose(turned["smpl_trans"] + rest_pelvis[:, None], turned["smpl_joints"][:, :, 0], atol=1e-4)
+    drift = (frames.rotate_points(world_out["smpl_joints"], turn) - world_turned["smpl_joints"]).abs().max()
+    assert drift > 1e-2  # the world-frame model is not equivariant: the test can tell them apart
+
+
+def test_torso_frame_recovers_the_root_rotation(body):
+    """Kabsch of the rest torso onto a posed one gives the posed root rotation (and a proper one)."""
+    rest = body.rest_joints(torch.zeros(1, body.n_betas))[0]
+    root = axis_angle_to_matrix(torch.tensor([[0.3, 2.5, -0.4], [1.4, 0.0, 0.2], [0.0, 0.0, 3.1]]))
+    posed = (rest - rest[:1]) @ root.transpose(1, 2)  # (3, 24, 3)
+    recovered = frames.torso_frame(posed, rest - rest[:1])
+    assert torch.allclose(recovered, root, atol=1e-5)
+    assert torch.allclose(torch.linalg.det(recovered), torch.ones(3), atol=1e-5)
+    mirrored = posed * torch.tensor([-1.0, 1.0, 1.0])  # a reflection is not a rotation: det stays +1
+    assert torch.allclose(torch.linalg.det(frames.torso_frame(mirrored, rest - rest[:1])), torch.ones(3), atol=1e-5)
+
+
+def test_sensor_yaw_puts_the_person_on_the_x_axis():
+    _, loc = window()
+    yaw = frames.sensor_yaw(loc)
+    centred = frames.rotate_points(loc, frames.yaw_matrix(-yaw)).mean(1)
+    assert torch.allclose(centred[:, 1], torch.zeros(2), atol=1e-5) and (centred[:, 0] > 0).all()
+
+
+def test_refinement_pulls_a_perturbed_body_onto_its_joints_and_points(body):
+    """Test-time refinement from a perturbed answer: the joint error falls, outlier points (an
+    object 1 m away) do not stop it, and the network's answer is the start (0 steps = no change)."""
+    from livehps.models.refine import Refinement, refine_window
+    from livehps.rotations import matrix_to_rot6d
+
+    generator = torch.Generator().manual_seed(0)
+    batch, length = 1, 6
+    gt_pose = 0.3 * torch.randn(batch * length, 24, 3, generator=generator)
+    gt_betas = torch.zeros(batch, body.n_betas)
+    gt_pelvis = torch.tensor([5.0, 1.0, 1.0]).expand(batch * length, 3)
+    rest_pelvis = body.rest_joints(gt_betas)[:, 0]
+    truth = body(gt_pose, gt_betas.expand(batch * length, -1), gt_pelvis - rest_pelvis)
+    points = truth.vertices[:, ::30][:, :200]
+    points = torch.cat([points, points[:, :40] + torch.tensor([1.0, 0.0, 0.0])], 1).view(batch, length, -1, 3)
+    start = matrix_to_rot6d(axis_angle_to_matrix(gt_pose + 0.15 * torch.randn(gt_pose.shape, generator=generator)))
+    start = start.view(batch, length, 24, 6)
+    start_pelvis = gt_pelvis.reshape(batch, length, 3) + 0.05
+    target = truth.joints.view(batch, length, 24, 3)
+
+    def joint_error(rot6d, betas, pelvis):
+        frame_betas = betas.expand(batch * length, -1)
+        posed = body(rot6d.reshape(-1, 24, 6), frame_betas, pelvis.reshape(-1, 3) - body.rest_joints(frame_betas)[:, 0])
+        return (posed.joints - truth.joints).norm(dim=-1).mean().item()
+
+    before = joint_error(start, gt_betas, start_pelvis)
+    unchanged = refine_window(body, start, gt_betas, start_pelvis, target, points, Refinement(iterations=0))
+    assert torch.equal(unchanged[0], start)
+    # the frames are unrelated random poses here: no smoothness term
+    refined = refine_window(body, start, gt_betas, start_pelvis, target, points, Refinement(iterations=30, smooth=0))
+    after = joint_error(*refined)
+    assert after < 0.5 * before, (before, after)
