@@ -193,3 +193,29 @@ def test_lip_trains_with_imus_and_is_refused_by_capture(tmp_path, split_path, bo
     result = CliRunner().invoke(app, ["eval", "--checkpoint", f"LIP={lip_path}", "--data", str(split_path)])
     assert result.exit_code == 0, result.output
     assert "| LIP |" in result.output
+
+
+def test_trivial_baselines_score_what_they_are(body_b, split_path):
+    """Mean pose with the true root: zero pelvis error and an exact root rotation; upright: the
+    head straight above the pelvis; both through the eval harness and the CLI table."""
+    from livehps.data.storage import SynthSplit
+    from livehps.eval.evaluate import evaluate_detailed, posed
+    from livehps.eval.trivial import TRUE_HEADING, UPRIGHT, mean_rotations, trivial_baselines
+
+    rotations = np.array([[0.1, 0.2, 0.3], [0.12, 0.18, 0.33], [0.08, 0.22, 0.27]])[:, None].repeat(24, 1)
+    assert np.allclose(mean_rotations(rotations), [0.1, 0.2, 0.3], atol=0.01)
+    baselines = trivial_baselines([str(split_path)], body_b)
+    split = SynthSplit(split_path)
+    true_root = evaluate_detailed(baselines[TRUE_HEADING], split)
+    for pred, gt in true_root.pelvis:
+        assert np.abs(pred - gt).max() < 1e-4
+    prediction = baselines[UPRIGHT].predict_sequence(split, 0)
+    body = posed(body_b, prediction["poses"], prediction["betas"], prediction["trans"])
+    up = body["joints"][:, 15] - body["joints"][:, 0]  # pelvis -> head
+    assert np.all(up[:, 2] > 0.9 * np.linalg.norm(up, axis=1))
+    upright = evaluate_detailed(baselines[UPRIGHT], split)
+    assert true_root.summary["ang_err"] < upright.summary["ang_err"]
+    assert true_root.summary["j_err_pst"] < upright.summary["j_err_pst"]
+    out = CliRunner().invoke(app, ["eval", "--checkpoint", "", "--data", str(split_path), "--trivial", str(split_path)])
+    assert out.exit_code == 0, out.output
+    assert TRUE_HEADING in out.output and UPRIGHT in out.output

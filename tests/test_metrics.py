@@ -55,8 +55,10 @@ def test_rotation_of_one_joint():
     pred[:, 18] = Rotation.from_euler("z", 30, degrees=True).as_matrix()
     assert angle_error_deg(pred, gt) == pytest.approx(30.0 / 24)
     local_gt, local_pred = identity_rotations(), identity_rotations()
-    local_pred[:, 18] = pred[:, 18]  # elbow: its children 20 and 22 inherit it; 22 is not counted
-    assert angle_error_deg(pred, gt, local_pred, local_gt, paper_compatible=True) == pytest.approx(30.0 * 2 / 19)
+    # elbow (18): the LiveHPS chains run leaf -> root, so the product reaches 18 and its *ancestors*
+    # 16 and 13 on the left-arm chain; 9, 6, 3 and 0 are overwritten by later chains (identity)
+    local_pred[:, 18] = pred[:, 18]
+    assert angle_error_deg(pred, gt, local_pred, local_gt, paper_compatible=True) == pytest.approx(30.0 * 3 / 19)
     with pytest.raises(ValueError, match="local rotations"):
         angle_error_deg(pred, gt, paper_compatible=True)
 
@@ -103,24 +105,29 @@ def test_sequence_metrics_and_frame_weighted_summary():
 
 
 def test_evaluation_harness_on_a_perfect_predictor(tmp_path):
-    """Window stitching + GT posing + metrics: a model that returns the stored GT scores ~0."""
+    """Windowing (capture's: overlapping, Hann-blended) + GT posing + metrics: a model that returns
+    the stored GT scores ~0, and it is asked for the windows capture would run."""
     import torch
 
     from livehps.body import BodyModel
     from livehps.config import from_dict
     from livehps.data.storage import SynthSplit, merge_split, part_path, write_part
-    from livehps.eval.evaluate import evaluate_split, window_starts
+    from livehps.eval.evaluate import evaluate_split
     from livehps.lidar.sensor import load_sensor
+    from livehps.models.windowing import window_starts
     from livehps.motion.procedural import locomotion
+    from livehps.rotations import axis_angle_to_matrix
     from livehps.scene.compose import generate_sequence
     from livehps.scene.config import SynthConfig
 
-    assert window_starts(20, 8) == [0, 8, 12] and window_starts(16, 8) == [0, 8] and window_starts(5, 8) == []
+    assert window_starts(20, 8, 4) == [0, 4, 8, 12] and window_starts(16, 8, 8) == [0, 8]
+    assert window_starts(20, 8, 8) == [0, 8, 12]
     body = BodyModel()
     config = from_dict(SynthConfig, {"frames_per_sequence": 20, "static": {"count": [0, 0]}})
     arrays = generate_sequence(config, load_sensor("os1-128"), body, [locomotion(0, body, seconds=4)], (0, 0, 0))
     write_part(part_path(tmp_path, "test", 0), arrays)
     split = SynthSplit(merge_split(tmp_path, "test", [0]))
+    stored_loc = split.h5["loc"][:]
 
     class Oracle:
         config = type("Config", (), {"window": 8})()
@@ -129,18 +136,69 @@ def test_evaluation_harness_on_a_perfect_predictor(tmp_path):
             self.body = body
             self.calls = []
 
-        def infer(self, points, loc):
-            start = int(np.flatnonzero(np.all(np.isclose(split.h5["loc"][:], loc[0, :1].numpy()), axis=1))[0])
-            self.calls.append(start)
-            window = split.window(0, start, 8, ("poses", "betas", "trans"))
-            return {
-                "pose_axis_angle": torch.as_tensor(window["poses"])[None],
-                "betas": torch.as_tensor(window["betas"][:1]),
-                "trans": torch.as_tensor(window["trans"])[None],
-            }
+        def infer(self, points, loc, vertex_ids=None):
+            rotmat, pelvis, betas = [], [], []
+            for window_loc in loc:
+                start = int(np.flatnonzero(np.all(np.isclose(stored_loc, window_loc[:1].numpy()), axis=1))[0])
+                self.calls.append(start)
+                window = split.window(0, start, 8, ("poses", "betas", "joints"))
+                rotmat.append(axis_angle_to_matrix(torch.as_tensor(window["poses"], dtype=torch.float32)))
+                pelvis.append(torch.as_tensor(window["joints"][:, 0]))
+                betas.append(torch.as_tensor(window["betas"][0]))
+            return {"rotmat": torch.stack(rotmat), "translation": torch.stack(pelvis), "betas": torch.stack(betas)}
 
     oracle = Oracle()
     per_sequence, summary = evaluate_split(oracle, split)
-    assert oracle.calls == [0, 8, 12] and summary["frames"] == 20
+    assert oracle.calls == [0, 4, 8, 12] and summary["frames"] + summary["unseen_frames"] == 20
     assert summary["j_err_pst"] < 1e-3 and summary["v_err_ps"] < 1e-3 and summary["ang_err"] < 0.05
     assert summary["accel_err"] < 1e-3 and summary["jitter"] > 0.0  # the GT moves: jitter needs no GT
+
+
+def test_paper_angle_follows_the_livehps_chains_by_hand():
+    """Spine3 (9) turned 40 degrees: every chain through 9 stores 40 degrees at 9, 6, 3 and 0, the
+    joints before 9 on the arm chains (13-20) stay at the identity, and the last chain (the root
+    alone) overwrites joint 0 with its own local rotation (identity): 3 of 19 joints at 40 degrees.
+    The standard (geodesic, global) error differs: every descendant of 9 is turned."""
+    from livehps.eval.metrics import chain_accumulated
+
+    local_gt, local_pred = identity_rotations(), identity_rotations()
+    local_pred[:, 9] = Rotation.from_euler("x", 40, degrees=True).as_matrix()
+    stored = chain_accumulated(local_pred)
+    turned = {j for j in range(24) if not np.allclose(stored[0, j], np.eye(3))}
+    assert turned == {9, 6, 3}
+    compatible = angle_error_deg(local_pred, local_gt, local_pred, local_gt, paper_compatible=True)
+    assert compatible == pytest.approx(40.0 * 3 / 19)
+    global_pred = identity_rotations()
+    descendants = {9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23}
+    for joint in descendants:
+        global_pred[:, joint] = local_pred[:, 9]
+    assert angle_error_deg(global_pred, identity_rotations()) == pytest.approx(40.0 * len(descendants) / 24)
+
+
+def test_frames_without_a_human_point_are_scored_apart():
+    """A person hidden in frames 4-6 (the prediction there 17 m off): the scored figures are those
+    of the seen frames, Jitter and Accel Err skip the stencils that touch a hidden frame, and the
+    hidden frames' error is reported alone."""
+    from livehps.eval.metrics import sequence_metrics, summarise
+
+    rng = np.random.default_rng(0)
+    frames = 12
+    gt_joints = rng.normal(size=(1, 24, 3)) + 0.05 * np.arange(frames)[:, None, None]  # steady motion
+    pred_joints = gt_joints + 0.01
+    pred_joints[4:7] += 17.0
+    rotations = identity_rotations(frames)
+
+    def body(joints):
+        return {"joints": joints, "vertices": joints.copy(), "rotations": rotations, "local_rotations": rotations}
+
+    seen = np.ones(frames, dtype=bool)
+    seen[4:7] = False
+    scored = sequence_metrics(body(pred_joints), body(gt_joints), 10.0, seen=seen)
+    assert scored.frames == 9 and scored.unseen_frames == 3
+    assert scored.j_err_pst == pytest.approx(10 * np.sqrt(3))  # 0.01 m on each axis
+    assert scored.j_err_pst_unseen == pytest.approx(1000 * np.linalg.norm([17.01] * 3), rel=1e-6)
+    assert scored.jitter == pytest.approx(0.0, abs=1e-9) and scored.accel_err == pytest.approx(0.0, abs=1e-9)
+    everything = sequence_metrics(body(pred_joints), body(gt_joints), 10.0)
+    assert everything.j_err_pst > 100 * scored.j_err_pst and everything.jitter > 1.0
+    summary = summarise([scored, everything])
+    assert summary["frames"] == 21 and summary["unseen_share"] == pytest.approx(3 / 24)

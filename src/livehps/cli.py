@@ -26,6 +26,14 @@ BodyModelOption = Annotated[
     ),
 ]
 
+RefineOption = Annotated[
+    bool,
+    typer.Option(
+        help="Test-time refinement: fit pose, shape and translation to the predicted joints and "
+        "the points after every window (models/refine.py; slower)."
+    ),  # fmt: skip
+]
+
 
 def _load_body(path: Path | None):
     from livehps.body import BodyModel, BodyModelFileError
@@ -100,7 +108,8 @@ def motion_render(
 def motion_import(
     source: Path,
     out: Annotated[Path, typer.Option(help="Output clip .npz.")],
-    mapping: Annotated[str, typer.Option(help="BVH joint names: cmu, mixamo or smpl (our export).")] = "cmu",
+    mapping: Annotated[str, typer.Option(help="BVH joint names: cmu, mixamo, smpl (our export) or a YAML file "
+                                         "of SMPL joint -> BVH joint names.")] = "cmu",
     body_model: BodyModelOption = None,
 ) -> None:
     """Import a BVH, DeepMimic .txt, AMASS .npz or SURREAL .mat file as a clip on the body model."""
@@ -276,6 +285,21 @@ def eval_command(
     data: Annotated[str, typer.Option(help="Test data, comma-separated: <split>.h5 or SOURCE:PATH.")],
     paper_compatible: Annotated[bool, typer.Option(help="The LiveHPS code's metric definitions.")] = False,
     out: Annotated[Path | None, typer.Option(help="Write table.md/.csv, results.json and plots here.")] = None,
+    trivial: Annotated[
+        str,
+        typer.Option(
+            help="Training splits (comma-separated .h5) whose mean pose gives the "
+            "two trivial baselines' rows (eval/trivial.py); empty: none."
+        ),
+    ] = "",
+    refine: RefineOption = False,
+    render: Annotated[
+        str,
+        typer.Option(
+            help="Sequence indices (comma-separated) to draw, predicted mesh over "
+            "the ground truth, under OUT/renders (needs --out)."
+        ),
+    ] = "",
     body_model: BodyModelOption = None,
 ) -> None:
     """Evaluate methods on splits: the paper's Table 1 (J/V Err PS and PST, Ang/Accel Err, Jitter...)."""
@@ -290,6 +314,15 @@ def eval_command(
     body = _load_body(body_model)
     try:
         methods = _methods(checkpoint, body)
+        if refine:
+            from livehps.models.refine import Refinement
+
+            for model in methods.values():
+                model.refinement = Refinement()
+        if trivial:
+            from livehps.eval.trivial import trivial_baselines
+
+            methods |= trivial_baselines([p for p in trivial.split(",") if p], body)
         with tempfile.TemporaryDirectory() as cache:
             paths = resolve_data(data.split(","), Path(cache), body)
             results = {name: {split_label(path): evaluate_detailed(model, SynthSplit(path), paper_compatible)
@@ -303,6 +336,56 @@ def eval_command(
     if out is not None:
         for path in write_report(results, out, note):
             typer.echo(f"wrote {path}")
+        if render:
+            from livehps.eval.evaluate import render_sequences
+
+            sequences = [int(k) for k in render.split(",") if k]
+            for name, model in methods.items():
+                for path in paths:
+                    for written in render_sequences(model, SynthSplit(path), sequences, out / "renders", name):
+                        typer.echo(f"wrote {written}")
+
+
+@app.command("diagnose")
+def diagnose_command(
+    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
+    data: Annotated[str, typer.Option(help="Splits, comma-separated <split>.h5.")] = "",
+    body_model: BodyModelOption = None,
+) -> None:
+    """Where the heading is lost: refined joints vs SMPL joints vs SMPL root, tilt, heading spread."""
+    from livehps.capture import load_model
+    from livehps.data.storage import SynthSplit
+    from livehps.eval.diagnose import heading_report
+    from livehps.train.loop import CheckpointError
+
+    body = _load_body(body_model)
+    try:
+        model = load_model(checkpoint, body)
+        for path in (p for p in data.split(",") if p):
+            report = heading_report(model, SynthSplit(path))
+            typer.echo(f"{path}: " + ", ".join(f"{key}={value:.3g}" for key, value in report.items()))
+    except (CheckpointError, FileNotFoundError, ValueError, OSError) as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
+
+
+@app.command("curves")
+def curves_command(
+    runs: Annotated[str, typer.Argument(help="Training output folders, comma-separated, each [NAME=]DIR.")],
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("curves.png"),
+) -> None:
+    """Learning curves: validation J Err (PS), Ang Err and Jitter against steps and wall-clock."""
+    from livehps.eval.curves import plot_curves
+
+    named = {}
+    for item in (r for r in runs.split(",") if r):
+        name, _, path = item.rpartition("=")
+        named[name or Path(path).name] = path
+    try:
+        typer.echo(f"wrote {plot_curves(named, out)}")
+    except FileNotFoundError as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(2) from error
 
 
 data_app = typer.Typer(help="Datasets: check a copy of a real dataset.", no_args_is_help=True)
@@ -362,6 +445,7 @@ def capture_command(
     formats: Annotated[str, typer.Option(help="Comma-separated: npz, bvh, glb.")] = "npz,bvh,glb",
     meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
     stride: Annotated[int | None, typer.Option(help="Frames between overlapping windows (default L/2).")] = None,
+    refine: RefineOption = False,
     body_model: BodyModelOption = None,
 ) -> None:
     """Capture SMPL motion (pose, shape, translation) from a LiDAR recording."""
@@ -373,7 +457,7 @@ def capture_command(
     body = _load_body(body_model)
     try:
         sequence = read_input(source, fps)
-        model = load_model(checkpoint, body)
+        model = load_model(checkpoint, body, refine)
         if crop:
             from livehps.capture.crop import track_people
 

@@ -1,8 +1,10 @@
 """Evaluate a model on a synthesis split: per-sequence metrics and a summary.
 
-Each sequence is cut into consecutive windows of the model's length (the last window is aligned
-to the sequence's end, so every frame is predicted; overlapping frames keep the earlier window's
-prediction). Ground truth: the stored SMPL parameters posed on the same body model.
+Each sequence is predicted the way capture predicts it (``models/windowing.py``: overlapping
+windows, Hann-blended, one betas per sequence).
+Ground truth: the stored SMPL parameters posed on the same body model. Frames
+without a single human point are not scored (``metrics.sequence_metrics``: their share and
+their J Err (PST) are reported apart).
 """
 
 from __future__ import annotations
@@ -17,19 +19,10 @@ from livehps.data.imu import simulate_imus
 from livehps.data.preprocess import fill_missing_loc
 from livehps.data.storage import SynthSplit
 from livehps.eval.metrics import SequenceMetrics, sequence_metrics, summarise
-from livehps.rotations import axis_angle_to_matrix
+from livehps.models.windowing import run_windows
+from livehps.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
 GT_KEYS = ("points", "loc", "poses", "betas", "trans", "joints")
-
-
-def window_starts(n_frames: int, length: int) -> list[int]:
-    """Starts of consecutive windows covering every frame (the last one ends at the end)."""
-    if n_frames < length:
-        return []
-    starts = list(range(0, n_frames - length + 1, length))
-    if starts[-1] + length < n_frames:
-        starts.append(n_frames - length)
-    return starts
 
 
 def posed(body: BodyModel, poses: np.ndarray, betas: np.ndarray, trans: np.ndarray) -> dict[str, np.ndarray]:
@@ -44,31 +37,31 @@ def posed(body: BodyModel, poses: np.ndarray, betas: np.ndarray, trans: np.ndarr
 
 @torch.no_grad()
 def predict_sequence(model, split: SynthSplit, sequence: int) -> dict[str, np.ndarray] | None:
-    """Per-frame predictions of one sequence (None when it is shorter than a window)."""
+    """Per-frame predictions of one sequence (None when it is shorter than a window), through the
+    windowing that capture ships (``models/windowing.py``: overlapping windows, Hann blend, one
+    betas per sequence); a model that predicts whole sequences itself (``eval/trivial.py``) is
+    asked directly."""
+    if hasattr(model, "predict_sequence"):
+        return model.predict_sequence(split, sequence)
     length = model.config.window
     n_frames = split.sequence_length(sequence)
-    starts = window_starts(n_frames, length)
-    if not starts:
+    if n_frames < length:
         return None
-    poses = np.zeros((n_frames, 24, 3))
-    betas = np.zeros((n_frames, model.body.n_betas))
-    trans = np.zeros((n_frames, 3))
-    filled = np.zeros(n_frames, dtype=bool)
-    for start in starts:
-        window = split.window(sequence, start, length, ("points", "loc", "valid", "poses", "joints"))
-        loc = fill_missing_loc(window["loc"], window["valid"])
-        inputs = {}
-        if getattr(model, "uses_imu", False):  # LIP: IMU readings simulated from the ground truth
-            imu = simulate_imus(window["poses"], window["joints"], float(window["fps"]), sequence * 10_007 + start)
-            inputs["imu"] = torch.as_tensor(imu)[None]
-        out = model.infer(torch.as_tensor(window["points"])[None], torch.as_tensor(loc)[None], **inputs)
-        new = ~filled[start : start + length]
-        frames = np.arange(start, start + length)[new]
-        poses[frames] = out["pose_axis_angle"][0].numpy()[new]
-        betas[frames] = out["betas"][0].numpy()
-        trans[frames] = out["trans"][0].numpy()[new]
-        filled[start : start + length] = True
-    return {"poses": poses, "betas": betas, "trans": trans}
+    window = split.window(sequence, 0, n_frames, ("points", "loc", "valid", "poses", "joints"))
+    loc = fill_missing_loc(window["loc"], window["valid"])
+    extra = None
+    if getattr(model, "uses_imu", False):  # LIP: IMU readings simulated from the ground truth
+        imu = simulate_imus(window["poses"], window["joints"], float(window["fps"]), sequence * 10_007)
+
+        def extra(starts: list[int]) -> dict[str, torch.Tensor]:
+            return {"imu": torch.as_tensor(np.stack([imu[s : s + length] for s in starts]))}
+
+    blended = run_windows(model, window["points"], loc, extra=extra)
+    betas = torch.as_tensor(blended["betas"], dtype=torch.float32)
+    rest_pelvis = model.body.rest_joints(betas[None])[0, 0].double().numpy()
+    poses = matrix_to_axis_angle(torch.as_tensor(blended["rotmat"])).numpy()
+    return {"poses": poses, "betas": np.repeat(blended["betas"][None], n_frames, 0),
+            "trans": blended["pelvis"] - rest_pelvis}  # fmt: skip
 
 
 @dataclass
@@ -93,10 +86,10 @@ def evaluate_detailed(model, split: SynthSplit, paper_compatible: bool = False) 
         if prediction is None:
             continue
         n_frames = split.sequence_length(sequence)
-        gt = split.window(sequence, 0, n_frames, ("poses", "betas", "trans", "noise_ratio", "distance"))
+        gt = split.window(sequence, 0, n_frames, ("poses", "betas", "trans", "noise_ratio", "distance", "n_human"))
         pred_posed = posed(body, prediction["poses"], prediction["betas"], prediction["trans"])
         gt_posed = posed(body, gt["poses"], gt["betas"], gt["trans"])
-        metrics = sequence_metrics(pred_posed, gt_posed, float(gt["fps"]), paper_compatible)
+        metrics = sequence_metrics(pred_posed, gt_posed, float(gt["fps"]), paper_compatible, seen=gt["n_human"] > 0)
         result.metrics.append(metrics)
         result.sequences.append({"sequence": sequence, **metrics.as_dict(),
                                  "noise_ratio": float(gt["noise_ratio"].mean()),
@@ -115,3 +108,27 @@ def evaluate_split(model, split: SynthSplit, paper_compatible: bool = False) -> 
     """Metrics of every sequence of ``split`` and their frame-weighted summary."""
     result = evaluate_detailed(model, split, paper_compatible)
     return result.metrics, result.summary
+
+
+def render_sequences(model, split: SynthSplit, sequences: list[int], out, label: str) -> list:
+    """Predicted mesh over the ground truth for ``sequences`` of ``split`` (``viz/compare.py``);
+    returns the PNG paths (``out/<label>_<split>_<sequence>.png``)."""
+    from pathlib import Path
+
+    from livehps.viz.compare import render_comparison
+
+    written = []
+    for sequence in (s for s in sequences if s < split.n_sequences):
+        prediction = predict_sequence(model, split, sequence)
+        if prediction is None:
+            continue
+        n_frames = split.sequence_length(sequence)
+        gt = split.window(sequence, 0, n_frames, ("poses", "betas", "trans"))
+        pred_posed = posed(model.body, prediction["poses"], prediction["betas"], prediction["trans"])
+        gt_posed = posed(model.body, gt["poses"], gt["betas"], gt["trans"])
+        points = [split.raw_frame(sequence, k)[0] for k in range(n_frames)]
+        name = f"{label}_{split.path.parent.name}_{split.path.stem}_{sequence}".replace(" ", "_").replace(",", "")
+        title = f"{label}: {split.path.parent.name}/{split.path.stem} sequence {sequence} ({split.seq_clip[sequence]})"
+        written.append(render_comparison(gt_posed["vertices"], pred_posed["vertices"], model.body.faces.numpy(),
+                                         Path(out) / f"{name}.png", points, title=title))  # fmt: skip
+    return written

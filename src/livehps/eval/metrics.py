@@ -16,8 +16,8 @@ Standard definitions (the default):
 ``paper_compatible=True`` reproduces the LiveHPS test code instead: PST compares
 ``pred_local + (gt_T - pred_T)`` with the root-centred GT (the translation error enters with the
 opposite sign); Ang Err averages | |angle(R_gt)| - |angle(R_pred)| | over 19 joints (10, 11, 15, 22,
-23 dropped) of rotations accumulated child-first along the chain (R_j = L_j R_parent); Jitter and
-Accel Err on root-centred joints.
+23 dropped) of the rotations the LiveHPS code accumulates along its six chains from leaf to root
+(``chain_accumulated``); Jitter and Accel Err on root-centred joints.
 """
 
 from __future__ import annotations
@@ -25,8 +25,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-
-from livehps.body.skeleton import PARENTS
 
 TORSO_M = 0.5127
 PAPER_ANGLE_JOINTS = [j for j in range(24) if j not in (10, 11, 15, 22, 23)]
@@ -58,6 +56,25 @@ def geodesic_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+# the LiveHPS test code's kinematic chains, each listed from the leaf to the root
+PAPER_CHAINS = ((20, 18, 16, 13, 9, 6, 3, 0), (21, 19, 17, 14, 9, 6, 3, 0), (7, 4, 1, 0), (8, 5, 2, 0),
+                (12, 9, 6, 3, 0), (0,))  # fmt: skip
+
+
+def chain_accumulated(local: np.ndarray) -> np.ndarray:
+    """(T, 24, 3, 3) local rotations -> the rotations the LiveHPS code compares: along each chain
+    of ``PAPER_CHAINS``, from the leaf towards the root, R = L_joint @ R (starting from the
+    identity) is stored at each joint; a joint on several chains keeps the last chain's value
+    (joints on no chain stay the identity)."""
+    out = np.broadcast_to(np.eye(3), local.shape).copy()
+    for chain in PAPER_CHAINS:
+        product = np.broadcast_to(np.eye(3), local[:, 0].shape)
+        for joint in chain:
+            product = local[:, joint] @ product
+            out[:, joint] = product
+    return out
+
+
 def angle_error_deg(pred_global: np.ndarray, gt_global: np.ndarray, pred_local: np.ndarray | None = None,
                     gt_local: np.ndarray | None = None, paper_compatible: bool = False) -> float:  # fmt: skip
     """Standard: geodesic between global joint rotations (T, 24, 3, 3). Paper-compatible: needs the
@@ -67,15 +84,9 @@ def angle_error_deg(pred_global: np.ndarray, gt_global: np.ndarray, pred_local: 
     if pred_local is None or gt_local is None:
         raise ValueError("the paper-compatible angle error needs local rotations")
 
-    def accumulate(local: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(local)
-        for joint, parent in enumerate(PARENTS):
-            out[:, joint] = local[:, joint] if parent < 0 else local[:, joint] @ out[:, parent]
-        return out
-
     identity = np.eye(3)
     magnitude = lambda r: geodesic_deg(np.broadcast_to(identity, r.shape), r)  # noqa: E731
-    pred, gt = accumulate(pred_local), accumulate(gt_local)
+    pred, gt = chain_accumulated(pred_local), chain_accumulated(gt_local)
     return float(np.abs(magnitude(gt[:, PAPER_ANGLE_JOINTS]) - magnitude(pred[:, PAPER_ANGLE_JOINTS])).mean())
 
 
@@ -84,19 +95,29 @@ def acceleration(points: np.ndarray, fps: float) -> np.ndarray:
     return (points[:-2] - 2 * points[1:-1] + points[2:]) * fps**2
 
 
-def accel_error(pred: np.ndarray, gt: np.ndarray, fps: float) -> float:
-    """Mean |a_pred - a_gt| in m/s^2 (0 for sequences of fewer than 3 frames)."""
+def runs_of(seen: np.ndarray | None, count: int, span: int) -> np.ndarray | slice:
+    """Which of the ``count`` = T - span + 1 finite-difference stencils of ``span`` frames have
+    every frame seen (all of them when ``seen`` is None)."""
+    if seen is None:
+        return slice(None)
+    return np.all([seen[k : k + count] for k in range(span)], axis=0)
+
+
+def accel_error(pred: np.ndarray, gt: np.ndarray, fps: float, seen: np.ndarray | None = None) -> float:
+    """Mean |a_pred - a_gt| in m/s^2 over stencils of seen frames (0 when there is none)."""
     if len(pred) < 3:
         return 0.0
-    return float(np.linalg.norm(acceleration(pred, fps) - acceleration(gt, fps), axis=-1).mean())
+    error = np.linalg.norm(acceleration(pred, fps) - acceleration(gt, fps), axis=-1)[runs_of(seen, len(pred) - 2, 3)]
+    return float(error.mean()) if error.size else 0.0
 
 
-def jitter(points: np.ndarray, fps: float) -> float:
-    """Mean third-difference norm, 10^2 m/s^3 (0 for fewer than 4 frames)."""
+def jitter(points: np.ndarray, fps: float, seen: np.ndarray | None = None) -> float:
+    """Mean third-difference norm, 10^2 m/s^3, over stencils of seen frames (0 when there is none)."""
     if len(points) < 4:
         return 0.0
     jerk = (points[3:] - 3 * points[2:-1] + 3 * points[1:-2] - points[:-3]) * fps**3
-    return float(np.linalg.norm(jerk, axis=-1).mean() / 100.0)
+    norms = np.linalg.norm(jerk, axis=-1)[runs_of(seen, len(points) - 3, 4)]
+    return float(norms.mean() / 100.0) if norms.size else 0.0
 
 
 def procrustes_aligned(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -142,16 +163,37 @@ class SequenceMetrics:
     pck_05: float
     trans_err: float
     foot_skating: float
-    frames: int
+    frames: int  # frames scored: those with at least one human point (all, when that is unknown)
+    unseen_frames: int = 0  # frames without a human point: not in the figures above
+    j_err_pst_unseen: float = 0.0  # J Err (PST) on those frames alone (0 when there is none)
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
 
 
 def sequence_metrics(pred: dict[str, np.ndarray], gt: dict[str, np.ndarray], fps: float,
-                     paper_compatible: bool = False) -> SequenceMetrics:  # fmt: skip
+                     paper_compatible: bool = False, seen: np.ndarray | None = None) -> SequenceMetrics:  # fmt: skip
     """All metrics of one sequence. ``pred`` and ``gt`` hold joints (T, 24, 3), vertices (T, V, 3),
-    rotations (T, 24, 3, 3) global and local_rotations (T, 24, 3, 3); the root is joint 0."""
+    rotations (T, 24, 3, 3) global and local_rotations (T, 24, 3, 3); the root is joint 0.
+
+    ``seen`` (T,) bool: frames with at least one human point. Only those are scored (as in the
+    paper's datasets, where every frame holds the person); Accel Err and Jitter use the stencils of
+    consecutive seen frames; the J Err (PST) of the unseen frames is reported on its own."""
+    if seen is not None and not np.all(seen):
+        seen = np.asarray(seen, dtype=bool)
+        unseen = ~seen
+        unseen_error = mean_error_mm(pred["joints"][unseen], gt["joints"][unseen])
+        if not seen.any():
+            zeros = {key: 0.0 for key in SequenceMetrics.__dataclass_fields__ if key not in ("frames", "unseen_frames")}
+            return SequenceMetrics(**zeros | {"frames": 0, "unseen_frames": int(unseen.sum()),
+                                              "j_err_pst_unseen": unseen_error})  # fmt: skip
+        frames = {key: {k: v[seen] for k, v in side.items()} for key, side in (("pred", pred), ("gt", gt))}
+        per_frame = sequence_metrics(frames["pred"], frames["gt"], fps, paper_compatible)
+        motion = (lambda j: root_aligned(j, j[:, 0])) if paper_compatible else (lambda j: j)  # noqa: E731
+        return SequenceMetrics(**per_frame.as_dict() | {
+            "accel_err": accel_error(motion(pred["joints"]), motion(gt["joints"]), fps, seen),
+            "jitter": jitter(motion(pred["joints"]), fps, seen), "foot_skating": foot_skating(pred["joints"], fps),
+            "unseen_frames": int(unseen.sum()), "j_err_pst_unseen": unseen_error})  # fmt: skip
     pj, gj = pred["joints"], gt["joints"]
     pv, gv = pred["vertices"], gt["vertices"]
     p_root, g_root = pj[:, 0], gj[:, 0]
@@ -179,11 +221,15 @@ def sequence_metrics(pred: dict[str, np.ndarray], gt: dict[str, np.ndarray], fps
 def summarise(per_sequence: list[SequenceMetrics]) -> dict[str, float]:
     """Frame-weighted means over sequences (each metric computed within its sequence)."""
     frames = np.array([m.frames for m in per_sequence], dtype=np.float64)
+    unseen = np.array([m.unseen_frames for m in per_sequence], dtype=np.float64)
     out = {}
     for key in SequenceMetrics.__dataclass_fields__:
-        if key == "frames":
+        if key in ("frames", "unseen_frames"):
             continue
+        weights = unseen if key == "j_err_pst_unseen" else frames
         values = np.array([getattr(m, key) for m in per_sequence])
-        out[key] = float((values * frames).sum() / frames.sum())
+        out[key] = float((values * weights).sum() / weights.sum()) if weights.sum() else 0.0
     out["frames"] = int(frames.sum())
+    out["unseen_frames"] = int(unseen.sum())
+    out["unseen_share"] = float(unseen.sum() / max(frames.sum() + unseen.sum(), 1))
     return out

@@ -14,7 +14,8 @@ from livehps.eval.evaluate import SplitResult
 
 COLUMNS = [("j_err_ps", "J Err (PS) mm"), ("v_err_ps", "V Err (PS) mm"), ("j_err_pst", "J Err (PST) mm"),
            ("v_err_pst", "V Err (PST) mm"), ("ang_err", "Ang Err deg"), ("accel_err", "Accel Err m/s^2"),
-           ("jitter", "Jitter 10^2 m/s^3"), ("pa_mpjpe", "PA-MPJPE mm"), ("trans_err", "Transl. mm")]  # fmt: skip
+           ("jitter", "Jitter 10^2 m/s^3"), ("pa_mpjpe", "PA-MPJPE mm"), ("trans_err", "Transl. mm"),
+           ("j_err_pst_unseen", "J Err (PST) no-point frames mm")]  # fmt: skip
 
 
 def split_label(path: str | Path) -> str:
@@ -34,7 +35,15 @@ def markdown_table(results: dict[str, dict[str, SplitResult]], note: str = "") -
                 summary = by_split[split].summary
                 values = " | ".join(f"{summary[key]:.2f}" for key, _ in COLUMNS)
                 lines.append(f"| {split} | {method} | {values} |")
-    return "\n".join(lines) + (f"\n\n{note}\n" if note else "\n")
+    shares = {split: by_split[split].summary.get("unseen_share", 0.0) for by_split in results.values()
+              for split in by_split}  # fmt: skip
+    scoring = (
+        "Scored: frames with at least one human point (frames without one: "
+        + ", ".join(f"{split} {100 * share:.1f} %" for split, share in sorted(shares.items()))
+        + "; their J Err (PST) is the last column)"
+    )
+    note = f"{note} {scoring}." if note else f"{scoring}."
+    return "\n".join(lines) + f"\n\n{note}\n"
 
 
 def write_report(results: dict[str, dict[str, SplitResult]], out: Path, note: str = "") -> list[Path]:
