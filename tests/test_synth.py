@@ -80,7 +80,26 @@ def test_split_by_clip_group(body32):
     groups = {split: {clip_group(c.name) for c in clips} for split, clips in splits.items()}
     assert groups["train"].isdisjoint(groups["val"]) and groups["train"].isdisjoint(groups["test"])
     assert groups["val"].isdisjoint(groups["test"])
-    assert sum(len(c) for c in splits.values()) == 20 and all(groups[s] for s in SPLITS)
+    assert sum(len(c) for c in splits.values()) == 20 and all(groups[s] for s in ("train", "val", "test"))
+    assert not groups["ood"]
+    held_out = assign_splits(fake, {"train": 0.7, "val": 0.15, "test": 0.15}, seed=0, ood=("clip3", "clip7"))
+    ood = {split: {clip_group(c.name) for c in clips} for split, clips in held_out.items()}
+    assert ood["ood"] == {"clip3", "clip7"} and len(held_out["ood"]) == 4  # the mirrors come along
+    assert all(ood["ood"].isdisjoint(ood[s]) for s in ("train", "val", "test"))
+
+
+def test_shipped_configs_hold_crawl_and_roll_out_of_training():
+    for name in ("noisemotion", "clean"):
+        config = load_synth_config(name)
+        assert {"deepmimic_crawl", "deepmimic_roll"} <= set(config.ood_clips) and config.sequences["ood"] > 0
+
+
+def test_a_missing_motion_source_is_an_error_that_names_it(monkeypatch, body32):
+    from livehps.motion import catalogue, deepmimic
+
+    monkeypatch.setattr(deepmimic, "pybullet_available", lambda: False)
+    with pytest.raises(RuntimeError, match="pybullet"):
+        catalogue.library_clips(body32, 3, 0)
 
 
 def test_window_reads_back_and_empty_frames_survive(tmp_path, body32, clips):
@@ -112,6 +131,8 @@ def read_all(out: Path) -> dict[str, dict[str, np.ndarray]]:
 
     result = {}
     for split in SPLITS:
+        if not (out / f"{split}.h5").exists():
+            continue
         with h5py.File(out / f"{split}.h5") as h5:
             result[split] = {key: h5[key][:] for key in h5}
     return result

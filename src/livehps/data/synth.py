@@ -22,7 +22,8 @@ from livehps.motion.catalogue import library_clips
 from livehps.motion.clip import MotionClip
 from livehps.scene.config import SynthConfig
 
-SPLITS = ("train", "val", "test")
+# ood: clips unlike any training motion (crawl, roll, ...), held out of every other split and reported apart
+SPLITS = ("train", "val", "test", "ood")
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "synth"
 
 
@@ -59,15 +60,18 @@ def clip_group(name: str) -> str:
     return re.sub(r"(_mirror|_x[0-9.]+)+$", "", name)
 
 
-def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int) -> dict[str, list[MotionClip]]:
-    """Clip groups shuffled (seeded) and cut by ``ratios``; val and test get at least one group each."""
-    groups = sorted({clip_group(c.name) for c in clips})
+def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int,
+                  ood: tuple[str, ...] | list[str] = ()) -> dict[str, list[MotionClip]]:  # fmt: skip
+    """Clip groups named in ``ood`` form the ood split; the others are shuffled (seeded) and cut by
+    ``ratios``; val and test get at least one group each."""
+    ood_groups = {clip_group(c.name) for c in clips} & set(ood)
+    groups = sorted({clip_group(c.name) for c in clips} - ood_groups)
     order = np.random.default_rng(seed).permutation(len(groups))
     shuffled = [groups[i] for i in order]
     n_val = max(1, round(ratios.get("val", 0) * len(groups)))
     n_test = max(1, round(ratios.get("test", 0) * len(groups)))
     chosen = {"test": set(shuffled[:n_test]), "val": set(shuffled[n_test : n_test + n_val]),
-              "train": set(shuffled[n_test + n_val :])}  # fmt: skip
+              "train": set(shuffled[n_test + n_val :]), "ood": ood_groups}  # fmt: skip
     return {split: [c for c in clips if clip_group(c.name) in chosen[split]] for split in SPLITS}
 
 
@@ -83,7 +87,8 @@ def _init_worker(config: SynthConfig, body_path: str | None) -> None:
     torch.set_num_threads(1)
     body = BodyModel.from_file(body_path)
     _WORKER.update(config=config, body=body, sensor=load_sensor(config.sensor),
-                   splits=assign_splits(motion_library(config, body), config.split_ratio, config.split_seed),
+                   splits=assign_splits(motion_library(config, body), config.split_ratio, config.split_seed,
+                                        config.ood_clips),
                    shapenet=shapenet_models(config.shapenet_dir) if config.shapenet_dir else None)  # fmt: skip
 
 
@@ -124,7 +129,7 @@ def run(config: SynthConfig, out: Path, workers: int = 1, shard: tuple[int, int]
     from tqdm import tqdm
 
     body = BodyModel.from_file(body_path)
-    splits = assign_splits(motion_library(config, body), config.split_ratio, config.split_seed)
+    splits = assign_splits(motion_library(config, body), config.split_ratio, config.split_seed, config.ood_clips)
     for split in SPLITS:
         if config.sequences.get(split, 0) and not splits[split]:
             raise ValueError(f"split {split!r} has no clips: add clips (procedural_clips) or lower its ratio")

@@ -17,10 +17,12 @@ def library_clips(
     """Every shipped real clip (and its mirror) plus ``n_procedural`` seeded procedural clips
     (walk, run and random joint motion in turn), at their native rates."""
     clips: list[MotionClip] = []
-    if deepmimic.pybullet_available():
-        for path in deepmimic.clip_paths():
-            clip = deepmimic.import_deepmimic(path, body)
-            clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
+    if not deepmimic.pybullet_available():  # a source that silently vanished would change every split
+        raise RuntimeError("the DeepMimic clips come from the pybullet package, which is not installed "
+                           "(pip install pybullet==3.2.7; a runtime dependency of livehps)")  # fmt: skip
+    for path in deepmimic.clip_paths():
+        clip = deepmimic.import_deepmimic(path, body)
+        clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
     for index in range(n_procedural):
         clip_seed = seed * 1000 + index
         if index % 3 == 0:

@@ -45,6 +45,10 @@ class SynthConfig:
     distance_m: tuple[float, float] = (5.0, 25.0)
     betas_sigma: float = 1.0
     procedural_clips: int = 24
+    # clip groups unlike any everyday motion: the ood split (reported apart, never trained on)
+    ood_clips: list[str] = field(default_factory=lambda: [
+        "deepmimic_backflip", "deepmimic_cartwheel", "deepmimic_crawl", "deepmimic_roll",
+        "deepmimic_getup_facedown", "deepmimic_getup_faceup"])  # fmt: skip
     static: StaticObjects = field(default_factory=StaticObjects)
     dynamic: DynamicObjects = field(default_factory=DynamicObjects)
     occluder_prob: float = 0.0

@@ -3,7 +3,7 @@ name: clean
 seed: 1
 sensor: os1-128
 frames_per_sequence: 64
-sequences: {train: 48, val: 6, test: 6}
+sequences: {train: 48, val: 6, test: 6, ood: 6}
 distance_m: [5.0, 25.0]
 static: {count: [0, 0]}
 dynamic: {count: [0, 0]}

@@ -3,7 +3,7 @@ name: freemotion-like
 seed: 2
 sensor: os1-128
 frames_per_sequence: 64
-sequences: {train: 48, val: 6, test: 6}
+sequences: {train: 48, val: 6, test: 6, ood: 6}
 distance_m: [5.0, 15.0]
 static: {count: [0, 1], contact_prob: 0.3}
 dynamic: {count: [0, 1]}

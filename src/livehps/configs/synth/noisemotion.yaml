@@ -4,7 +4,7 @@ name: noisemotion
 seed: 0
 sensor: os1-128
 frames_per_sequence: 64
-sequences: {train: 48, val: 6, test: 6}
+sequences: {train: 48, val: 6, test: 6, ood: 6}
 distance_m: [5.0, 25.0]
 static: {count: [1, 3], contact_prob: 0.5, near_m: [0.2, 1.0], scale: [0.7, 1.3]}
 dynamic: {count: [1, 2], pass_m: [0.2, 1.2]}
