@@ -404,3 +404,48 @@ def test_guidance_losses_skip_frames_without_human_points():
     assert float(losses["guidance_joints"]) == 0.0 and float(losses["guidance_translation"]) == 0.0
     guided["joints"][0, 0] += 1.0  # 24 joints x 3 coordinates x 1 m^2, averaged over the 2 seen frames
     assert float(guidance_loss(guided, batch)["guidance_joints"]) == pytest.approx(24 * 3 / 2)
+
+
+def test_training_windows_come_from_memory_with_the_stored_values(tmp_path, sequences):
+    """The dataset decodes the split once; every window equals a direct HDF5 read of it, and the
+    IMU readings exist only when asked for."""
+    from livehps.data.storage import SynthSplit
+    from livehps.train.data import WindowDataset
+
+    path = make_split(tmp_path, sequences)
+    dataset = WindowDataset([str(path)], window=8, stride=4, with_imu=False)
+    with_imu = WindowDataset([str(path)], window=8, stride=4)
+    split = SynthSplit(path)
+    for item in (0, len(dataset) - 1):
+        _, sequence, start = dataset.index[item]
+        reference = window_tensors(split.window(sequence, start, 8, KEYS), imu_seed=None)
+        got = dataset[item]
+        assert sorted(got) == sorted(reference) and "imu" not in got
+        assert all(torch.equal(got[key], reference[key]) for key in reference)
+        assert with_imu[item]["imu"].shape == (8, 4, 12)
+
+
+def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
+    """The FLOP counter agrees with the analytic count of a Linear layer (forward 2NIO, backward
+    twice that); a training run writes FLOPs per window, GFLOP/s and utilisation per stage."""
+    import json
+
+    from livehps.train.flops import count_flops, peak_flops
+
+    layer = torch.nn.Linear(64, 32)
+    inputs = torch.randn(100, 64, requires_grad=True)
+    _, flops = count_flops(lambda: layer(inputs).sum().backward())
+    assert flops == 3 * 2 * 100 * 64 * 32
+    assert 1e8 < peak_flops(torch.float32, tmp_path / "peak.json") < 1e14
+    assert (tmp_path / "peak.json").exists()
+    config = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(2, 2))
+    from typer.testing import CliRunner
+
+    from livehps.cli import app
+
+    result = CliRunner().invoke(app, ["train", "--config", config, "--out", str(tmp_path / "run")])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())["throughput"]
+    assert set(summary) == {"guidance", "all", "schedule"}
+    assert summary["all"]["gflop_per_window"] > summary["guidance"]["gflop_per_window"] > 0
+    assert 0 < summary["schedule"]["utilisation"] < 2 and summary["schedule"]["windows"] == 8

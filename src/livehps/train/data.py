@@ -23,12 +23,14 @@ class WindowDataset(Dataset):
     betas (10,) (the window's first frame), smpl_trans (L, 3), valid (L,), has_human (L,), fps ().
     """
 
-    def __init__(self, paths: list[str], window: int = 32, stride: int | None = None):
+    def __init__(self, paths: list[str], window: int = 32, stride: int | None = None, with_imu: bool = True):
         self.splits = [SynthSplit(path) for path in paths]
-        self.window = window
+        self.window, self.with_imu = window, with_imu
+        # decoded once: a window is then a slice of memory, not nine HDF5 reads (~3x faster batches)
+        self.arrays = [{key: split.h5[key][:] for key in KEYS} for split in self.splits]
         self.index = []
         for k, split in enumerate(self.splits):
-            valid = split.h5["valid"][:]
+            valid = self.arrays[k]["valid"]
             for sequence, start in split.windows(window, stride or window):
                 first = int(split.seq_offsets[sequence]) + start
                 if valid[first : first + window].any():  # a window without one point teaches nothing
@@ -41,20 +43,23 @@ class WindowDataset(Dataset):
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
         split, sequence, start = self.index[item]
-        raw = self.splits[split].window(sequence, start, self.window, KEYS)
-        return window_tensors(raw, imu_seed=(split * 100_003 + sequence) * 10_007 + start)
+        first = int(self.splits[split].seq_offsets[sequence]) + start
+        raw = {key: values[first : first + self.window] for key, values in self.arrays[split].items()}
+        raw["fps"] = float(self.splits[split].seq_fps[sequence])
+        imu_seed = (split * 100_003 + sequence) * 10_007 + start if self.with_imu else None
+        return window_tensors(raw, imu_seed=imu_seed)
 
 
 def window_tensors(raw: dict, imu_seed: int | None = 0) -> dict[str, torch.Tensor]:
     """Stored arrays of one window -> the tensors the losses use (and simulated IMU readings for
-    LIP, their noise seeded by ``imu_seed``)."""
+    LIP, their noise seeded by ``imu_seed``; None: no IMU readings)."""
     loc = fill_missing_loc(raw["loc"], raw["valid"])
     human = raw["human_points"].astype(np.float32)
     has_human = raw["n_human"] > 0
     human_loc = np.where(has_human[:, None], human.mean(1), loc)
     human_centred = np.where(has_human[:, None, None], human - human_loc[:, None], 0.0)
     poses = torch.as_tensor(raw["poses"], dtype=torch.float32)
-    return {
+    tensors = {
         "points": torch.as_tensor(raw["points"], dtype=torch.float32),
         "loc": torch.as_tensor(loc, dtype=torch.float32),
         "human_points": torch.as_tensor(human_centred, dtype=torch.float32),
@@ -68,5 +73,7 @@ def window_tensors(raw: dict, imu_seed: int | None = 0) -> dict[str, torch.Tenso
         "valid": torch.as_tensor(raw["valid"]),
         "has_human": torch.as_tensor(has_human),
         "fps": torch.tensor(float(raw["fps"])),
-        "imu": torch.as_tensor(simulate_imus(raw["poses"], raw["joints"], float(raw["fps"]), imu_seed)),
     }
+    if imu_seed is not None:
+        tensors["imu"] = torch.as_tensor(simulate_imus(raw["poses"], raw["joints"], float(raw["fps"]), imu_seed))
+    return tensors

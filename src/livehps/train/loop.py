@@ -1,16 +1,20 @@
 """The training loop (nanoGPT-style: one file, read top to bottom).
 
 Staged schedule (``TrainConfig.stages``), AdamW with a cosine schedule and warm-up per stage,
-gradient clipping, optional bf16 autocast, TensorBoard scalars, validation, atomic checkpoints
+gradient clipping, optional bf16 autocast, TensorBoard scalars, FLOP accounting (``train/flops.py``:
+FLOPs per window, GFLOP/s and utilisation of the measured GEMM peak, in the progress bar,
+TensorBoard ``perf/`` and ``summary.json``), validation, atomic checkpoints
 with everything needed to continue exactly, and DistributedDataParallel under ``torchrun``.
 Batches are a pure function of (seed, global step, rank): a resumed run sees the same data.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -24,6 +28,7 @@ from livehps.models import build_model, config_class
 from livehps.models.config import ModelConfig
 from livehps.train.config import MODULES, Stage, TrainConfig
 from livehps.train.data import WindowDataset
+from livehps.train.flops import Throughput, count_flops, peak_flops
 from livehps.train.losses import LossWeights, guidance_loss, network_losses
 
 CONFIG_ROOT = Path(__file__).resolve().parents[1] / "configs"
@@ -228,7 +233,7 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
         for k in range(len(items)):
             pred = window_body(poses[k], out["betas"][k], out["smpl_trans"][k])
             gt = window_body(batch["poses"][k], batch["betas"][k], batch["smpl_trans"][k])
-            metrics.append(sequence_metrics(pred, gt, float(batch["fps"][k])))
+            metrics.append(sequence_metrics(pred, gt, float(batch["fps"][k]), seen=batch["has_human"][k].numpy()))
     for module, mode in modes.items():
         module.train(mode)
     summary = summarise(metrics)
@@ -255,8 +260,9 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     body = body or BodyModel()
     model_cfg = model_config(config.model, config.model_overrides, config.architecture)
     model = build_model(config.architecture, model_cfg, body=body)
-    dataset = WindowDataset(config.train_data, config.window, stride=max(1, config.window // 4))
-    val_dataset = WindowDataset(config.val_data, config.window) if config.val_data else None
+    with_imu = getattr(model, "uses_imu", False)
+    dataset = WindowDataset(config.train_data, config.window, stride=max(1, config.window // 4), with_imu=with_imu)
+    val_dataset = WindowDataset(config.val_data, config.window, with_imu=with_imu) if config.val_data else None
     checkpoint = out / "checkpoint.pt"
     step, optimizer_state = 0, None
     if resume and checkpoint.exists():
@@ -269,6 +275,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         wrapped = nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)
     writer = SummaryWriter(out / "tensorboard") if rank == 0 else None
     weights = LossWeights()
+    throughput = Throughput(peak_flops(torch.bfloat16 if config.bf16 else torch.float32))
     total = sum(stage.steps for stage in config.stages)
     last: dict[str, float] = {}
     bar = tqdm(total=total, initial=step, desc="train", disable=not progress or rank != 0)
@@ -285,21 +292,36 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             current_stage = index
         for group in optimizer.param_groups:
             group["lr"] = lr_at(stage, local_step, config.warmup_steps)
+        started = time.perf_counter()
         batch = sample_batch(dataset, config, step, rank)
-        with torch.autocast("cuda" if torch.cuda.is_available() else "cpu", dtype=torch.bfloat16, enabled=config.bf16):
-            losses = step_losses(wrapped, batch, stage, weights, config.vertex_stride)
-        loss = sum(losses.values())
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+
+        def forward_backward(batch=batch, stage=stage, optimizer=optimizer) -> tuple[dict, torch.Tensor]:
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+            with torch.autocast(device, dtype=torch.bfloat16, enabled=config.bf16):
+                losses = step_losses(wrapped, batch, stage, weights, config.vertex_stride)
+            loss = sum(losses.values())
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            return losses, loss
+
+        if stage.name not in throughput.flops_per_window:  # counted once per stage (same arithmetic)
+            (losses, loss), flops = count_flops(forward_backward)
+            throughput.flops_per_window[stage.name] = flops / config.batch_size
+        else:
+            losses, loss = forward_backward()
         torch.nn.utils.clip_grad_norm_([p for g in optimizer.param_groups for p in g["params"]], config.grad_clip)
         optimizer.step()
         step += 1
+        speed = throughput.record(stage.name, config.batch_size * world_size, time.perf_counter() - started)
         last = {name: float(value.detach()) for name, value in losses.items()} | {"loss": float(loss.detach())}
         if writer is not None:
             for name, value in last.items():
                 writer.add_scalar(f"{stage.name}/{name}", value, step)
+            for name, value in speed.items():
+                writer.add_scalar(f"perf/{name}", value, step)
         bar.update()
-        bar.set_postfix(stage=stage.name, loss=f"{last['loss']:.4f}")
+        bar.set_postfix(stage=stage.name, loss=f"{last['loss']:.4f}", GFLOPs=f"{speed['gflops']:.1f}",
+                        util=f"{100 * speed['utilisation']:.1f}%")  # fmt: skip
         if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
             save_checkpoint(checkpoint, wrapped, optimizer, step, config, model_cfg, body)
         if rank == 0 and config.keep_every and step % config.keep_every == 0:
@@ -315,4 +337,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     bar.close()
     if writer is not None:
         writer.close()
+    if rank == 0:  # this process's figures (a resumed run: the steps since the resume)
+        summary = {"throughput": throughput.summary(), "last": last, "step": step}
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return last
