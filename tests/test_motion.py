@@ -46,9 +46,14 @@ def test_all_deepmimic_clips_import_with_matching_bones(body32):
         assert heights.min() > -0.05  # grounded, not below the floor
 
 
-def write_cmu_bvh(path, body: BodyModel, n_frames: int = 12, truncate: bool = False, nan_frame: int | None = None):
-    """A CMU-named BVH whose T-pose rest is our body's (cm, Y up), random ZXY Euler motion."""
+def write_cmu_bvh(path, body: BodyModel, n_frames: int = 12, truncate: bool = False, nan_frame: int | None = None,
+                  zero_offsets: tuple[int, ...] = (), frame_time: str = "0.0333333"):  # fmt: skip
+    """A CMU-named BVH whose T-pose rest is our body's (cm, Y up), random ZXY Euler motion;
+    ``zero_offsets``: joints placed on their parent (as CMU's LowerBack and Neck are)."""
     rest = body.J_template.double().numpy() * 100.0  # model frame is Y up already
+    parents_of = {3: 0, 12: 9}
+    for joint in zero_offsets:
+        rest[joint] = rest[parents_of[joint]]
     names = {j: n for j, n in CMU_MAPPING.items()}
     parents = {1: 0, 2: 0, 3: 0, 4: 1, 5: 2, 6: 3, 7: 4, 8: 5, 9: 6, 10: 7, 11: 8, 12: 9, 13: 9, 14: 9, 15: 12,
                16: 13, 17: 14, 18: 16, 19: 17, 20: 18, 21: 19}  # fmt: skip
@@ -76,7 +81,7 @@ def write_cmu_bvh(path, body: BodyModel, n_frames: int = 12, truncate: bool = Fa
 
     emit(0, 0)
     rng = np.random.default_rng(0)
-    lines += ["MOTION", f"Frames: {n_frames}", "Frame Time: 0.0333333"]
+    lines += ["MOTION", f"Frames: {n_frames}", f"Frame Time: {frame_time}"]
     for frame in range(n_frames):
         values = [frame * 2.0, 95.0, 0.0]
         values += list(rng.normal(0, 25, 3 * len(order)))
@@ -98,6 +103,36 @@ def test_bvh_imports_with_matching_bones(tmp_path, body32):
     assert clip.n_frames == 12 and abs(clip.fps - 30.0) < 0.01
     source, _ = source_motion(path)
     assert bone_angle_error_deg(clip, body32, source, CMU_MAPPING) <= 5.0
+
+
+def test_real_style_cmu_bvh_with_zero_length_bones_imports(tmp_path, body32):
+    """CMU files put LowerBack on Hips and Neck on Spine1 (zero offsets) and run at 120 fps: the
+    zero-length bones take the direction of the next real bone; every mapped bone within 5 deg."""
+    from livehps.motion.bvh import source_motion
+
+    path = write_cmu_bvh(tmp_path / "real.bvh", body32, n_frames=24, zero_offsets=(3, 12), frame_time="0.0083333")
+    clip = import_bvh(path, body32, "cmu")
+    assert clip.n_frames == 24 and abs(clip.fps - 120.0) < 0.1 and np.isfinite(clip.poses).all()
+    source, _ = source_motion(path)
+    # bones that start at a zero-length joint have no direction of their own: compare the others
+    mapping = {j: n for j, n in CMU_MAPPING.items() if j not in (0, 9)}
+    assert bone_angle_error_deg(clip, body32, source, mapping) <= 5.0
+
+
+def test_bvh_mapping_from_yaml_and_unknown_mappings(tmp_path, body32):
+    import yaml
+
+    from livehps.body.skeleton import JOINT_NAMES
+
+    table = tmp_path / "rig.yaml"
+    table.write_text(yaml.safe_dump({JOINT_NAMES[j]: name for j, name in CMU_MAPPING.items()}))
+    path = write_cmu_bvh(tmp_path / "walk.bvh", body32)
+    assert np.allclose(import_bvh(path, body32, str(table)).poses, import_bvh(path, body32, "cmu").poses)
+    with pytest.raises(MotionFileError, match="unknown mapping 'foo'"):
+        import_bvh(path, body32, "foo")
+    (tmp_path / "bad.yaml").write_text("elbow_of_doom: LeftArm\n")
+    with pytest.raises(MotionFileError, match="bad.yaml.*not an SMPL joint"):
+        import_bvh(path, body32, str(tmp_path / "bad.yaml"))
 
 
 def test_bvh_bad_input_names_file_line_or_frame(tmp_path, body32):

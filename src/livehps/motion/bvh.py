@@ -178,7 +178,7 @@ def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int
                scale: float | None = None) -> MotionClip:  # fmt: skip
     """A BVH clip retargeted onto ``body``; ``mapping`` is 'cmu', 'mixamo' or {SMPL joint: BVH name}."""
     path = Path(path)
-    table = dict(MAPPINGS[mapping]) if isinstance(mapping, str) else dict(mapping)
+    table = load_mapping(mapping) if isinstance(mapping, str) else dict(mapping)
     source, index = source_motion(path, scale)
     unknown = sorted(name for name in table.values() if name not in index)
     missing_required = [j for j in REQUIRED if j not in table or table[j] not in index]
@@ -189,4 +189,33 @@ def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int
             else f"{path}: the mapping must name SMPL joints {list(REQUIRED)}"
         )
     table = {j: name for j, name in table.items() if name in index}
-    return retarget(source, table, body, path.stem, f"BVH ({path.name})", "as the BVH file's licence")
+    try:
+        return retarget(source, table, body, path.stem, f"BVH ({path.name})", "as the BVH file's licence")
+    except ValueError as error:
+        raise MotionFileError(f"{path}: {error}") from error
+
+
+def load_mapping(name_or_path: str) -> dict[int, str]:
+    """A built-in name table (``cmu``, ``mixamo``, ``smpl``) or a YAML file mapping SMPL joint
+    names or indices to the file's joint names (``pelvis: Hips``, ``left_hip: LeftUpLeg``, ...)."""
+    if name_or_path in MAPPINGS:
+        return dict(MAPPINGS[name_or_path])
+    path = Path(name_or_path)
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        raise MotionFileError(f"unknown mapping {name_or_path!r}: use one of {sorted(MAPPINGS)} or a YAML file "
+                              "of SMPL joint -> BVH joint names")  # fmt: skip
+    import yaml
+
+    try:
+        entries = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise MotionFileError(f"{path}: cannot read the mapping ({error})") from error
+    if not isinstance(entries, dict):
+        raise MotionFileError(f"{path}: a mapping is a YAML dictionary of SMPL joint -> BVH joint name")
+    table = {}
+    for key, value in entries.items():
+        joint = JOINT_NAMES.index(key) if key in JOINT_NAMES else key
+        if not isinstance(joint, int) or not 0 <= joint < len(JOINT_NAMES):
+            raise MotionFileError(f"{path}: {key!r} is not an SMPL joint (names: {list(JOINT_NAMES)}, or 0-23)")
+        table[joint] = str(value)
+    return table

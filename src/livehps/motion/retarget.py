@@ -69,6 +69,24 @@ def _minimal_rotation(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(axis / sin * np.arctan2(sin, cos)).as_matrix()
 
 
+def bone_direction(source: SourceMotion, joint: int, child: int, min_length: float = 1e-4) -> np.ndarray:
+    """Rest-pose vector from source ``joint`` to ``child``; where that bone has (near) zero length
+    (CMU's ``LowerBack`` and ``Neck`` sit on their parents), the first descendant of ``child``
+    (down its first-child chain) that lies apart from ``joint`` stands in for it."""
+    rest = source.rest_positions
+    current = child
+    while np.linalg.norm(rest[current] - rest[joint]) < min_length:
+        children = [k for k, parent in enumerate(source.parents) if parent == current]
+        if not children:
+            break
+        current = children[0]
+    bone = rest[current] - rest[joint]
+    if np.linalg.norm(bone) < min_length:
+        raise ValueError(f"bone {source.names[joint]} -> {source.names[child]} has zero length and no descendant "
+                         "apart from it")  # fmt: skip
+    return bone
+
+
 def rest_frame(source: SourceMotion, mapping: dict[int, str]) -> np.ndarray:
     """Rotation from SMPL's canonical frame to the source rest pose's facing in W.
 
@@ -98,7 +116,7 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
         child = MAIN_CHILD.get(joint)
         if child in mapping:
             smpl_bone = canonical @ (smpl_rest[child] - smpl_rest[joint])
-            source_bone = source.rest_positions[index[mapping[child]]] - source.rest_positions[index[mapping[joint]]]
+            source_bone = bone_direction(source, index[mapping[joint]], index[mapping[child]])
             offsets[joint] = _minimal_rotation(smpl_bone, source_bone) @ canonical
         else:
             ancestor = PARENTS[joint]
