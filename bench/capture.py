@@ -1,4 +1,4 @@
-"""Capture speed: offline frames/s (target >= 300 for small) and streaming latency per frame at
+"""Capture speed: offline frames/s (target >= 300 for small; >= 30 with ``--refine``) and streaming latency per frame at
 20 Hz over UDP on localhost (target p99 <= 50 ms for small), small and paper configs.
 
 Weights do not change the cost: the networks are freshly initialised unless the shipped
@@ -21,6 +21,7 @@ from livehps.capture.stream import StreamCapture, latency_summary, latest_frames
 from livehps.config import from_dict
 from livehps.lidar.sensor import load_sensor
 from livehps.models import build_model
+from livehps.models.refine import Refinement
 from livehps.motion.procedural import locomotion
 from livehps.scene.compose import generate_sequence
 from livehps.scene.config import SynthConfig
@@ -88,6 +89,10 @@ def main() -> None:
         rate = offline(model, frames)
         target = " (target >= 300)" if name == "small" else ""
         print(f"{label}: offline {rate:7.1f} frames/s{target}")
+        if name == "small":
+            model.refinement = Refinement()
+            print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
+            model.refinement = None
         lat = streaming(model, frames[:200] if name == "small" else frames[:60])
         target = " (target p99 <= 50)" if name == "small" else ""
         print(

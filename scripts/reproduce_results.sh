@@ -1,27 +1,30 @@
 #!/usr/bin/env bash
 # The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
-# On the 2-core CPU of this project: synthesis ~3 min, each training run 10-60 min, evaluation ~5 min,
-# the ablations ~2 h.
+# On the 2-core CPU of this project: synthesis ~6 min, the default model ~95 min (81,600 windows),
+# each baseline up to as long, evaluation ~5 min, the ablations ~2 h (at the earlier 12,800-window budget).
 set -euo pipefail
 D=${1:-runs/results}
 L=.venv/bin/livehps
 mkdir -p "$D/runs"
 # 1. data: NoiseMotion-style and clean splits; clips are split by clip group with split_seed 0 in
-#    every config, so no test clip is in any training split
-$L synth --config noisemotion --out "$D/noisemotion" --workers 2 --sequences train=240,val=16,test=16
-$L synth --config clean --out "$D/clean" --workers 2 --sequences train=80,val=8,test=16
+#    every config, so no test clip is in any training split; crawl, roll, flips and get-ups form the
+#    ood split (never trained on, reported apart)
+$L synth --config noisemotion --out "$D/noisemotion" --workers 2 --sequences train=240,val=16,test=16,ood=16
+$L synth --config clean --out "$D/clean" --workers 2 --sequences train=80,val=8,test=16,ood=16
 TRAIN="$D/noisemotion/train.h5,$D/clean/train.h5"
 VAL="$D/noisemotion/val.h5"
-# 2. the default model and the baselines, same data, same budget (1,600 steps x batch 8)
+# 2. the default model and the baselines, same data, same budget (5,100 steps x batch 16)
 $L train --config default --out "$D/runs/livehps_pp" --data "$TRAIN" --val "$VAL"
 $L train --config livehps-baseline --out "$D/runs/livehps" --data "$TRAIN" --val "$VAL"
 $L train --config lidarcap-baseline --out "$D/runs/lidarcap" --data "$TRAIN" --val "$VAL"
 $L train --config lip-baseline --out "$D/runs/lip" --data "$TRAIN" --val "$VAL"  # IMUs simulated from GT
 # 3. Table 1, standard and paper-compatible metrics
 CK="LiveHPS++=$D/runs/livehps_pp/checkpoint.pt,LiveHPS=$D/runs/livehps/checkpoint.pt,LiDARCap=$D/runs/lidarcap/checkpoint.pt,LIP=$D/runs/lip/checkpoint.pt"
-TEST="$D/noisemotion/test.h5,$D/clean/test.h5"
-$L eval --checkpoint "$CK" --data "$TEST" --out "$D/table1"
-$L eval --checkpoint "$CK" --data "$TEST" --paper-compatible --out "$D/table1_paper"
+TEST="$D/noisemotion/test.h5,$D/clean/test.h5,$D/noisemotion/ood.h5,$D/clean/ood.h5"
+$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --render 0,5,10 --out "$D/table1"
+$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible --out "$D/table1_paper"
+$L curves "LiveHPS++=$D/runs/livehps_pp,LiveHPS=$D/runs/livehps,LiDARCap=$D/runs/lidarcap,LIP=$D/runs/lip" \
+  --out docs/results/learning_curves.png
 # 4. the shipped weights: the default run without optimiser state or guidance network
 .venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.train.loop import model_from_checkpoint, save_model; \
 m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \

@@ -1,19 +1,21 @@
-# The shipped default model (docs/model_card.md): the small network, the paper's stages, a budget
-# that trains on a 2-core CPU in about an hour (1,600 steps x batch 8 = 12,800 windows,
-# the 600 guidance steps included; the baselines of docs/results.md get the same 1,600 x 8).
+# The shipped default model (docs/model_card.md): the small network in the sensor-relative and
+# torso frames, the paper's five stages, 5,100 steps x batch 16 = 81,600 windows (6.4x the
+# earlier default's 12,800; the guidance stage included). ~95 min on this 2-core CPU.
+# Learning rate: the earlier 1e-3 at batch 8 kept for batch 16 (Adam; no linear or sqrt scaling; the loss
+# curves in TensorBoard show no instability). Validation: every 400 steps on 48 noisemotion val windows.
 model: small
 window: 32
-batch_size: 8
-vertex_stride: 4
+batch_size: 16
+vertex_stride: 8
 warmup_steps: 100
-checkpoint_every: 100
-keep_every: 400
+checkpoint_every: 200
+keep_every: 800
 validate_every: 400
 val_windows: 48
 threads: 2
 stages:
   - {name: guidance, steps: 600, losses: [guidance], train: [guidance], lr: 0.001}
-  - {name: tbt, steps: 400, losses: [distill, tbt], train: [tracker], lr: 0.001}
-  - {name: nvp_kpo, steps: 200, losses: [nvp, kpo], train: [velocity, optimizer, translation], lr: 0.001}
-  - {name: solver, steps: 200, losses: [smpl], train: [rotation, shape], lr: 0.001}
-  - {name: finetune, steps: 200, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}
+  - {name: tbt, steps: 2400, losses: [distill, tbt], train: [tracker], lr: 0.001}
+  - {name: nvp_kpo, steps: 600, losses: [nvp, kpo], train: [velocity, optimizer, translation], lr: 0.001}
+  - {name: solver, steps: 1200, losses: [smpl], train: [rotation, shape], lr: 0.001}
+  - {name: finetune, steps: 300, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}
