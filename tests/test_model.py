@@ -244,7 +244,8 @@ def test_translation_variants_replace_only_the_translation(body32, sequences):
         assert not torch.allclose(out["translation_kpo"], ours["translation_kpo"], atol=1e-3), mode
         assert torch.allclose(out["smpl_joints"][:, :, 0], out["translation_kpo"], atol=1e-4)
         if mode == "average":
-            assert model.translation is None and torch.equal(out["translation_kpo"], batch["loc"])
+            assert model.translation is None  # the point mean, rotated into the sensor frame and back
+            assert torch.allclose(out["translation_kpo"], batch["loc"], atol=1e-5)
             continue
         # the estimator is trained by the KPO translation term; LiveHPS's reads the refined joints,
         # so that term reaches the KPO too, LIP's reads the tracker's feature only
