@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
-# On the 2-core CPU of this project: synthesis ~6 min, the default model ~95 min (81,600 windows),
+# On the 2-core CPU of this project: synthesis ~6 min, the default model ~90 min (76,800 windows),
 # each baseline up to as long, evaluation ~5 min, the ablations ~2 h (at the earlier 12,800-window budget).
 set -euo pipefail
 D=${1:-runs/results}
@@ -13,7 +13,7 @@ $L synth --config noisemotion --out "$D/noisemotion" --workers 2 --sequences tra
 $L synth --config clean --out "$D/clean" --workers 2 --sequences train=80,val=8,test=16,ood=16
 TRAIN="$D/noisemotion/train.h5,$D/clean/train.h5"
 VAL="$D/noisemotion/val.h5"
-# 2. the default model and the baselines, same data, same budget (5,100 steps x batch 16)
+# 2. the default model and the baselines, same data, same budget (4,800 steps x batch 16)
 $L train --config default --out "$D/runs/livehps_pp" --data "$TRAIN" --val "$VAL"
 $L train --config livehps-baseline --out "$D/runs/livehps" --data "$TRAIN" --val "$VAL"
 $L train --config lidarcap-baseline --out "$D/runs/lidarcap" --data "$TRAIN" --val "$VAL"

@@ -1,6 +1,6 @@
 # The shipped default model (docs/model_card.md): the small network in the sensor-relative and
-# torso frames, the paper's five stages, 5,100 steps x batch 16 = 81,600 windows (6.4x the
-# earlier default's 12,800; the guidance stage included). ~95 min on this 2-core CPU.
+# torso frames, the paper's five stages, 4,800 steps x batch 16 = 76,800 windows (6x the
+# earlier default's 12,800; the guidance stage included). ~90 min on this 2-core CPU.
 # Learning rate: the earlier 1e-3 at batch 8 kept for batch 16 (Adam; no linear or sqrt scaling; the loss
 # curves in TensorBoard show no instability). Validation: every 400 steps on 48 noisemotion val windows.
 model: small
@@ -17,5 +17,5 @@ stages:
   - {name: guidance, steps: 600, losses: [guidance], train: [guidance], lr: 0.001}
   - {name: tbt, steps: 2400, losses: [distill, tbt], train: [tracker], lr: 0.001}
   - {name: nvp_kpo, steps: 600, losses: [nvp, kpo], train: [velocity, optimizer, translation], lr: 0.001}
-  - {name: solver, steps: 1200, losses: [smpl], train: [rotation, shape], lr: 0.001}
-  - {name: finetune, steps: 300, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}
+  - {name: solver, steps: 1000, losses: [smpl], train: [rotation, shape], lr: 0.001}
+  - {name: finetune, steps: 200, losses: [distill, tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}

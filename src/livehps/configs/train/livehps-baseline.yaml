@@ -1,4 +1,4 @@
-# The LiveHPS baseline at the default model's budget (5,100 steps x batch 16 = 81,600 windows, as
+# The LiveHPS baseline at the default model's budget (4,800 steps x batch 16 = 76,800 windows, as
 # configs/train/default.yaml; in the same sensor-relative and torso frames, configs/model/livehps-small.yaml):
 # tracker -> refinement + translation -> solver -> end-to-end.
 architecture: livehps
@@ -15,5 +15,5 @@ threads: 2
 stages:
   - {name: tracker, steps: 3000, losses: [tbt], train: [tracker], lr: 0.001}
   - {name: refine, steps: 600, losses: [kpo], train: [optimizer, translation], lr: 0.001}
-  - {name: solver, steps: 1200, losses: [smpl], train: [rotation, shape], lr: 0.001}
-  - {name: finetune, steps: 300, losses: [tbt, kpo, smpl], train: [tracker, optimizer, translation, rotation, shape], lr: 0.0002}
+  - {name: solver, steps: 1000, losses: [smpl], train: [rotation, shape], lr: 0.001}
+  - {name: finetune, steps: 200, losses: [tbt, kpo, smpl], train: [tracker, optimizer, translation, rotation, shape], lr: 0.0002}
