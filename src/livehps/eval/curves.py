@@ -1,5 +1,7 @@
-"""Learning curves from a training run's TensorBoard scalars: validation J Err (PS), Ang Err and
-Jitter against steps and against wall-clock time, several runs in one figure."""
+"""Learning curves from a training run's TensorBoard scalars: validation J Err (PS), Ang Err,
+Jitter and the KPO's joint error against steps and against wall-clock time, several runs in one
+figure. The full-pipeline figures mean something only once the solver has trained (a staged
+schedule trains it late); the KPO joints show the earlier stages."""
 
 from __future__ import annotations
 
@@ -7,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-CURVES = (("val/j_err_ps", "J Err (PS) mm"), ("val/ang_err", "Ang Err deg"), ("val/jitter", "Jitter 10^2 m/s^3"))
+CURVES = (("val/j_err_ps", "J Err (PS) mm"), ("val/ang_err", "Ang Err deg"), ("val/jitter", "Jitter 10^2 m/s^3"),
+          ("val/kpo_joint_error_mm", "KPO joints (global) mm"))  # the last: before the solver
 
 
 def read_scalars(run: str | Path) -> dict[str, np.ndarray]:

@@ -208,8 +208,10 @@ def model_from_checkpoint(path: str | os.PathLike, body: BodyModel | None = None
 @torch.no_grad()
 def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> dict[str, float]:
     """The paper's metrics (standard definitions, ``eval/metrics.py``) on up to ``val_windows``
-    windows, each window a sequence: ``j_err_ps`` ... ``jitter``; plus ``joint_error_mm`` (global
-    SMPL joints) and ``joint_error_root_mm`` (root-aligned), the names earlier logs used."""
+    windows, each window a sequence: ``j_err_ps`` ... ``jitter``; ``tbt_joint_error_mm`` and
+    ``kpo_joint_error_mm`` (global joints of the tracker and of the KPO, before the solver); plus
+    ``joint_error_mm`` (global SMPL joints) and ``joint_error_root_mm`` (root-aligned), the names
+    earlier logs used."""
     from livehps.eval.evaluate import posed
     from livehps.eval.metrics import sequence_metrics, summarise
     from livehps.rotations import matrix_to_axis_angle
@@ -223,13 +225,17 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
         frame_betas = betas[None].expand(len(poses), -1).float().numpy()
         return posed(core.body, poses.numpy(), frame_betas, trans.float().numpy())
 
-    metrics = []
+    metrics, module_errors = [], {"tbt_joint_error_mm": [], "kpo_joint_error_mm": []}
     for start in range(0, min(len(dataset), config.val_windows), config.batch_size):
         stop = min(start + config.batch_size, len(dataset), config.val_windows)
         items = [dataset[i] for i in range(start, stop)]
         batch = {key: torch.stack([item[key] for item in items]) for key in items[0]}
         out = core(batch["points"], batch["loc"], torch.empty(0, dtype=torch.long), **extra_inputs(core, batch))
         poses = matrix_to_axis_angle(out["rotmat"].float())
+        seen = batch["has_human"]
+        for key, joints in (("tbt_joint_error_mm", "joints_tbt"), ("kpo_joint_error_mm", "joints_kpo")):
+            if joints in out:  # the modules before the solver: global joint error on frames with the person
+                module_errors[key].append(1000 * (out[joints] - batch["joints"]).norm(dim=-1).mean(-1)[seen])
         for k in range(len(items)):
             pred = window_body(poses[k], out["betas"][k], out["smpl_trans"][k])
             gt = window_body(batch["poses"][k], batch["betas"][k], batch["smpl_trans"][k])
@@ -238,7 +244,8 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
         module.train(mode)
     summary = summarise(metrics)
     keys = ("j_err_ps", "v_err_ps", "j_err_pst", "v_err_pst", "ang_err", "accel_err", "jitter", "pa_mpjpe")
-    return {key: summary[key] for key in keys} | {
+    modules = {key: float(torch.cat(values).mean()) for key, values in module_errors.items() if values}
+    return {key: summary[key] for key in keys} | modules | {
         "joint_error_mm": summary["j_err_pst"],
         "joint_error_root_mm": summary["j_err_ps"],
     }
