@@ -450,3 +450,20 @@ def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
     assert set(summary) == {"guidance", "all", "schedule"}
     assert summary["all"]["gflop_per_window"] > summary["guidance"]["gflop_per_window"] > 0
     assert 0 < summary["schedule"]["utilisation"] < 2 and summary["schedule"]["windows"] == 8
+
+
+def test_resume_from_a_checkpoint_on_a_stage_boundary(tmp_path, sequences):
+    """A run stopped exactly where a stage ends resumes (the next stage's fresh optimiser) and ends
+    with the weights of an uninterrupted run."""
+    from livehps.train.loop import train, train_config
+
+    config = train_config(tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(2, 2)))
+    train(config, tmp_path / "whole", progress=False)
+    train(config, tmp_path / "stopped", progress=False, stop_after=2)
+    assert torch.load(tmp_path / "stopped" / "checkpoint.pt", weights_only=True)["step"] == 2
+    train(config, tmp_path / "stopped", resume=True, progress=False)
+    whole = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
+    resumed = torch.load(tmp_path / "stopped" / "checkpoint.pt", weights_only=True)
+    assert whole["step"] == resumed["step"] == 4
+    for key, value in whole["model"].items():
+        assert torch.equal(value, resumed["model"][key]), key

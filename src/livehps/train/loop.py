@@ -276,6 +276,8 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         state = load_checkpoint(checkpoint, body)
         model.load_state_dict(state["model"])
         step, optimizer_state = int(state["step"]), state["optimizer"]
+        if step and stage_at(config.stages, step - 1)[0] != stage_at(config.stages, step)[0]:
+            optimizer_state = None  # saved at a stage boundary: the next stage starts a fresh optimiser anyway
         torch.set_rng_state(state["rng"])
     wrapped = model
     if world_size > 1:
