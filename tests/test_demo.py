@@ -8,10 +8,11 @@ import torch
 from livehps.capture import DEFAULT_CHECKPOINT, load_model
 from livehps.demo import DEMO_SEQUENCE, build_demo_sequence, run_demo
 
-# the shipped model scores 489 mm / 341 mm on the demo (docs/results.md); an untrained network
-# scores 700-2,900 mm / 530-2,900 mm: these bounds tell the two apart
-DEMO_J_ERR_PST_MAX_MM = 600.0
-DEMO_TRANS_ERR_MAX_MM = 450.0
+# the shipped model scores 132 mm / 86 mm / 20 deg on the demo (docs/results.md), the earlier default
+# 489 mm / 341 mm / 109 deg, an untrained network 700-2,900 mm: these bounds tell them apart
+DEMO_J_ERR_PST_MAX_MM = 200.0
+DEMO_TRANS_ERR_MAX_MM = 150.0
+DEMO_ANG_ERR_MAX_DEG = 40.0
 
 
 def test_demo_recording_is_what_the_synthesis_makes(tmp_path):
@@ -37,3 +38,4 @@ def test_demo_runs_and_scores(tmp_path):
     assert metrics["frames"] == 96
     assert metrics["j_err_pst"] < DEMO_J_ERR_PST_MAX_MM  # the shipped model, not an untrained one
     assert metrics["trans_err"] < DEMO_TRANS_ERR_MAX_MM
+    assert metrics["ang_err"] < DEMO_ANG_ERR_MAX_DEG  # the heading is learned
