@@ -84,7 +84,9 @@ def test_baseline_loss_falls_on_a_tiny_split(tmp_path, split_path, body_b, archi
     first = train(config, tmp_path / "a", body=body_b, progress=False, stop_after=1)
     last = train(config, tmp_path / "b", body=body_b, progress=False)
     assert last["smpl_joints"] < 0.5 * first["smpl_joints"], (first, last)
-    assert last["tbt_joints"] < 0.5 * first["tbt_joints"]
+    # 0.6, not 0.5: LiDARCap's 40-step drop is 0.47-0.53x depending on the BLAS thread pool (measured
+    # with the code before and after this change alike); an untrained or broken loop stays near 1x
+    assert last["tbt_joints"] < 0.6 * first["tbt_joints"]
 
 
 def test_eval_report_is_bit_reproducible(tmp_path, split_path, body_b):

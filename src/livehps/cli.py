@@ -108,8 +108,12 @@ def motion_render(
 def motion_import(
     source: Path,
     out: Annotated[Path, typer.Option(help="Output clip .npz.")],
-    mapping: Annotated[str, typer.Option(help="BVH joint names: cmu, mixamo, smpl (our export) or a YAML file "
-                                         "of SMPL joint -> BVH joint names.")] = "cmu",
+    mapping: Annotated[
+        str,
+        typer.Option(
+            help="BVH joint names: cmu, mixamo, smpl (our export) or a YAML file of SMPL joint -> BVH joint names."
+        ),
+    ] = "cmu",
     body_model: BodyModelOption = None,
 ) -> None:
     """Import a BVH, DeepMimic .txt, AMASS .npz or SURREAL .mat file as a clip on the body model."""

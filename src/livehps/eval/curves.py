@@ -9,8 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-CURVES = (("val/j_err_ps", "J Err (PS) mm"), ("val/ang_err", "Ang Err deg"), ("val/jitter", "Jitter 10^2 m/s^3"),
-          ("val/kpo_joint_error_mm", "KPO joints (global) mm"))  # the last: before the solver
+CURVES = (
+    ("val/j_err_ps", "J Err (PS) mm"),
+    ("val/ang_err", "Ang Err deg"),
+    ("val/jitter", "Jitter 10^2 m/s^3"),
+    ("val/kpo_joint_error_mm", "KPO joints (global) mm"),
+)  # the last: before the solver
 
 
 def read_scalars(run: str | Path) -> dict[str, np.ndarray]:

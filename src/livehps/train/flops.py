@@ -37,8 +37,9 @@ def _cpu_name() -> str:
 
 def measure_peak(dtype: torch.dtype = torch.float32, size: int = 1024, seconds: float = 0.3) -> float:
     """FLOP/s of a square ``size`` GEMM in ``dtype`` on this machine's current torch threads."""
-    a = torch.randn(size, size).to(dtype)
-    b = torch.randn(size, size).to(dtype)
+    generator = torch.Generator().manual_seed(0)  # never the global generator: training must not depend on the cache
+    a = torch.randn(size, size, generator=generator).to(dtype)
+    b = torch.randn(size, size, generator=generator).to(dtype)
     torch.mm(a, b)  # warm-up (and AMX / oneDNN initialisation for bf16)
     count, started = 0, time.perf_counter()
     while time.perf_counter() - started < seconds:

@@ -245,10 +245,14 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     summary = summarise(metrics)
     keys = ("j_err_ps", "v_err_ps", "j_err_pst", "v_err_pst", "ang_err", "accel_err", "jitter", "pa_mpjpe")
     modules = {key: float(torch.cat(values).mean()) for key, values in module_errors.items() if values}
-    return {key: summary[key] for key in keys} | modules | {
-        "joint_error_mm": summary["j_err_pst"],
-        "joint_error_root_mm": summary["j_err_ps"],
-    }
+    return (
+        {key: summary[key] for key in keys}
+        | modules
+        | {
+            "joint_error_mm": summary["j_err_pst"],
+            "joint_error_root_mm": summary["j_err_ps"],
+        }
+    )
 
 
 def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel | None = None, progress: bool = True,
@@ -313,7 +317,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             loss.backward()
             return losses, loss
 
-        if stage.name not in throughput.flops_per_window:  # counted once per stage (same arithmetic)
+        if stage.name not in throughput.flops_per_window:  # counted once per stage, on the step itself
             (losses, loss), flops = count_flops(forward_backward)
             throughput.flops_per_window[stage.name] = flops / config.batch_size
         else:
