@@ -18,7 +18,7 @@ import torch
 
 from livehps.capture.io import PointSequence
 from livehps.data.preprocess import fill_missing_loc, normalise_frame
-from livehps.models.windowing import NO_VERTICES, run_windows, window_starts  # noqa: F401 (re-exported)
+from livehps.models.windowing import default_stride, run_windows, window_starts
 from livehps.rotations import matrix_to_axis_angle
 
 FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)
@@ -84,7 +84,7 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
         raise ValueError("this model (LIP) needs IMU readings with the points; capture reads point clouds only")
     started = time.perf_counter()
     length = model.config.window
-    stride = stride or max(1, length // 2)  # Hann weights at half overlap sum to ~1: seamless, 2x the frames of L/4
+    stride = stride or default_stride(length)
     fps = sequence.fps
     slots, grid_times = time_grid(sequence.timestamps, fps)
     n_slots = len(grid_times)

@@ -24,8 +24,8 @@ import numpy as np
 import torch
 
 from livehps.capture.io import FRAME_SUFFIXES, CaptureInputError, _checked, read_frame
-from livehps.capture.pipeline import NO_VERTICES
 from livehps.data.preprocess import normalise_frame
+from livehps.models.windowing import NO_VERTICES
 
 HEADER = struct.Struct("<4sIdI")
 MAGIC = b"LHPS"

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import torch
 
+from livehps.rotations import matrix_to_rot6d
+
 # pelvis-relative torso joints used for the torso frame: hips, spine, neck, collars (SMPL ids)
 TORSO_JOINTS = (1, 2, 3, 6, 9, 12, 13, 14)
 
@@ -74,8 +76,6 @@ VECTOR_KEYS = ("offset_tbt", "offset_kpo", "velocity", "velocity_translation")
 def outputs_to_world(out: dict[str, torch.Tensor], rotation: torch.Tensor) -> dict[str, torch.Tensor]:
     """A forward dict computed in a window-rotated frame -> the world frame, given the (B, 3, 3)
     rotation from that frame to the world: positions, vectors, the root rotation and SMPL trans."""
-    from livehps.rotations import matrix_to_rot6d
-
     world = dict(out)
     for key in POSITION_KEYS + VECTOR_KEYS:
         if key in out:

@@ -17,6 +17,11 @@ import torch
 NO_VERTICES = torch.zeros(0, dtype=torch.long)  # the blending needs rotations and joints only
 
 
+def default_stride(length: int) -> int:
+    """L/2: Hann weights at half overlap sum to ~1 (seamless), twice the frames per second of L/4."""
+    return max(1, length // 2)
+
+
 def window_weights(length: int, blend: str = "hann") -> np.ndarray:
     """(L,) blending weight: ``hann``, a Hann window raised so that every frame keeps a little
     weight; ``none``, flat (with ``stride = L`` that is plain concatenation, for comparison)."""
@@ -50,7 +55,7 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
     agreement spread between windows (T,) metres. ``extra(starts)``: a model's extra inputs for
     the windows starting at ``starts`` (LIP: ``imu`` (B, L, 4, 12))."""
     length = model.config.window
-    stride = stride or max(1, length // 2)  # Hann weights at half overlap sum to ~1: seamless, 2x the frames of L/4
+    stride = stride or default_stride(length)
     n_frames = len(points)
     if n_frames < length:  # pad by holding the last frame
         pad = length - n_frames
