@@ -279,11 +279,12 @@ def test_bad_inputs_name_file_and_frame(frames, tmp_path):
     assert result.exit_code == 2 and "must increase" in result.output and "Traceback" not in result.output
 
 
-def test_read_frame_refuses_unknown_and_binary_compressed(tmp_path):
+def test_read_frame_refuses_unknown_and_pcd_without_xyz(tmp_path):
     path = tmp_path / "x.pcd"
-    header = b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nPOINTS 1\nDATA binary_compressed\n"
+    header = b"VERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n"
+    header += b"DATA binary\n"
     path.write_bytes(header + struct.pack("<fff", 1, 2, 3))
-    with pytest.raises(CaptureInputError, match="binary_compressed"):
+    with pytest.raises(CaptureInputError, match=r"x\.pcd: PCD fields \['a', 'b', 'c'\] lack x, y, z"):
         read_frame(path)
     with pytest.raises(CaptureInputError, match="unknown point-cloud format"):
         read_frame(tmp_path / "x.xyz")

@@ -202,3 +202,81 @@ def test_frames_without_a_human_point_are_scored_apart():
     assert everything.j_err_pst > 100 * scored.j_err_pst and everything.jitter > 1.0
     summary = summarise([scored, everything])
     assert summary["frames"] == 21 and summary["unseen_share"] == pytest.approx(3 / 24)
+
+
+def test_saved_predictions_recompute_and_equal_capture(tmp_path):
+    """``livehps eval --save-predictions``: every metric recomputed from the saved arrays by an
+    independent implementation (scipy rotations, explicit loops) agrees to 0.01 with the report;
+    capturing the same sequence's raw frames with ``capture`` gives the same joints and numbers."""
+    import json
+
+    import torch
+    from typer.testing import CliRunner
+
+    from livehps.body import BodyModel
+    from livehps.body.skeleton import PARENTS
+    from livehps.capture.io import PointSequence
+    from livehps.capture.pipeline import capture_sequence
+    from livehps.cli import app
+    from livehps.config import from_dict
+    from livehps.data.storage import SynthSplit, merge_split, part_path, write_part
+    from livehps.lidar.sensor import load_sensor
+    from livehps.models import build_model
+    from livehps.motion.procedural import locomotion
+    from livehps.scene.compose import generate_sequence
+    from livehps.scene.config import SynthConfig
+    from livehps.train.loop import model_config, save_model
+
+    body = BodyModel()
+    config = from_dict(SynthConfig, {"frames_per_sequence": 44, "static": {"count": [1, 1]}})
+    arrays = generate_sequence(config, load_sensor("os1-128"), body, [locomotion(2, body, seconds=6)], (0, 0, 0))
+    write_part(part_path(tmp_path / "d", "test", 0), arrays)
+    split_path = merge_split(tmp_path / "d", "test", [0])
+    torch.manual_seed(0)
+    model = build_model("livehps++", model_config("small", {}), body=body).eval()
+    checkpoint = save_model(tmp_path / "model.pt", model, "livehps++", body)
+    options = ["--out", str(tmp_path / "out"), "--save-predictions", str(tmp_path / "pred")]
+    result = CliRunner().invoke(app, ["eval", "--checkpoint", f"M={checkpoint}", "--data", str(split_path), *options])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "out" / "results.json").read_text())["M"]["d/test"]["summary"]
+    saved = np.load(tmp_path / "pred" / "M" / "d" / "test" / "sequence_000.npz")
+    assert "pred_poses" in (tmp_path / "pred" / "README.md").read_text()
+
+    # independent recomputation on the frames with a human point
+    seen, fps = saved["seen"], float(saved["fps"])
+    pj, gj = saved["pred_joints"], saved["gt_joints"]
+
+    def global_rotations(poses: np.ndarray) -> list[list[Rotation]]:
+        out = []
+        for frame in poses:
+            chain: list[Rotation] = []
+            for joint, parent in enumerate(PARENTS):
+                local = Rotation.from_rotvec(frame[joint])
+                chain.append(local if parent < 0 else chain[parent] * local)
+            out.append(chain)
+        return out
+
+    pred_rot, gt_rot = global_rotations(saved["pred_poses"]), global_rotations(saved["gt_poses"])
+    frames = np.flatnonzero(seen)
+    ps = np.mean([np.linalg.norm((pj[t] - pj[t, 0]) - (gj[t] - gj[t, 0]), axis=1).mean() for t in frames]) * 1000
+    pst = np.mean([np.linalg.norm(pj[t] - gj[t], axis=1).mean() for t in frames]) * 1000
+    angle = np.mean([np.degrees((pred_rot[t][j].inv() * gt_rot[t][j]).magnitude()) for t in frames for j in range(24)])
+    accel = [np.linalg.norm((pj[t - 1] - 2 * pj[t] + pj[t + 1]) - (gj[t - 1] - 2 * gj[t] + gj[t + 1]), axis=1).mean()
+             for t in range(1, len(pj) - 1) if seen[t - 1 : t + 2].all()]  # fmt: skip
+    jerk = [np.linalg.norm(pj[t + 2] - 3 * pj[t + 1] + 3 * pj[t] - pj[t - 1], axis=1).mean()
+            for t in range(1, len(pj) - 2) if seen[t - 1 : t + 3].all()]  # fmt: skip
+    mine = {"j_err_ps": ps, "j_err_pst": pst, "ang_err": angle, "accel_err": np.mean(accel) * fps**2,
+            "jitter": np.mean(jerk) * fps**3 / 100}  # fmt: skip
+    for key, value in mine.items():
+        assert abs(summary[key] - value) < 0.01, (key, summary[key], value)
+    assert summary["frames"] == seen.sum() and summary["j_err_pst"] > 10  # an untrained model: errors are large
+
+    # the product: capture of the same raw frames gives the same joints (same windows, same blend)
+    split = SynthSplit(split_path)
+    n_frames = split.sequence_length(0)
+    raw = [split.raw_frame(0, k)[0].astype(np.float64) for k in range(n_frames)]
+    sequence = PointSequence(raw, np.arange(n_frames) / fps, [f"frame {k}" for k in range(n_frames)], fps)
+    captured = capture_sequence(model, sequence).joints
+    np.testing.assert_allclose(captured, pj, atol=1e-4)
+    captured_pst = np.mean([np.linalg.norm(captured[t] - gj[t], axis=1).mean() for t in frames]) * 1000
+    assert abs(captured_pst - summary["j_err_pst"]) < 0.01

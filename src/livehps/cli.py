@@ -34,6 +34,18 @@ RefineOption = Annotated[
     ),  # fmt: skip
 ]
 
+TopicOption = Annotated[
+    str | None, typer.Option(help="PointCloud2 topic of a bag or MCAP (needed when it has several).")
+]
+MetaOption = Annotated[Path | None, typer.Option(help="Sensor metadata JSON of an Ouster .pcap.")]
+SensorHeightOption = Annotated[
+    float | None,
+    typer.Option(
+        help="Height of a level sensor above the ground (m): points in the sensor's frame get the "
+        "ground at z = 0, as in training."
+    ),  # fmt: skip
+]
+
 
 def _load_body(path: Path | None):
     from livehps.body import BodyModel, BodyModelFileError
@@ -285,8 +297,10 @@ def _methods(checkpoints: str, body) -> dict:
 
 @app.command("eval")
 def eval_command(
-    checkpoint: Annotated[str, typer.Option(help="Checkpoints, comma-separated, each [NAME=]PATH.")],
     data: Annotated[str, typer.Option(help="Test data, comma-separated: <split>.h5 or SOURCE:PATH.")],
+    checkpoint: Annotated[
+        str, typer.Option(help="Checkpoints, comma-separated, each [NAME=]PATH; default: the shipped model.")
+    ] = "",
     paper_compatible: Annotated[bool, typer.Option(help="The LiveHPS code's metric definitions.")] = False,
     out: Annotated[Path | None, typer.Option(help="Write table.md/.csv, results.json and plots here.")] = None,
     trivial: Annotated[
@@ -304,11 +318,19 @@ def eval_command(
             "the ground truth, under OUT/renders (needs --out)."
         ),
     ] = "",
+    save_predictions: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write every sequence's predicted and ground-truth poses, betas, translation and "
+            "joints here (.npz per sequence; keys in DIR/README.md)."
+        ),  # fmt: skip
+    ] = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Evaluate methods on splits: the paper's Table 1 (J/V Err PS and PST, Ang/Accel Err, Jitter...)."""
     import tempfile
 
+    from livehps.capture import DEFAULT_CHECKPOINT
     from livehps.data.sources import resolve_data
     from livehps.data.storage import SynthSplit
     from livehps.eval.evaluate import evaluate_detailed
@@ -317,7 +339,7 @@ def eval_command(
 
     body = _load_body(body_model)
     try:
-        methods = _methods(checkpoint, body)
+        methods = _methods(checkpoint or f"LiveHPS++ (shipped)={DEFAULT_CHECKPOINT}", body)
         if refine:
             from livehps.models.refine import Refinement
 
@@ -337,6 +359,11 @@ def eval_command(
     definitions = "paper-compatible (LiveHPS code)" if paper_compatible else "standard"
     note = f"Metrics: {definitions} definitions; frame-weighted means over sequences."
     typer.echo(markdown_table(results, note))
+    if save_predictions is not None:
+        from livehps.eval.report import write_predictions
+
+        written = write_predictions(results, save_predictions)
+        typer.echo(f"wrote {len(written) - 1} prediction files and {written[0]}")
     if out is not None:
         for path in write_report(results, out, note):
             typer.echo(f"wrote {path}")
@@ -441,7 +468,13 @@ def ablate_command(
 
 @app.command("capture")
 def capture_command(
-    source: Annotated[Path, typer.Argument(help="A folder of per-frame clouds or one .npz/.h5 sequence.")],
+    source: Annotated[
+        Path,
+        typer.Argument(
+            help="A folder of per-frame clouds, a .npz/.h5 sequence, a ROS bag "
+            "(.bag, ROS 2 folder, .db3), .mcap or Velodyne/Ouster .pcap."
+        ),
+    ],
     out: Annotated[Path, typer.Option(help="Output folder.")],
     checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
     fps: Annotated[float, typer.Option(help="Frame rate when timestamps are not in the input (Hz).")] = 10.0,
@@ -450,6 +483,9 @@ def capture_command(
     meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
     stride: Annotated[int | None, typer.Option(help="Frames between overlapping windows (default L/2).")] = None,
     refine: RefineOption = False,
+    topic: TopicOption = None,
+    meta: MetaOption = None,
+    sensor_height: SensorHeightOption = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Capture SMPL motion (pose, shape, translation) from a LiDAR recording."""
@@ -460,7 +496,7 @@ def capture_command(
 
     body = _load_body(body_model)
     try:
-        sequence = read_input(source, fps)
+        sequence = read_input(source, fps, topic, meta, sensor_height)
         model = load_model(checkpoint, body, refine)
         if crop:
             from livehps.capture.crop import track_people
@@ -508,7 +544,13 @@ def render_command(
 
 @app.command("stream")
 def stream_command(
-    source: Annotated[str, typer.Argument(help="A folder being written, udp://HOST:PORT or tcp://HOST:PORT.")],
+    source: Annotated[
+        str,
+        typer.Argument(
+            help="A folder being written, udp://HOST:PORT, tcp://HOST:PORT, or a "
+            "recording (bag, .mcap, .pcap) replayed at its own rate."
+        ),
+    ],
     out: Annotated[Path, typer.Option(help="Output folder: stream.npz (AMASS-style) when the stream ends.")],
     checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
     fps: Annotated[float, typer.Option(help="Frame rate of a folder source (Hz).")] = 10.0,
@@ -516,6 +558,12 @@ def stream_command(
     max_frames: Annotated[int, typer.Option(help="Stop after this many frames (0: no limit).")] = 0,
     every_frame: Annotated[bool, typer.Option(help="A pose for every frame even when falling behind.")] = False,
     threads: Annotated[int, typer.Option(help="Torch threads (1 keeps latency spikes lowest).")] = 1,
+    rate: Annotated[
+        float, typer.Option(help="Replay speed of a recording (1: real time; 0: as fast as it decodes).")
+    ] = 1.0,
+    topic: TopicOption = None,
+    meta: MetaOption = None,
+    sensor_height: SensorHeightOption = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Live capture: poses for frames as they arrive (causal sliding window), with latency figures.
@@ -533,7 +581,9 @@ def stream_command(
     try:
         capture = StreamCapture(load_model(checkpoint, body))
         poses, trans, joints, times, latencies, frame_ids, betas, seen = [], [], [], [], [], [], None, 0
-        frames = source_frames(source, fps, idle_timeout)
+        notes: list[str] = []
+        recording = {"topic": topic, "meta": meta, "sensor_height": sensor_height, "notes": notes}
+        frames = source_frames(source, fps, idle_timeout, rate=rate, recording=recording)
         batches = ([frame] for frame in frames) if every_frame else latest_frames(frames)
         for batch in batches:
             for _, _, points in batch[:-1]:
@@ -562,6 +612,8 @@ def stream_command(
     np.savez(out / "stream.npz", poses=np.reshape(poses, (len(poses), -1)), trans=np.asarray(trans), betas=betas,
              joints=np.asarray(joints), timestamps=np.asarray(times), mocap_framerate=np.float64(rate),
              gender=np.array("neutral"), latency_s=np.asarray(latencies), frame_id=np.asarray(frame_ids))  # fmt: skip
+    for note in notes:
+        typer.echo(f"  note: {note}")
     summary = latency_summary(latencies)
     typer.echo(f"{summary['frames']} frames posed of {seen} received; processing latency median "
                f"{summary['median_ms']:.1f} ms, p99 {summary['p99_ms']:.1f} ms -> {out / 'stream.npz'}")  # fmt: skip

@@ -1,9 +1,10 @@
 """Read a user's point-cloud recording: a folder of per-frame files or one sequence file.
 
-Per-frame formats (one file per frame, in a folder): ``.ply`` and ``.pcd`` (ASCII or binary),
-``.las``/``.laz`` (laspy), KITTI-style ``.bin`` (float32 x, y, z, intensity), ``.npy`` (N, >=3).
-Sequence files: ``.npz``/``.h5`` holding either ``points`` (T, N, 3) or ``points`` (M, 3) with
-``counts`` (T,) points per frame; optional ``timestamps`` (T,) seconds.
+Per-frame formats (one file per frame, in a folder): ``.ply``, ``.pcd`` (ascii, binary or
+binary_compressed, through pypcd4), ``.las``/``.laz`` (laspy), KITTI-style ``.bin`` (float32 x,
+y, z, intensity), ``.npy`` (N, >=3). Sequence files: ``.npz``/``.h5`` holding either ``points``
+(T, N, 3) or ``points`` (M, 3) with ``counts`` (T,) points per frame; optional ``timestamps`` (T,)
+seconds. Recordings (ROS bags, MCAP, Velodyne/Ouster PCAP): ``capture/recording.py``.
 
 Timestamps, first found: ``timestamps.txt`` in the folder (lines ``<file name> <seconds>``), the
 file names when they are decimal numbers with a fraction (``1690000000.125.pcd``: seconds), else
@@ -57,7 +58,9 @@ def _checked(points: np.ndarray, source: str, columns: int | None = None) -> np.
             f"{source}: {len(points):,} points in one frame (more than {MAX_POINTS:,}); "
             "is this a whole map rather than one frame?"
         )
-    xyz = points[:, :3].astype(np.float64)
+    xyz = points[:, :3].astype(np.float64, copy=False)
+    if np.isfinite(xyz).all():  # the flat check first: ~20x faster than a per-row one on full sweeps
+        return xyz
     bad = ~np.isfinite(xyz).all(1)
     if bad.any():
         raise CaptureInputError(
@@ -79,74 +82,23 @@ def _read_ply(path: Path) -> np.ndarray:
     return np.asarray(vertices)
 
 
-def _pcd_header(path: Path, raw: bytes) -> tuple[dict[str, list[str]], int]:
-    header: dict[str, list[str]] = {}
-    offset = 0
-    while True:
-        end = raw.find(b"\n", offset)
-        if end < 0:
-            raise CaptureInputError(f"{path}: PCD header not terminated by a DATA line (truncated?)")
-        line = raw[offset:end].decode("ascii", errors="replace").strip()
-        offset = end + 1
-        if not line or line.startswith("#"):
-            continue
-        key, *values = line.split()
-        header[key.upper()] = values
-        if key.upper() == "DATA":
-            return header, offset
-
-
 def _read_pcd(path: Path) -> np.ndarray:
-    """PCD (ascii or binary; binary_compressed is refused with a message) -> (N, 3)."""
-    raw = path.read_bytes()
-    header, offset = _pcd_header(path, raw)
+    """PCD of any encoding (ascii, binary, binary_compressed) through pypcd4 -> (N, 3)."""
+    from pypcd4 import PointCloud
+
     try:
-        fields = [f.lower() for f in header["FIELDS"]]
-        sizes = [int(v) for v in header["SIZE"]]
-        types = header["TYPE"]
-        counts = [int(v) for v in header.get("COUNT", ["1"] * len(fields))]
-        n_points = int(header["POINTS"][0])
-        kind = header["DATA"][0].lower()
-    except (KeyError, ValueError, IndexError) as error:
-        raise CaptureInputError(f"{path}: malformed PCD header ({error})") from error
-    if not {"x", "y", "z"} <= set(fields):
-        raise CaptureInputError(f"{path}: PCD fields {fields} lack x, y, z")
-    dtype_of = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4",
-                ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("I", 8): "<i8", ("U", 8): "<u8"}  # fmt: skip
-    try:
-        dtype = np.dtype(
-            [
-                (f"{name}_{k}" if c > 1 else name, dtype_of[(t, s)], ())
-                for name, s, t, c in zip(fields, sizes, types, counts, strict=True)
-                for k in range(c)
-            ]
-        )
-    except (KeyError, ValueError) as error:
-        raise CaptureInputError(f"{path}: unsupported PCD field types {types}/{sizes}") from error
-    if kind == "ascii":
-        rows = raw[offset:].decode("ascii", errors="replace").split("\n")
-        rows = [r.split() for r in rows if r.strip()]
-        if len(rows) < n_points:
-            raise CaptureInputError(f"{path}: header says {n_points} points, file has {len(rows)} (truncated?)")
-        width = sum(counts)
-        short = [i for i, r in enumerate(rows[:n_points]) if len(r) != width]
-        if short:
-            raise CaptureInputError(f"{path}: point {short[0]} has {len(rows[short[0]])} values, expected {width}")
-        try:
-            table = np.array(rows[:n_points], dtype=np.float64)
-        except ValueError as error:
-            raise CaptureInputError(f"{path}: non-numeric value in the point data ({error})") from error
-        columns = [sum(counts[: fields.index(axis)]) for axis in "xyz"]
-        return table[:, columns]
-    if kind == "binary":
-        need = n_points * dtype.itemsize
-        if len(raw) - offset < need:
-            raise CaptureInputError(
-                f"{path}: header says {n_points} points ({need} bytes), file has {len(raw) - offset} (truncated?)"
-            )
-        table = np.frombuffer(raw, dtype=dtype, count=n_points, offset=offset)
-        return np.stack([table[a].astype(np.float64) for a in "xyz"], 1)
-    raise CaptureInputError(f"{path}: PCD DATA {kind!r} is not supported (save as ascii or binary)")
+        cloud = PointCloud.from_path(path)
+        fields = [name.lower() for name in cloud.fields]
+        if not {"x", "y", "z"} <= set(fields):
+            raise CaptureInputError(f"{path}: PCD fields {fields} lack x, y, z")
+        table = cloud.pc_data
+    except CaptureInputError:
+        raise
+    except Exception as error:  # pypcd4 raises ValueError/struct/zlib/LZF errors on bad files
+        raise CaptureInputError(f"{path}: unreadable PCD, truncated or malformed ({type(error).__name__}: "
+                                f"{error})") from error  # fmt: skip
+    names = dict(zip(fields, table.dtype.names, strict=True))
+    return np.stack([np.asarray(table[names[axis]], dtype=np.float64) for axis in "xyz"], 1)
 
 
 def _read_las(path: Path) -> np.ndarray:
@@ -328,11 +280,28 @@ def read_sequence_file(path: Path, fps: float = 10.0) -> PointSequence:
     return PointSequence(frames, timestamps, sources, nominal_fps(timestamps, fps), [f"timestamps from {origin}"])
 
 
-def read_input(path: str | Path, fps: float = 10.0) -> PointSequence:
-    """A folder of frames or one sequence file -> ``PointSequence``."""
+def read_input(path: str | Path, fps: float = 10.0, topic: str | None = None, meta: str | Path | None = None,
+               sensor_height: float | None = None) -> PointSequence:  # fmt: skip
+    """A folder of frames, one sequence file or a recording -> ``PointSequence``.
+
+    ``topic`` (the PointCloud2 topic of a bag) and ``meta`` (an Ouster PCAP's metadata JSON) apply
+    to recordings (``capture/recording.py``); ``sensor_height`` (m) is added to every z."""
+    from livehps.capture.recording import is_recording, read_recording
+
     path = Path(path)
     if not path.exists():
         raise CaptureInputError(f"{path}: no such file or folder")
+    if is_recording(path):
+        return read_recording(path, topic, meta, sensor_height, fps)
+    sequence = _read_files(path, fps)
+    if sensor_height is not None:
+        sequence.frames = [frame + np.array([0.0, 0.0, sensor_height]) for frame in sequence.frames]
+        sequence.notes.append(f"points lifted by the sensor height {sensor_height:g} m (ground at z = 0)")
+    return sequence
+
+
+def _read_files(path: Path, fps: float) -> PointSequence:
+    """A folder of per-frame files or one sequence file."""
     if path.is_dir():
         return read_folder(path, fps)
     if path.suffix.lower() in SEQUENCE_SUFFIXES:
@@ -340,19 +309,6 @@ def read_input(path: str | Path, fps: float = 10.0) -> PointSequence:
     if path.suffix.lower() in FRAME_SUFFIXES:
         raise CaptureInputError(f"{path}: one frame file; give the folder that holds the sequence's frames")
     raise CaptureInputError(
-        f"{path}: unknown input (a folder of {FRAME_SUFFIXES} frames or a {SEQUENCE_SUFFIXES} file)"
+        f"{path}: unknown input (a folder of {FRAME_SUFFIXES} frames, a {SEQUENCE_SUFFIXES} file, a ROS bag, "
+        ".mcap or .pcap recording)"
     )
-
-
-def synth_sequence(path: str | Path, sequence: int = 0) -> PointSequence:
-    """One sequence of a ``livehps synth`` split (its raw cropped frames) as capture input."""
-    from livehps.data.storage import SynthSplit
-
-    split = SynthSplit(path)
-    if not 0 <= sequence < split.n_sequences:
-        raise CaptureInputError(f"{path}: no sequence {sequence} (the split has {split.n_sequences})")
-    n_frames = split.sequence_length(sequence)
-    fps = float(split.seq_fps[sequence])
-    frames = [split.raw_frame(sequence, frame)[0].astype(np.float64) for frame in range(n_frames)]
-    sources = [f"{path}[sequence {sequence}, frame {k}]" for k in range(n_frames)]
-    return PointSequence(frames, np.arange(n_frames) / fps, sources, fps, ["synthesis split, frame order"])

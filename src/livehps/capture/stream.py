@@ -5,7 +5,8 @@ grow however long the stream runs); every new frame runs the network once on tha
 emits the newest frame's pose. Until L frames have arrived the window is padded with the first.
 
 Sources: a directory being written (new frame files picked up in name order once their size is
-stable), and point frames over UDP or TCP on a local port, one message per frame:
+stable), a recording (ROS bag, MCAP, PCAP) replayed at its own rate, and point frames over UDP or
+TCP on a local port, one message per frame:
 ``b"LHPS"``, uint32 frame id, float64 timestamp (s), uint32 point count N, then N x 3 float32
 (little endian). A UDP datagram holds at most 5,400 points (65,507 bytes); use TCP for more.
 """
@@ -238,17 +239,38 @@ def send_frames(frames: list[np.ndarray], port: int, protocol: str = "udp", fps:
                 client.sendall(message)
 
 
-def source_frames(
-    source: str, fps: float, idle_timeout_s: float, ready=None
+def replay(
+    frames: Iterator[tuple[float, np.ndarray, str]], rate: float = 1.0
 ) -> Iterator[tuple[int, float, np.ndarray]]:
-    """``udp://HOST:PORT``, ``tcp://HOST:PORT`` or a folder path -> frames as they arrive."""
+    """A recording's frames at its own pace (``rate`` times real time; 0: as fast as they decode)."""
+    start_wall = first_stamp = None
+    for frame_id, (timestamp, points, _) in enumerate(frames):
+        if rate > 0:
+            if start_wall is None:
+                start_wall, first_stamp = time.perf_counter(), timestamp
+            delay = start_wall + (timestamp - first_stamp) / rate - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        yield frame_id, timestamp, points
+
+
+def source_frames(source: str, fps: float, idle_timeout_s: float, ready=None, rate: float = 1.0,
+                  recording: dict | None = None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+    """``udp://HOST:PORT``, ``tcp://HOST:PORT``, a folder being written, or a recording (bag, MCAP,
+    PCAP: replayed at ``rate``; ``recording`` holds ``recording_frames``' topic/meta/sensor_height/notes)."""
+    from livehps.capture.recording import is_recording, recording_frames
+
     for scheme, reader in (("udp://", udp_frames), ("tcp://", tcp_frames)):
         if source.startswith(scheme):
             host, _, port = source[len(scheme) :].rpartition(":")
             return reader(int(port), host or "127.0.0.1", idle_timeout_s, ready)
     folder = Path(source)
+    if folder.exists() and is_recording(folder):
+        if ready is not None:
+            ready.set()
+        return replay(recording_frames(folder, **(recording or {})), rate)
     if not folder.is_dir():
-        raise CaptureInputError(f"{source}: not a folder, udp://HOST:PORT or tcp://HOST:PORT")
+        raise CaptureInputError(f"{source}: not a folder, a recording, udp://HOST:PORT or tcp://HOST:PORT")
     if ready is not None:
         ready.set()
     return directory_frames(folder, fps, idle_timeout_s)

@@ -75,6 +75,23 @@ class SplitResult:
     frame_error_mm: list[np.ndarray] = field(default_factory=list)  # (T,) global joint error
     noise_ratio: list[np.ndarray] = field(default_factory=list)
     distance: list[np.ndarray] = field(default_factory=list)
+    predictions: list[dict[str, np.ndarray]] = field(default_factory=list)  # PREDICTION_KEYS per sequence
+
+
+# what ``livehps eval --save-predictions`` writes per sequence (eval/report.write_predictions)
+PREDICTION_KEYS = {
+    "pred_poses": "(T, 24, 3) predicted SMPL pose, axis-angle (rad), global orientation first",
+    "pred_betas": "(T, 10) predicted shape (one per sequence, repeated)",
+    "pred_trans": "(T, 3) predicted SMPL translation (m)",
+    "pred_joints": "(T, 24, 3) predicted joints, world frame (m)",
+    "gt_poses": "(T, 24, 3) ground-truth pose, axis-angle (rad)",
+    "gt_betas": "(T, 10) ground-truth shape",
+    "gt_trans": "(T, 3) ground-truth translation (m)",
+    "gt_joints": "(T, 24, 3) ground-truth joints, world frame (m)",
+    "seen": "(T,) bool: the frame holds at least one human point (only these are scored)",
+    "fps": "() frame rate (Hz)",
+    "sequence": "() index of the sequence in its split",
+}
 
 
 def evaluate_detailed(model, split: SynthSplit, paper_compatible: bool = False) -> SplitResult:
@@ -98,6 +115,11 @@ def evaluate_detailed(model, split: SynthSplit, paper_compatible: bool = False) 
         result.frame_error_mm.append(1000 * np.linalg.norm(pred_posed["joints"] - gt_posed["joints"], axis=-1).mean(1))
         result.noise_ratio.append(np.asarray(gt["noise_ratio"], dtype=np.float64))
         result.distance.append(np.asarray(gt["distance"], dtype=np.float64))
+        result.predictions.append({
+            "pred_poses": prediction["poses"], "pred_betas": prediction["betas"], "pred_trans": prediction["trans"],
+            "pred_joints": pred_posed["joints"], "gt_poses": gt["poses"], "gt_betas": gt["betas"],
+            "gt_trans": gt["trans"], "gt_joints": gt_posed["joints"], "seen": gt["n_human"] > 0,
+            "fps": np.float64(gt["fps"]), "sequence": np.int64(sequence)})  # fmt: skip
     if not result.metrics:
         raise ValueError(f"{split.path}: no sequence is as long as the model's window ({model.config.window})")
     result.summary = summarise(result.metrics)

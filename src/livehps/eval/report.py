@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from livehps.eval.evaluate import SplitResult
+from livehps.eval.evaluate import PREDICTION_KEYS, SplitResult
 
 COLUMNS = [("j_err_ps", "J Err (PS) mm"), ("v_err_ps", "V Err (PS) mm"), ("j_err_pst", "J Err (PST) mm"),
            ("v_err_pst", "V Err (PST) mm"), ("ang_err", "Ang Err deg"), ("accel_err", "Accel Err m/s^2"),
@@ -107,3 +107,29 @@ def write_report(results: dict[str, dict[str, SplitResult]], out: Path, note: st
         plt.close(fig)
         written.append(path)
     return written
+
+
+def write_predictions(results: dict[str, dict[str, SplitResult]], out: Path) -> list[Path]:
+    """Per method, split and sequence: ``out/<method>/<split label>/sequence_<k>.npz`` (a label is
+    ``<folder>/<split>``, e.g. ``noisemotion/test``) with the arrays
+    of ``eval.evaluate.PREDICTION_KEYS`` (documented in ``README.md`` beside them)."""
+    written = []
+    for method, by_split in results.items():
+        for split, result in by_split.items():
+            folder = out.joinpath(_safe_name(method), *(_safe_name(part) for part in split.split("/")))
+            folder.mkdir(parents=True, exist_ok=True)
+            for prediction in result.predictions:
+                path = folder / f"sequence_{int(prediction['sequence']):03d}.npz"
+                np.savez_compressed(path, **prediction)
+                written.append(path)
+    readme = out / "README.md"
+    readme.write_text(
+        "# Saved predictions (livehps eval --save-predictions)\n\n`<method>/<split>/sequence_<k>.npz`, "
+        "one per evaluated sequence:\n\n" + "".join(f"- `{k}`: {v}\n" for k, v in PREDICTION_KEYS.items())
+    )
+    return [readme, *written]
+
+
+def _safe_name(name: str) -> str:
+    """A method or split label as a folder name (letters, digits, ``-_.+`` kept)."""
+    return "".join(c if c.isalnum() or c in "-_.+" else "_" for c in name).strip("_") or "unnamed"

@@ -24,19 +24,22 @@ class MeshInstance:
 
 @dataclass
 class Scan:
-    """Returns of one frame: noisy points (N, 3), noise-free hits (N, 3), labels, instance ids, ranges m."""
+    """Returns of one frame: noisy points (N, 3), noise-free hits (N, 3), labels, instance ids, ranges m,
+    and the index of each return's ray in the cast ``directions``."""
 
     points: np.ndarray
     clean_points: np.ndarray
     labels: np.ndarray
     instances: np.ndarray
     ranges: np.ndarray
+    ray_index: np.ndarray | None = None
 
 
 def cast_rays(meshes: list[MeshInstance], origin: np.ndarray, directions: np.ndarray, max_range: float,
               range_noise: float = 0.0, dropout: float = 0.0, rng: np.random.Generator | None = None,
               threads: int = 1) -> Scan:  # fmt: skip
-    """Cast unit ``directions`` (N, 3) from ``origin`` (3,) against ``meshes``; first hits only.
+    """Cast unit ``directions`` (N, 3) from ``origin`` (3,) or per-ray origins (N, 3) against
+    ``meshes``; first hits only.
 
     Range noise is Gaussian along the ray; ``dropout`` removes returns at random. One thread by
     default: synthesis parallelises over sequences with worker processes instead.
@@ -62,6 +65,7 @@ def cast_rays(meshes: list[MeshInstance], origin: np.ndarray, directions: np.nda
     if dropout > 0 and rng is not None:
         hit &= rng.random(len(hit)) >= dropout
     distance, geometry, directions = distance[hit].astype(np.float64), geometry[hit], directions[hit]
+    origin = np.broadcast_to(origin, rays[:, :3].shape)[hit]
     clean = origin + directions * distance[:, None]
     noisy_distance = distance + (
         rng.normal(0.0, range_noise, len(distance)) if range_noise > 0 and rng is not None else 0.0
@@ -69,7 +73,7 @@ def cast_rays(meshes: list[MeshInstance], origin: np.ndarray, directions: np.nda
     points = origin + directions * noisy_distance[:, None]
     label_of = np.asarray(labels, dtype=np.int8)
     instance_of = np.asarray(instances, dtype=np.int32)
-    return Scan(points, clean, label_of[geometry], instance_of[geometry], noisy_distance)
+    return Scan(points, clean, label_of[geometry], instance_of[geometry], noisy_distance, np.flatnonzero(hit))
 
 
 def front_facing(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray) -> np.ndarray:

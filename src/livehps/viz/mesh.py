@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
@@ -34,19 +31,3 @@ def draw_mesh(ax, vertices: np.ndarray, faces: np.ndarray, view: str = "front", 
     ax.set_ylim(points[:, 1].min() - 0.05, points[:, 1].max() + 0.05)
     ax.set_aspect("equal")
     ax.axis("off")
-
-
-def render_mesh_png(vertices: np.ndarray, faces: np.ndarray, path: str | Path, title: str = "") -> Path:
-    """Front and side views of one mesh (model frame) to a PNG; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(1, 2, figsize=(8, 5), dpi=110)
-    for ax, view in zip(axes, ("front", "side"), strict=False):
-        draw_mesh(ax, vertices, faces, view)
-        ax.set_title(view)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
