@@ -26,7 +26,7 @@ $L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible 
 $L curves "LiveHPS++=$D/runs/livehps_pp,LiveHPS=$D/runs/livehps,LiDARCap=$D/runs/lidarcap,LIP=$D/runs/lip" \
   --out docs/results/learning_curves.png
 # 4. the shipped weights: the default run without optimiser state or guidance network
-.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.train.loop import model_from_checkpoint, save_model; \
+.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.models.checkpoint import model_from_checkpoint, save_model; \
 m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
   "$D/runs/livehps_pp/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt
 # 5. Table 2 ablations and the KPO window study at the default budget (docs/results.md "Ablations";

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Annotated
 
@@ -285,7 +286,7 @@ def train_command(
 
 def _methods(checkpoints: str, body) -> dict:
     """``name=path,path,...`` -> {name: model}; a bare path is named by its architecture."""
-    from livehps.train.loop import load_checkpoint, model_from_checkpoint
+    from livehps.models.checkpoint import load_checkpoint, model_from_checkpoint
 
     methods = {}
     for item in (c for c in checkpoints.split(",") if c):
@@ -335,7 +336,7 @@ def eval_command(
     from livehps.data.storage import SynthSplit
     from livehps.eval.evaluate import evaluate_detailed
     from livehps.eval.report import markdown_table, split_label, write_report
-    from livehps.train.loop import CheckpointError
+    from livehps.models.checkpoint import CheckpointError
 
     body = _load_body(body_model)
     try:
@@ -387,7 +388,7 @@ def diagnose_command(
     from livehps.capture import load_model
     from livehps.data.storage import SynthSplit
     from livehps.eval.diagnose import heading_report
-    from livehps.train.loop import CheckpointError
+    from livehps.models.checkpoint import CheckpointError
 
     body = _load_body(body_model)
     try:
@@ -492,7 +493,7 @@ def capture_command(
     from livehps.capture import CaptureInputError, load_model, read_input
     from livehps.capture.export import write_outputs
     from livehps.capture.pipeline import capture_sequence
-    from livehps.train.loop import CheckpointError
+    from livehps.models.checkpoint import CheckpointError
 
     body = _load_body(body_model)
     try:
@@ -664,6 +665,40 @@ def demo(
     typer.echo(f"  Ang Err {metrics['ang_err']:.1f} deg   Accel Err {metrics['accel_err']:.2f} m/s^2   "
                f"Jitter {metrics['jitter']:.2f} x 10^2 m/s^3   translation {metrics['trans_err']:.1f} mm")  # fmt: skip
     typer.echo(f"done in {time.perf_counter() - started:.0f} s")
+
+
+USER_ERRORS = (ValueError, OSError, RuntimeError)  # the project's errors derive from these; their message says where
+
+
+def _one_line_errors(command):
+    """A command whose user-facing errors print ``error: <message>`` (one line) and exit 2."""
+
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except typer.Exit:
+            raise
+        except KeyboardInterrupt:
+            typer.echo("interrupted", err=True)
+            raise typer.Exit(130) from None
+        except USER_ERRORS as error:
+            message = " ".join(str(error).split()) or type(error).__name__
+            typer.echo(f"error: {message}", err=True)
+            raise typer.Exit(2) from None
+
+    return run
+
+
+def _install_error_handler(*apps: typer.Typer) -> None:
+    """One handler for every command of every sub-app (the per-command ones stay as they are)."""
+    for each in apps:
+        for info in each.registered_commands:
+            info.callback = _one_line_errors(info.callback)
+        _install_error_handler(*(group.typer_instance for group in each.registered_groups))
+
+
+_install_error_handler(app)
 
 
 def main() -> None:

@@ -2,8 +2,9 @@
 
 Official SMPL ``.pkl`` files are Python-2 pickles holding ``chumpy`` arrays and a scipy-sparse
 joint regressor. They are read with a restricted unpickler: chumpy arrays become numpy arrays,
-scipy-sparse matrices are allowed, and every other class is refused, so a hostile file cannot
-run code.
+scipy-sparse matrices are made dense, and every other class is refused, so a hostile file cannot
+run code; every array is rebuilt from sizes checked against its data, so it cannot allocate more
+than it holds (``MAX_ARRAY_BYTES``) or index outside its shape.
 """
 
 from __future__ import annotations
@@ -76,52 +77,171 @@ class _ChumpyArray:
         self.state = state if isinstance(state, dict) else {"x": state}
 
 
-_ALLOWED = {
-    ("copyreg", "_reconstructor"),
-    ("_codecs", "encode"),  # bytes in protocol-2 pickles written by Python 3
-    ("builtins", "object"),
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-}
-_SPARSE = {"csc_matrix", "csr_matrix", "coo_matrix"}
+MAX_ARRAY_BYTES = 1 << 29  # 512 MiB per array: the largest SMPL-X arrays are ~100 MB
+MAX_DENSE_ELEMENTS = 1 << 26  # a sparse matrix made dense (SMPL's J_regressor: 24 x 6890)
+
+
+class _ArrayState:
+    """Stand-in for a pickled ``numpy.ndarray``: keeps the declared shape, dtype and raw data; the
+    array is built (``_build``) only after the sizes have been checked against the data."""
+
+    def __init__(self, *args, **kwargs):
+        self.state: tuple = ()
+
+    def __setstate__(self, state):
+        self.state = tuple(state)
+
+
+def _reconstruct(*args) -> _ArrayState:  # numpy's ``_reconstruct(ndarray, (0,), b"b")``
+    return _ArrayState()
+
+
+def _bytes(*args) -> bytes:
+    """``bytes()`` / ``bytes(str, encoding)`` as protocol-2 pickles use them; never ``bytes(n)``."""
+    if not args:
+        return b""
+    if len(args) == 2 and isinstance(args[0], str) and isinstance(args[1], str):
+        return args[0].encode(args[1])
+    raise pickle.UnpicklingError("refusing bytes() with other arguments than (text, encoding)")
+
+
+def _scalar(dtype, data=None):
+    """``numpy.core.multiarray.scalar`` for plain numeric dtypes only."""
+    if not isinstance(dtype, np.dtype) or dtype.kind not in "biufc" or not isinstance(data, bytes):
+        raise pickle.UnpicklingError(f"refusing a numpy scalar of dtype {dtype!r}")
+    if len(data) != dtype.itemsize:
+        raise pickle.UnpicklingError(f"numpy scalar of {dtype} with {len(data)} data bytes")
+    return np.frombuffer(data, dtype)[0]
+
+
+class _SparseState:
+    """Stand-in for a pickled scipy-sparse matrix: its state, made dense after validation."""
+
+    kind = ""
+
+    def __init__(self, *args, **kwargs):
+        self.state: dict = {}
+
+    def __setstate__(self, state):
+        self.state = state if isinstance(state, dict) else {}
+
+
+_SPARSE = {name: type(f"_{name}", (_SparseState,), {"kind": name[:3]}) for name in ("csc_matrix", "csr_matrix",
+                                                                                     "coo_matrix")}  # fmt: skip
+_NUMPY = {"_reconstruct": _reconstruct, "ndarray": _ArrayState, "scalar": _scalar, "dtype": np.dtype}
+_BUILTINS = {("copyreg", "_reconstructor"): __import__("copyreg")._reconstructor, ("builtins", "object"): object,
+             ("_codecs", "encode"): __import__("codecs").encode, ("builtins", "bytes"): _bytes,
+             ("__builtin__", "bytes"): _bytes, ("__builtin__", "object"): object}  # fmt: skip
 
 
 class _RestrictedUnpickler(pickle.Unpickler):
+    """Only the objects SMPL files and dataset pickles hold, and every array rebuilt from checked
+    sizes: no class of the pickle's choosing runs, and no declared size allocates memory."""
+
     smpl_types = True  # chumpy and scipy-sparse (SMPL files); off: numpy arrays and builtins only
 
     def find_class(self, module: str, name: str):
-        if not self.smpl_types and (module, name) in _ALLOWED:
-            return super().find_class(module, name)
+        if (module, name) in _BUILTINS:
+            return _BUILTINS[(module, name)]
+        if module in ("numpy", "numpy.core.multiarray", "numpy._core.multiarray") and name in _NUMPY:
+            return _NUMPY[name]
         if not self.smpl_types:
             raise pickle.UnpicklingError(f"refusing to unpickle {module}.{name}: only numpy arrays and builtins")
         if module.startswith("chumpy"):
             return _ChumpyArray
-        if (module, name) in _ALLOWED:
-            return super().find_class(module, name)
         if module.startswith("scipy.sparse") and name in _SPARSE:
-            import scipy.sparse
-
-            return getattr(scipy.sparse, name)
+            return _SPARSE[name]
         raise pickle.UnpicklingError(f"refusing to unpickle {module}.{name}: not an SMPL array type")
+
+
+def _build_array(state: tuple) -> np.ndarray:
+    """An ndarray from its pickled state ``(version, shape, dtype, fortran, data)``, sizes checked."""
+    if len(state) == 5:
+        state = state[1:]
+    if len(state) != 4:
+        raise pickle.UnpicklingError(f"ndarray state of {len(state)} items")
+    shape, dtype, fortran, data = state
+    if not isinstance(dtype, np.dtype) or not (isinstance(shape, tuple) and all(type(n) is int for n in shape)):
+        raise pickle.UnpicklingError("ndarray state without a dtype and an integer shape")
+    if any(n < 0 for n in shape):
+        raise pickle.UnpicklingError(f"ndarray of negative shape {shape}")
+    count = int(np.prod(shape, dtype=object))
+    if dtype.kind == "O":
+        if not isinstance(data, list) or len(data) != count or count > 1_000_000:
+            raise pickle.UnpicklingError(f"object ndarray of shape {shape} with {len(data)} items")
+        array = np.empty(count, dtype=object)
+        array[:] = [_build(item) for item in data] if count else []
+        return array.reshape(shape, order="F" if fortran else "C")
+    if dtype.kind not in "biufcSU" or dtype.itemsize == 0 or dtype.fields is not None:
+        raise pickle.UnpicklingError(f"refusing an ndarray of dtype {dtype}")
+    if not isinstance(data, bytes) or count * dtype.itemsize != len(data) or len(data) > MAX_ARRAY_BYTES:
+        size = len(data) if isinstance(data, bytes) else type(data).__name__
+        raise pickle.UnpicklingError(f"ndarray of shape {shape} and dtype {dtype} with {size} data bytes")
+    return np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C").copy()
+
+
+def _build_sparse(matrix: _SparseState) -> np.ndarray:
+    """The dense array of a pickled sparse matrix, every index checked against its shape."""
+    state = {key: _build(value) for key, value in matrix.state.items()}
+    shape = state.get("_shape", state.get("shape"))
+    if not (isinstance(shape, tuple) and len(shape) == 2 and all(type(n) is int and n >= 0 for n in shape)):
+        raise pickle.UnpicklingError(f"sparse matrix with shape {shape!r}")
+    if shape[0] * shape[1] > MAX_DENSE_ELEMENTS:
+        raise pickle.UnpicklingError(f"sparse matrix of shape {shape}: too large to make dense")
+    data = np.asarray(state.get("data", np.zeros(0)), dtype=np.float64).reshape(-1)
+    dense = np.zeros(shape)
+    if matrix.kind == "coo":
+        rows, cols = (np.asarray(state.get(k, np.zeros(0)), dtype=np.int64).reshape(-1) for k in ("row", "col"))
+        inside = not len(rows) or (rows.min() >= 0 and rows.max() < shape[0] and cols.min() >= 0
+                                   and cols.max() < shape[1])  # fmt: skip
+        if not (len(rows) == len(cols) == len(data)) or not inside:
+            raise pickle.UnpicklingError(f"coo matrix of shape {shape} with indices out of range")
+        np.add.at(dense, (rows, cols), data)
+        return dense
+    major, minor = (shape[1], shape[0]) if matrix.kind == "csc" else shape
+    indices = np.asarray(state.get("indices", np.zeros(0)), dtype=np.int64).reshape(-1)
+    indptr = np.asarray(state.get("indptr", np.zeros(1)), dtype=np.int64).reshape(-1)
+    inside = not len(indices) or (indices.min() >= 0 and indices.max() < minor)
+    valid = (len(indptr) == major + 1 and indptr[0] == 0 and indptr[-1] == len(indices) == len(data)
+             and (np.diff(indptr) >= 0).all() and inside)  # fmt: skip
+    if not valid:
+        raise pickle.UnpicklingError(f"{matrix.kind} matrix of shape {shape}: inconsistent indptr/indices/data")
+    lines = np.repeat(np.arange(major), np.diff(indptr))
+    if matrix.kind == "csc":
+        np.add.at(dense, (indices, lines), data)
+    else:
+        np.add.at(dense, (lines, indices), data)
+    return dense
+
+
+def _build(value: object) -> object:
+    """Stand-ins -> validated numpy arrays, through dicts, lists and tuples."""
+    if isinstance(value, _ArrayState):
+        return _build_array(value.state)
+    if isinstance(value, _SparseState):
+        return _build_sparse(value)
+    if isinstance(value, _ChumpyArray):
+        value.state = {key: _build(item) for key, item in value.state.items()}
+        return value
+    if isinstance(value, dict):
+        return {key: _build(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(_build(item) for item in value)
+    return value
 
 
 def restricted_pickle_load(raw: bytes, smpl_types: bool = True) -> object:
     """Unpickle ``raw`` allowing only numpy, scipy-sparse and chumpy (as numpy) objects;
-    ``smpl_types=False``: numpy arrays and builtins only (dataset pickles)."""
+    ``smpl_types=False``: numpy arrays and builtins only (dataset pickles). Arrays and sparse
+    matrices are rebuilt from their checked sizes (see ``_RestrictedUnpickler``)."""
     unpickler = _RestrictedUnpickler(io.BytesIO(raw), encoding="latin1")
     unpickler.smpl_types = smpl_types
-    return unpickler.load()
+    return _build(unpickler.load())
 
 
 def _to_numpy(value: object) -> np.ndarray:
     if isinstance(value, _ChumpyArray):
         value = value.state.get("x", value.state.get("a"))
-    if hasattr(value, "toarray"):  # scipy sparse
-        value = value.toarray()
     return np.asarray(value)
 
 

@@ -16,8 +16,8 @@ def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = F
     """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode;
     ``refine``: with test-time refinement (``models/refine.py``) after every window."""
     from livehps.body import BodyModel
+    from livehps.models.checkpoint import model_from_checkpoint
     from livehps.models.refine import Refinement
-    from livehps.train.loop import model_from_checkpoint
 
     path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
     if not path.exists():

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -21,25 +20,24 @@ from pathlib import Path
 import torch
 from torch import nn
 
-import livehps
 from livehps.body import BodyModel
-from livehps.config import from_dict, load_config
-from livehps.models import build_model, config_class
+from livehps.config import load_config
+from livehps.models import build_model
+from livehps.models.checkpoint import (  # noqa: F401  (re-exported: the trainer's callers load through it)
+    CONFIG_ROOT,
+    CheckpointError,
+    code_version,
+    load_checkpoint,
+    model_config,
+    model_from_checkpoint,
+    save_model,
+    write_atomic,
+)
 from livehps.models.config import ModelConfig
 from livehps.train.config import MODULES, Stage, TrainConfig
 from livehps.train.data import WindowDataset
 from livehps.train.flops import Throughput, count_flops, peak_flops
 from livehps.train.losses import LossWeights, guidance_loss, network_losses
-
-CONFIG_ROOT = Path(__file__).resolve().parents[1] / "configs"
-
-
-def model_config(name_or_path: str, overrides: dict | None = None, architecture: str = "livehps++"):
-    """A model config by name (``configs/model/<name>.yaml``) or path, as ``architecture``'s dataclass."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = CONFIG_ROOT / "model" / f"{name_or_path}.yaml"
-    return load_config(config_class(architecture), path, overrides)
 
 
 def train_config(name_or_path: str, overrides: dict | None = None) -> TrainConfig:
@@ -47,15 +45,6 @@ def train_config(name_or_path: str, overrides: dict | None = None) -> TrainConfi
     if not path.suffix:
         path = CONFIG_ROOT / "train" / f"{name_or_path}.yaml"
     return load_config(TrainConfig, path, overrides)
-
-
-def code_version() -> str:
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent, timeout=5).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
-    return f"{livehps.__version__}+{commit}" if commit else livehps.__version__
 
 
 def stage_at(stages: list[Stage], step: int) -> tuple[int, int]:
@@ -145,7 +134,8 @@ def step_losses(
 
 def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, step: int, config: TrainConfig,
                     model_cfg: ModelConfig, body: BodyModel) -> None:  # fmt: skip
-    """Atomic (temp file + rename); loadable with ``torch.load(weights_only=True)``."""
+    """Atomic (temp file + rename, digest beside it, the previous one kept); loadable with
+    ``torch.load(weights_only=True)``."""
     core = model.module if hasattr(model, "module") else model
     state = {
         "model": core.state_dict(), "optimizer": optimizer.state_dict(), "step": step,
@@ -153,56 +143,11 @@ def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimiz
         "architecture": config.architecture, "body_digest": body.digest, "body_path": body.data_path,
         "code_version": code_version(), "world_size": int(os.environ.get("WORLD_SIZE", "1")),
     }  # fmt: skip
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+    write_atomic(path, state, keep_previous=True)  # the previous one is offered when this one turns out corrupt
 
 
-def save_model(path: Path, model: nn.Module, architecture: str, body: BodyModel, extra: dict | None = None,
-               dtype: torch.dtype | None = None) -> Path:  # fmt: skip
-    """A weights-only checkpoint (no optimiser, no guidance network: inference needs neither);
-    ``dtype`` stores floating weights as e.g. bfloat16 (loaded back as float32)."""
-    core = model.module if hasattr(model, "module") else model
-    weights = {k: v for k, v in core.state_dict().items() if not k.startswith("guidance.")}
-    if dtype is not None:
-        weights = {k: v.to(dtype) if v.is_floating_point() else v for k, v in weights.items()}
-    state = {"model": weights, "model_config": asdict(core.config), "architecture": architecture,
-             "body_digest": body.digest, "body_path": body.data_path, "code_version": code_version(),
-             "step": 0, **(extra or {})}  # fmt: skip
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-    return path
-
-
-class CheckpointError(ValueError):
-    pass
-
-
-def load_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> dict:
-    """Read a checkpoint safely; refuse one made for another body model."""
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    body = body or BodyModel()
-    if state["body_digest"] != body.digest:
-        raise CheckpointError(f"{path}: made for body model {state['body_digest']} ({state['body_path']}), "
-                              f"but the body model in use is {body.digest} ({body.data_path}); "
-                              "pass the same --body-model it was trained with")  # fmt: skip
-    return state
-
-
-def model_from_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> nn.Module:
-    """The trained network of a checkpoint, in eval mode."""
-    body = body or BodyModel()
-    state = load_checkpoint(path, body)
-    model_cfg = from_dict(config_class(state["architecture"]), state["model_config"])
-    weights = {k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()}
-    if hasattr(model_cfg, "use_guidance") and not any(k.startswith("guidance.") for k in weights):
-        model_cfg.use_guidance = False  # a slim (inference) checkpoint
-    model = build_model(state["architecture"], model_cfg, body=body)
-    model.load_state_dict(weights)
-    return model.eval()
+class TrainingError(RuntimeError):
+    """Training cannot go on (a non-finite loss or gradient); the last good checkpoint is kept."""
 
 
 @torch.no_grad()
@@ -322,7 +267,13 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             throughput.flops_per_window[stage.name] = flops / config.batch_size
         else:
             losses, loss = forward_backward()
-        torch.nn.utils.clip_grad_norm_([p for g in optimizer.param_groups for p in g["params"]], config.grad_clip)
+        norm = torch.nn.utils.clip_grad_norm_(
+            [p for g in optimizer.param_groups for p in g["params"]], config.grad_clip
+        )
+        if not (torch.isfinite(loss) and torch.isfinite(norm)):  # stop before the weights are touched
+            terms = ", ".join(f"{name}={float(value):.4g}" for name, value in losses.items())
+            kept = f"the last good checkpoint {checkpoint} is kept" if checkpoint.exists() else "no checkpoint yet"
+            raise TrainingError(f"step {step + 1} ({stage.name}): non-finite loss or gradient ({terms}); {kept}")
         optimizer.step()
         step += 1
         speed = throughput.record(stage.name, config.batch_size * world_size, time.perf_counter() - started)

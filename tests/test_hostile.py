@@ -1,0 +1,156 @@
+"""Hostile and broken inputs: pickles, checkpoints, training that goes non-finite (issue 17)."""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import scipy.sparse
+import torch
+from test_model import body32, make_split, sequences, tiny_train_yaml  # noqa: F401  (fixtures)
+from typer.testing import CliRunner
+
+from livehps.body.io import BodyModelFileError, load_body_model_data, restricted_pickle_load
+from livehps.cli import app
+from livehps.data.sources import DatasetFormatError, read_pickle
+from livehps.models.checkpoint import CheckpointError, load_checkpoint, model_from_checkpoint
+
+
+def smpl_dict() -> dict:
+    data = load_body_model_data()
+    kintree = np.stack([data.parents, np.arange(24)])
+    return {"v_template": data.v_template, "shapedirs": data.shapedirs, "J_regressor": data.J_regressor,
+            "weights": data.weights, "kintree_table": kintree, "f": data.faces}  # fmt: skip
+
+
+def peak_rss_mb(code: str) -> tuple[float, str]:
+    """Run ``code`` in a fresh interpreter; its peak RSS (MB) and its last output line."""
+    script = f"import resource\n{code}\nprint('RSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    rss = [float(line.split()[1]) for line in done.stdout.splitlines() if line.startswith("RSS")]
+    return (rss[0] if rss else float("inf")), (done.stdout + done.stderr).strip().splitlines()[-2:]
+
+
+def test_sparse_matrix_with_hostile_indices_is_refused(tmp_path):
+    """A csc_matrix whose indices point outside its shape (scipy's toarray would write out of
+    bounds): refused with the file named; the CLI exits 2 instead of crashing (rc 139)."""
+    raw = smpl_dict()
+    matrix = scipy.sparse.csc_matrix(raw["J_regressor"])
+    matrix.indices[5] = 10_000_000
+    raw["J_regressor"] = matrix
+    path = tmp_path / "evil.pkl"
+    path.write_bytes(pickle.dumps(raw, protocol=2))
+    with pytest.raises(BodyModelFileError, match=r"evil\.pkl.*inconsistent indptr/indices"):
+        load_body_model_data(path)
+    done = subprocess.run([sys.executable, "-m", "livehps.cli", "body", "info", "--body-model", str(path)],
+                          capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr and "evil.pkl" in done.stderr
+    # the honest sparse matrix loads to the same values
+    raw["J_regressor"] = scipy.sparse.csc_matrix(smpl_dict()["J_regressor"])
+    path.write_bytes(pickle.dumps(raw, protocol=2))
+    assert np.array_equal(load_body_model_data(path).J_regressor, smpl_dict()["J_regressor"])
+
+
+def test_memory_bombs_in_pickles_stay_small(tmp_path):
+    """Zero-itemsize arrays (zero strides), shapes larger than their data, bytes(n): refused
+    before anything is allocated (peak RSS of the process measured)."""
+    zero_strides = tmp_path / "zero.pkl"
+    zero_strides.write_bytes(pickle.dumps({"v_template": np.empty((3_000_000_000,), dtype=np.dtype([]))}, protocol=2))
+    blob = pickle.dumps({"a": np.zeros(4)}, protocol=2)
+    lying = tmp_path / "lying.pkl"  # the pickled shape (4,) -> (400000000,), the same 32 data bytes
+    assert blob.count(b"K\x04\x85") == 1
+    lying.write_bytes(blob.replace(b"K\x04\x85", b"J" + (400_000_000).to_bytes(4, "little") + b"\x85"))
+    for path, kind in ((zero_strides, "smpl"), (lying, "dataset")):
+        loader = "load_body_model_data" if kind == "smpl" else "read_pickle"
+        module = "livehps.body.io" if kind == "smpl" else "livehps.data.sources"
+        call = f"{loader}(Path({str(path)!r}))"
+        code = f"from {module} import {loader}\nfrom pathlib import Path\ntry:\n    {call}\n"
+        code += "except ValueError as e:\n    print('refused', e)"
+        rss, output = peak_rss_mb(code)
+        assert rss < 600, (path.name, rss, output)
+        assert any("refused" in line for line in output), output
+    with pytest.raises(pickle.UnpicklingError, match="bytes"):
+        restricted_pickle_load(b"\x80\x02c__builtin__\nbytes\nJ\x00\xe4\x0bT\x85R.", smpl_types=False)  # bytes(1.4e9)
+
+
+def test_protocol_2_dataset_pickles_with_empty_arrays_load(tmp_path):
+    path = tmp_path / "data.pkl"
+    record = {"points": np.zeros((0, 3), np.float32), "name": "x", "ids": [np.arange(3)], "empty": b""}
+    path.write_bytes(pickle.dumps(record, protocol=2))
+    loaded = read_pickle(path)
+    assert (
+        loaded["points"].shape == (0, 3) and loaded["empty"] == b"" and np.array_equal(loaded["ids"][0], np.arange(3))
+    )
+    path.write_bytes(pickle.dumps({"x": scipy.sparse.csc_matrix(np.eye(2))}, protocol=2))
+    with pytest.raises(DatasetFormatError, match="refusing"):
+        read_pickle(path)
+
+
+@pytest.fixture
+def trained(tmp_path, sequences):  # noqa: F811
+    """A tiny run folder: checkpoint.pt (step 4), checkpoint.prev.pt (step 3), digests."""
+    from livehps.train.loop import train, train_config
+
+    config = train_config(tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(2, 2)))
+    train(config, tmp_path / "run", progress=False)
+    return tmp_path / "run", config
+
+
+def test_broken_checkpoints_are_refused_with_the_previous_offered(trained, tmp_path):
+    run, _ = trained
+    checkpoint = run / "checkpoint.pt"
+    good = checkpoint.read_bytes()
+    assert load_checkpoint(checkpoint)["step"] == 4 and load_checkpoint(run / "checkpoint.prev.pt")["step"] == 3
+    flipped = bytearray(good)
+    middle = slice(len(good) // 2, len(good) // 2 + 64)
+    flipped[middle] = bytes(b ^ 0xFF for b in good[middle])  # 64 bytes inverted inside the tensor data
+    cases = {"corrupt": (bytes(flipped), r"corrupt.*checkpoint\.prev\.pt \(step 3\) is kept"),
+             "truncated": (good[: len(good) // 3], r"corrupt|not a readable checkpoint"),
+             "empty": (b"", r"corrupt|not a readable checkpoint")}  # fmt: skip
+    for name, (content, message) in cases.items():
+        checkpoint.write_bytes(content)
+        with pytest.raises(CheckpointError, match=message):
+            load_checkpoint(checkpoint)
+        result = CliRunner().invoke(app, ["capture", str(tmp_path), "--out", str(tmp_path / name), "--checkpoint",
+                                          str(checkpoint)])  # fmt: skip
+        assert result.exit_code == 2 and "Traceback" not in result.output, (name, result.output)
+    # without a digest file: truncated and empty files still get a named error
+    (run / "checkpoint.pt.sha256").unlink()
+    checkpoint.write_bytes(good[:1000])
+    with pytest.raises(CheckpointError, match=r"checkpoint\.pt: not a readable checkpoint"):
+        load_checkpoint(checkpoint)
+    # a key missing, weights of the wrong shape
+    state = torch.load(run / "checkpoint.prev.pt", weights_only=True)
+    torch.save({k: v for k, v in state.items() if k != "model_config"}, tmp_path / "nokey.pt")
+    with pytest.raises(CheckpointError, match=r"nokey\.pt: not a livehps checkpoint \(missing \['model_config'\]\)"):
+        load_checkpoint(tmp_path / "nokey.pt")
+    first = next(iter(state["model"]))
+    state["model"][first] = torch.zeros(3, 1, 7)
+    torch.save(state, tmp_path / "shape.pt")
+    with pytest.raises(CheckpointError, match=r"shape\.pt: weights do not fit a livehps\+\+ model"):
+        model_from_checkpoint(tmp_path / "shape.pt")
+
+
+def test_non_finite_loss_stops_training_and_keeps_the_last_good_checkpoint(trained, monkeypatch):
+    from livehps.train import loop
+
+    run, config = trained
+    before = load_checkpoint(run / "checkpoint.pt")
+    config.stages[-1].steps = 4  # two more steps than the finished run
+    real = loop.step_losses
+    calls = {"n": 0}
+
+    def poisoned(*args, **kwargs):
+        losses = real(*args, **kwargs)
+        calls["n"] += 1
+        return {name: value * float("nan") for name, value in losses.items()} if calls["n"] == 2 else losses
+
+    monkeypatch.setattr(loop, "step_losses", poisoned)
+    with pytest.raises(loop.TrainingError, match=r"step 6 \(all\): non-finite loss.*last good checkpoint"):
+        loop.train(config, run, resume=True, progress=False)
+    after = load_checkpoint(run / "checkpoint.pt")
+    assert after["step"] == 5 and before["step"] == 4
+    assert all(torch.isfinite(value).all() for value in after["model"].values() if value.is_floating_point())
