@@ -154,3 +154,47 @@ def test_non_finite_loss_stops_training_and_keeps_the_last_good_checkpoint(train
     after = load_checkpoint(run / "checkpoint.pt")
     assert after["step"] == 5 and before["step"] == 4
     assert all(torch.isfinite(value).all() for value in after["model"].values() if value.is_floating_point())
+
+
+def test_outputs_checked_before_work_atomic_and_never_stale(tmp_path, monkeypatch):
+    """--out a file, unwritable, --meshes foo: exit 2 before the capture runs; an earlier run's
+    outputs are refused without --overwrite and removed with it; an interrupted export leaves
+    no file behind (exit 130, one line)."""
+    from livehps.capture import export
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    rng = np.random.default_rng(0)
+    for k in range(40):
+        np.save(frames / f"{k:06d}.npy", rng.normal([6, 0, 0.9], [0.2, 0.2, 0.5], (300, 3)))
+    (tmp_path / "afile").write_text("x")
+    runner = CliRunner()
+
+    def capture(out, *options):
+        return runner.invoke(app, ["capture", str(frames), "--out", str(out), *options])
+
+    for out, options, message in ((tmp_path / "afile", (), "is a file"),
+                                  (tmp_path / "afile" / "sub", (), "cannot write into this folder"),
+                                  (tmp_path / "o", ("--meshes", "foo"), "known mesh formats")):  # fmt: skip
+        result = capture(out, *options)
+        assert result.exit_code == 2 and message in result.output and "Traceback" not in result.output, result.output
+        assert "frames at" not in result.output  # refused before reading and capturing
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+    first = capture(tmp_path / "run", "--meshes", "ply")
+    assert first.exit_code == 0, first.output
+    assert (tmp_path / "run" / "motion_meshes").is_dir() and (tmp_path / "run" / "motion.glb").exists()
+    again = capture(tmp_path / "run", "--formats", "npz")
+    assert again.exit_code == 2 and "earlier run's outputs" in again.output
+    replaced = capture(tmp_path / "run", "--formats", "npz", "--overwrite")
+    assert replaced.exit_code == 0, replaced.output
+    names = sorted(p.name for p in (tmp_path / "run").iterdir())
+    assert names == ["motion.npz", "motion_points.npz", "outputs.txt"], names  # no stale glb, bvh, meshes
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(export, "save_glb", interrupted)
+    monkeypatch.setitem(export.EXPORTERS, "glb", (interrupted, ".glb"))
+    result = capture(tmp_path / "cut")
+    assert result.exit_code == 130 and "interrupted" in result.output
+    assert sorted(p.name for p in (tmp_path / "cut").iterdir()) == []

@@ -487,16 +487,18 @@ def capture_command(
     topic: TopicOption = None,
     meta: MetaOption = None,
     sensor_height: SensorHeightOption = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace the outputs of an earlier run in OUT.")] = False,
     body_model: BodyModelOption = None,
 ) -> None:
     """Capture SMPL motion (pose, shape, translation) from a LiDAR recording."""
     from livehps.capture import CaptureInputError, load_model, read_input
-    from livehps.capture.export import write_outputs
+    from livehps.capture.export import check_outputs, write_outputs
     from livehps.capture.pipeline import capture_sequence
     from livehps.models.checkpoint import CheckpointError
 
     body = _load_body(body_model)
     try:
+        check_outputs(out, tuple(f for f in formats.split(",") if f), meshes, overwrite)
         sequence = read_input(source, fps, topic, meta, sensor_height)
         model = load_model(checkpoint, body, refine)
         if crop:

@@ -58,9 +58,10 @@ def run_demo(out: Path, body: BodyModel | None = None, checkpoint: Path | None =
              render_frames: int = 24) -> tuple[list[Path], dict[str, float]]:  # fmt: skip
     """Capture -> npz, BVH, glb, a GIF of ``render_frames`` frames, a BEV plot; metrics vs GT."""
     from livehps.capture import capture, load_model, read_input
-    from livehps.capture.export import write_outputs
+    from livehps.capture.export import check_outputs, write_outputs
     from livehps.viz.capture import render_capture, save_bev
 
+    check_outputs(out, ("npz", "bvh", "glb"), None, overwrite=True)  # the demo replaces its earlier run
     body = body or BodyModel()
     model = load_model(checkpoint, body)
     sequence = read_input(DEMO_SEQUENCE)

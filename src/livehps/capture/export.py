@@ -9,6 +9,8 @@ skeleton (joint offsets from the body model at the sequence's betas) in metres.
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import struct
 from pathlib import Path
 
@@ -239,17 +241,74 @@ def save_points(frames: list[np.ndarray], timestamps: np.ndarray, path: Path) ->
 EXPORTERS = {"npz": (save_npz, ".npz"), "bvh": (save_bvh, ".bvh"), "glb": (save_glb, ".glb")}
 
 
+MESH_FORMATS = ("ply", "obj")
+MANIFEST = "outputs.txt"  # what the last run wrote into the folder, one name per line
+STAGING = ".livehps-partial"
+
+
+def check_outputs(out: Path, formats: tuple[str, ...], meshes: str | None, overwrite: bool) -> None:
+    """Everything about ``out`` that can fail, checked before the work starts: a known format,
+    a folder (not a file) that can be written, and no earlier run's outputs unless ``overwrite``
+    (then they are removed: the files the earlier run listed in ``outputs.txt``)."""
+    unknown = [f for f in formats if f not in EXPORTERS]
+    if unknown:
+        raise ValueError(f"unknown output format(s) {unknown}; known: {sorted(EXPORTERS)}")
+    if meshes is not None and meshes.lstrip(".") not in MESH_FORMATS:
+        raise ValueError(f"--meshes {meshes!r}: known mesh formats {list(MESH_FORMATS)}")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: --out is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".livehps-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as error:
+        raise ValueError(f"{out}: cannot write into this folder ({error.strerror or error})") from None
+    manifest = out / MANIFEST
+    earlier = [out / name for name in manifest.read_text().split("\n") if name] if manifest.exists() else []
+    earlier = [path for path in earlier if path.exists()]
+    if earlier and not overwrite:
+        names = ", ".join(p.name for p in earlier[:3]) + (", ..." if len(earlier) > 3 else "")
+        raise ValueError(f"{out}: holds an earlier run's outputs ({names}); pass --overwrite or choose another --out")
+    for path in earlier:
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    manifest.unlink(missing_ok=True)
+    shutil.rmtree(out / STAGING, ignore_errors=True)  # an interrupted run's half-written files
+
+
 def write_outputs(result: CaptureResult, frames: list[np.ndarray], timestamps: np.ndarray, out: Path, stem: str,
                   body: BodyModel, formats: tuple[str, ...] = ("npz", "bvh", "glb"),
                   meshes: str | None = None) -> list[Path]:  # fmt: skip
     """Every requested export of one person into ``out``: ``<stem>.npz`` / ``.bvh`` / ``.glb``,
-    ``<stem>_points.npz`` (the input points, for render/view) and ``<stem>_meshes/`` on request."""
+    ``<stem>_points.npz`` (the input points, for render/view) and ``<stem>_meshes/`` on request.
+
+    Files are written into ``out/.livehps-partial/`` and moved into ``out`` once all of them are
+    complete, so an interrupted run leaves no half-written output; their names join ``outputs.txt``."""
     unknown = [f for f in formats if f not in EXPORTERS]
     if unknown:
         raise ValueError(f"unknown output format(s) {unknown}; known: {sorted(EXPORTERS)}")
-    out.mkdir(parents=True, exist_ok=True)
-    written = [EXPORTERS[f][0](result, out / f"{stem}{EXPORTERS[f][1]}", body) for f in formats]
-    written.append(save_points(frames, timestamps, out / f"{stem}_points.npz"))
+    staging = out / STAGING
+    staging.mkdir(parents=True, exist_ok=True)
+    try:
+        written = [EXPORTERS[f][0](result, staging / f"{stem}{EXPORTERS[f][1]}", body) for f in formats]
+        written.append(save_points(frames, timestamps, staging / f"{stem}_points.npz"))
+        if meshes:
+            written.append(staging / f"{stem}_meshes")
+            save_meshes(result, written[-1], body, "." + meshes.lstrip("."))
+    except BaseException:  # interrupted or failed: nothing half-written stays behind
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    final = [out / path.name for path in written]
+    for path, target in zip(written, final, strict=True):
+        if target.is_dir():
+            shutil.rmtree(target)
+        os.replace(path, target)
+    staging.rmdir()
+    with open(out / MANIFEST, "a") as manifest:
+        manifest.write("".join(f"{path.name}\n" for path in final))
     if meshes:
-        written += save_meshes(result, out / f"{stem}_meshes", body, "." + meshes.lstrip("."))
-    return written
+        final[-1:] = sorted(final[-1].iterdir())
+    return final

@@ -271,7 +271,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             [p for g in optimizer.param_groups for p in g["params"]], config.grad_clip
         )
         if not (torch.isfinite(loss) and torch.isfinite(norm)):  # stop before the weights are touched
-            terms = ", ".join(f"{name}={float(value):.4g}" for name, value in losses.items())
+            terms = ", ".join(f"{name}={float(value.detach()):.4g}" for name, value in losses.items())
             kept = f"the last good checkpoint {checkpoint} is kept" if checkpoint.exists() else "no checkpoint yet"
             raise TrainingError(f"step {step + 1} ({stage.name}): non-finite loss or gradient ({terms}); {kept}")
         optimizer.step()
