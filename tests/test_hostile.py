@@ -198,3 +198,105 @@ def test_outputs_checked_before_work_atomic_and_never_stale(tmp_path, monkeypatc
     result = capture(tmp_path / "cut")
     assert result.exit_code == 130 and "interrupted" in result.output
     assert sorted(p.name for p in (tmp_path / "cut").iterdir()) == []
+
+
+def frame_messages(count: int, rng, start: float = 0.0, step: float = 0.1) -> list[bytes]:
+    from livehps.capture.stream import encode_frame
+
+    return [encode_frame(rng.normal([6, 0, 0.9], 0.3, (200, 3)), start + k * step, k) for k in range(count)]
+
+
+def test_tcp_stream_resynchronises_and_counts_what_it_skips():
+    """Garbage between messages, a header declaring 2^31 points (nothing allocated for it), NaN
+    points, a cut-off message: every good frame comes out, the rest is counted."""
+    import struct
+
+    from livehps.capture.stream import HEADER, MAGIC, StreamStats, decode_frame, encode_frame, tcp_messages
+
+    rng = np.random.default_rng(0)
+    good = frame_messages(6, rng)
+    nan_points = rng.normal(size=(10, 3))
+    nan_points[3] = np.nan
+    stream = (b"junk!" + good[0] + HEADER.pack(MAGIC, 9, 0.0, 2**31) + good[1] + b"\x00" * 100 + good[2]
+              + encode_frame(nan_points, 0.5, 77) + good[3] + good[4] + good[5][:-7])  # fmt: skip
+    stats = StreamStats()
+    chunks = [stream[k : k + 997] for k in range(0, len(stream), 997)]  # messages split across reads
+    frames, bad = [], 0
+    for message in tcp_messages(iter(chunks), stats):
+        try:
+            frames.append(decode_frame(message, "tcp"))
+        except ValueError:
+            bad += 1
+    assert [f[0] for f in frames] == [0, 1, 2, 3, 4] and bad == 1
+    assert stats.dropped["headers declaring too many points"] == 1 and stats.dropped["messages cut off at the end"] == 1
+    assert stats.dropped["byte runs without the magic"] >= 2
+    with pytest.raises(ValueError, match="shorter than the header"):
+        decode_frame(struct.pack("<4s", MAGIC), "udp")
+
+
+def test_udp_and_folder_streams_skip_bad_messages_and_keep_every_good_frame(tmp_path):
+    import socket
+    import threading
+
+    from livehps.capture.stream import UDP_MAX_POINTS, StreamStats, encode_frame, source_frames
+
+    rng = np.random.default_rng(1)
+    good = frame_messages(8, rng, start=10.0, step=-0.1)  # decreasing timestamps: kept, rate from --fps
+    huge = encode_frame(np.full((4, 3), 3e38, np.float32), 0.0, 99)
+    bad = [b"LHP", b"XXXX" + good[0][4:], good[1][:-12], huge, encode_frame(np.zeros((UDP_MAX_POINTS, 3)), 0, 98)[:50]]
+    port = 47_950
+    stats = StreamStats()
+    ready = threading.Event()
+    received = []
+    reader = threading.Thread(target=lambda: received.extend(source_frames(f"udp://127.0.0.1:{port}", 10.0, 1.5,
+                                                                           ready, stats=stats)))  # fmt: skip
+    reader.start()
+    ready.wait(5)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as client:
+        for k, message in enumerate(good):
+            client.sendto(message, ("127.0.0.1", port))
+            if k < len(bad):
+                client.sendto(bad[k], ("127.0.0.1", port))
+    reader.join(10)
+    assert [frame_id for frame_id, _, _ in received] == list(range(8))
+    assert sum(stats.dropped.values()) == len(bad), stats.dropped
+    # a folder with a stray unreadable file between frames
+    folder = tmp_path / "live"
+    folder.mkdir()
+    for k in range(4):
+        np.save(folder / f"{2 * k:04d}.npy", rng.normal(size=(50, 3)))
+    (folder / "0003.npy").write_bytes(b"not a numpy file")
+    stats = StreamStats()
+    frames = list(source_frames(str(folder), 10.0, 0.5, stats=stats))
+    assert len(frames) == 4 and stats.dropped["unreadable files"] == 1
+
+
+def test_cli_stream_writes_its_result_on_sigterm(tmp_path):
+    """``livehps stream`` killed with SIGTERM mid-stream: exit 130, one line, and stream.npz holds
+    the frames posed so far; the decreasing clock gives a positive frame rate."""
+    import signal
+    import socket
+    import time
+
+    port = 47_960
+    process = subprocess.Popen([sys.executable, "-m", "livehps.cli", "stream", f"udp://127.0.0.1:{port}", "--out",
+                                str(tmp_path / "s"), "--idle-timeout", "60", "--every-frame"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    rng = np.random.default_rng(2)
+    messages = frame_messages(400, rng, start=100.0, step=-0.05)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as client:
+        deadline = time.time() + 60
+        sent = 0
+        while time.time() < deadline and sent < len(messages):
+            client.sendto(messages[sent], ("127.0.0.1", port))  # lost while the CLI starts: fine
+            sent += 1
+            time.sleep(0.05)
+            if (tmp_path / "s" / "stream.npz").exists() and sent > 150:
+                break
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    saved = np.load(tmp_path / "s" / "stream.npz")
+    assert 1 <= len(saved["poses"]) <= sent and saved["mocap_framerate"] > 0
+    assert np.isfinite(saved["poses"]).all()

@@ -573,52 +573,44 @@ def stream_command(
 
     When processing falls behind, frames that queued up join the window but only the newest gets
     a pose (bounded latency); --every-frame poses all of them instead."""
-    import numpy as np
+    import signal
+
     import torch
 
-    from livehps.capture import CaptureInputError, load_model
-    from livehps.capture.stream import StreamCapture, latency_summary, latest_frames, source_frames
+    from livehps.capture import load_model
+    from livehps.capture.export import writable_folder
+    from livehps.capture.stream import StreamCapture, StreamStats, latency_summary, run_stream, source_frames
 
+    def terminate(signum, frame):  # SIGTERM like Ctrl-C: the result is written on the way out
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
     torch.set_num_threads(threads)  # a batch-1 window gains little from a pool that the reader thread preempts
     body = _load_body(body_model)
+    writable_folder(out)  # checked before listening: stream.npz is rewritten as poses arrive
+    capture = StreamCapture(load_model(checkpoint, body))
+    notes: list[str] = []
+    stats = StreamStats()
+    recording = {"topic": topic, "meta": meta, "sensor_height": sensor_height, "notes": notes}
+    frames = source_frames(source, fps, idle_timeout, rate=rate, recording=recording, stats=stats)
+    interrupted = False
     try:
-        capture = StreamCapture(load_model(checkpoint, body))
-        poses, trans, joints, times, latencies, frame_ids, betas, seen = [], [], [], [], [], [], None, 0
-        notes: list[str] = []
-        recording = {"topic": topic, "meta": meta, "sensor_height": sensor_height, "notes": notes}
-        frames = source_frames(source, fps, idle_timeout, rate=rate, recording=recording)
-        batches = ([frame] for frame in frames) if every_frame else latest_frames(frames)
-        for batch in batches:
-            for _, _, points in batch[:-1]:
-                capture.add(points)
-            frame_id, timestamp, points = batch[-1]
-            pose = capture.push(points, timestamp, frame_id)
-            seen += len(batch)
-            # keep only what the output file needs: (24, 3) + (3,) + (24, 3) per frame
-            poses.append(pose.poses)
-            trans.append(pose.trans)
-            joints.append(pose.joints)
-            times.append(timestamp)
-            latencies.append(pose.latency_s)
-            frame_ids.append(frame_id)
-            betas = pose.betas
-            if max_frames and seen >= max_frames:
-                break
-    except (CaptureInputError, FileNotFoundError, OSError) as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
-    if not poses:
+        record = run_stream(capture, frames, out / "stream.npz", fps, every_frame, max_frames)
+    except KeyboardInterrupt:
+        interrupted, record = True, None
+    if record is None or not record.poses:
+        written = (out / "stream.npz").exists()
+        if interrupted:
+            typer.echo(f"interrupted{': poses so far in ' + str(out / 'stream.npz') if written else ''}", err=True)
+            raise typer.Exit(130)
         typer.echo(f"error: {source}: no frame arrived within {idle_timeout:g} s", err=True)
         raise typer.Exit(2)
-    out.mkdir(parents=True, exist_ok=True)
-    rate = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else fps
-    np.savez(out / "stream.npz", poses=np.reshape(poses, (len(poses), -1)), trans=np.asarray(trans), betas=betas,
-             joints=np.asarray(joints), timestamps=np.asarray(times), mocap_framerate=np.float64(rate),
-             gender=np.array("neutral"), latency_s=np.asarray(latencies), frame_id=np.asarray(frame_ids))  # fmt: skip
     for note in notes:
         typer.echo(f"  note: {note}")
-    summary = latency_summary(latencies)
-    typer.echo(f"{summary['frames']} frames posed of {seen} received; processing latency median "
+    if stats.dropped:
+        typer.echo(f"  skipped (not frames): {stats.summary()}")
+    summary = latency_summary(record.latencies)
+    typer.echo(f"{summary['frames']} frames posed of {record.received} received; processing latency median "
                f"{summary['median_ms']:.1f} ms, p99 {summary['p99_ms']:.1f} ms -> {out / 'stream.npz'}")  # fmt: skip
 
 

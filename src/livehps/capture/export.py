@@ -246,15 +246,8 @@ MANIFEST = "outputs.txt"  # what the last run wrote into the folder, one name pe
 STAGING = ".livehps-partial"
 
 
-def check_outputs(out: Path, formats: tuple[str, ...], meshes: str | None, overwrite: bool) -> None:
-    """Everything about ``out`` that can fail, checked before the work starts: a known format,
-    a folder (not a file) that can be written, and no earlier run's outputs unless ``overwrite``
-    (then they are removed: the files the earlier run listed in ``outputs.txt``)."""
-    unknown = [f for f in formats if f not in EXPORTERS]
-    if unknown:
-        raise ValueError(f"unknown output format(s) {unknown}; known: {sorted(EXPORTERS)}")
-    if meshes is not None and meshes.lstrip(".") not in MESH_FORMATS:
-        raise ValueError(f"--meshes {meshes!r}: known mesh formats {list(MESH_FORMATS)}")
+def writable_folder(out: Path) -> Path:
+    """``out`` created if needed; a clear error when it is a file or cannot be written."""
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: --out is a file, not a folder")
     try:
@@ -264,6 +257,19 @@ def check_outputs(out: Path, formats: tuple[str, ...], meshes: str | None, overw
         probe.unlink()
     except OSError as error:
         raise ValueError(f"{out}: cannot write into this folder ({error.strerror or error})") from None
+    return out
+
+
+def check_outputs(out: Path, formats: tuple[str, ...], meshes: str | None, overwrite: bool) -> None:
+    """Everything about ``out`` that can fail, checked before the work starts: a known format,
+    a folder (not a file) that can be written, and no earlier run's outputs unless ``overwrite``
+    (then they are removed: the files the earlier run listed in ``outputs.txt``)."""
+    unknown = [f for f in formats if f not in EXPORTERS]
+    if unknown:
+        raise ValueError(f"unknown output format(s) {unknown}; known: {sorted(EXPORTERS)}")
+    if meshes is not None and meshes.lstrip(".") not in MESH_FORMATS:
+        raise ValueError(f"--meshes {meshes!r}: known mesh formats {list(MESH_FORMATS)}")
+    writable_folder(out)
     manifest = out / MANIFEST
     earlier = [out / name for name in manifest.read_text().split("\n") if name] if manifest.exists() else []
     earlier = [path for path in earlier if path.exists()]

@@ -25,6 +25,7 @@ import numpy as np
 FRAME_SUFFIXES = (".ply", ".pcd", ".las", ".laz", ".bin", ".npy")
 SEQUENCE_SUFFIXES = (".npz", ".h5", ".hdf5")
 MAX_POINTS = 2_000_000  # per frame; a cropped person has hundreds, a full OS1-128 sweep 262,144
+MAX_COORDINATE_M = 100_000.0  # a LiDAR sees < 1 km: beyond this the units are wrong (or it is an overflow)
 
 
 class CaptureInputError(ValueError):
@@ -60,6 +61,10 @@ def _checked(points: np.ndarray, source: str, columns: int | None = None) -> np.
         )
     xyz = points[:, :3].astype(np.float64, copy=False)
     if np.isfinite(xyz).all():  # the flat check first: ~20x faster than a per-row one on full sweeps
+        if len(xyz) and np.abs(xyz).max() > MAX_COORDINATE_M:
+            row = int(np.flatnonzero(np.abs(xyz).max(1) > MAX_COORDINATE_M)[0])
+            raise CaptureInputError(f"{source}: point {row} lies {np.abs(xyz[row]).max():.3g} m out; coordinates "
+                                    f"must be metres within {MAX_COORDINATE_M:,.0f} m of the origin")  # fmt: skip
         return xyz
     bad = ~np.isfinite(xyz).all(1)
     if bad.any():

@@ -13,24 +13,46 @@ TCP on a local port, one message per frame:
 
 from __future__ import annotations
 
+import os
 import socket
 import struct
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from livehps.capture.io import FRAME_SUFFIXES, CaptureInputError, _checked, read_frame
+from livehps.capture.io import FRAME_SUFFIXES, MAX_POINTS, CaptureInputError, _checked, read_frame
 from livehps.data.preprocess import normalise_frame
 from livehps.models.windowing import NO_VERTICES
 
 HEADER = struct.Struct("<4sIdI")
 MAGIC = b"LHPS"
 UDP_MAX_POINTS = (65_507 - HEADER.size) // 12
+
+
+class BadMessage(CaptureInputError):
+    """One message (or file) of a stream that cannot be a frame; ``reason`` is its short kind."""
+
+    def __init__(self, message: str, reason: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+@dataclass
+class StreamStats:
+    """What a stream source skipped: reason -> count (reported at the end, never fatal)."""
+
+    dropped: Counter = field(default_factory=Counter)
+
+    def drop(self, reason: str) -> None:
+        self.dropped[reason] += 1
+
+    def summary(self) -> str:
+        return ", ".join(f"{count} {reason}" for reason, count in self.dropped.most_common()) or "none"
 
 
 @dataclass
@@ -127,21 +149,29 @@ def encode_frame(points: np.ndarray, timestamp: float, frame_id: int) -> bytes:
 
 
 def decode_frame(message: bytes, where: str) -> tuple[int, float, np.ndarray]:
+    """One protocol message -> (frame id, timestamp s, points (N, 3)); ``BadMessage`` otherwise."""
     if len(message) < HEADER.size:
-        raise CaptureInputError(f"{where}: message of {len(message)} bytes is shorter than the header")
+        raise BadMessage(f"{where}: message of {len(message)} bytes is shorter than the header", "short messages")
     magic, frame_id, timestamp, count = HEADER.unpack_from(message)
     if magic != MAGIC:
-        raise CaptureInputError(f"{where}: message does not start with {MAGIC!r}")
+        raise BadMessage(f"{where}: message does not start with {MAGIC!r}", "messages without the magic")
     if len(message) != HEADER.size + 12 * count:
-        raise CaptureInputError(f"{where} frame {frame_id}: header says {count} points, message holds "
-                                f"{(len(message) - HEADER.size) / 12:g}")  # fmt: skip
+        raise BadMessage(f"{where} frame {frame_id}: header says {count} points, message holds "
+                         f"{(len(message) - HEADER.size) / 12:g}", "messages of the wrong length")  # fmt: skip
+    if not np.isfinite(timestamp):
+        raise BadMessage(f"{where} frame {frame_id}: timestamp {timestamp}", "non-finite timestamps")
     points = np.frombuffer(message, "<f4", 3 * count, HEADER.size).reshape(count, 3)
-    return frame_id, timestamp, _checked(points, f"{where} frame {frame_id}")
+    try:
+        return frame_id, timestamp, _checked(points, f"{where} frame {frame_id}")
+    except CaptureInputError as error:
+        raise BadMessage(str(error), "frames with bad points") from None
 
 
-def udp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0,
-               ready=None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
-    """Frames from UDP datagrams until nothing arrives for ``idle_timeout_s``."""
+def udp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0, ready=None,
+               stats: StreamStats | None = None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+    """Frames from UDP datagrams until nothing arrives for ``idle_timeout_s``; datagrams that are
+    not frames are skipped and counted in ``stats``."""
+    stats = stats or StreamStats()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server:
         server.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
         server.bind((host, port))
@@ -153,23 +183,50 @@ def udp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0,
                 message = server.recv(65_535)
             except TimeoutError:
                 return
-            yield decode_frame(message, f"udp://{host}:{port}")
+            try:
+                yield decode_frame(message, f"udp://{host}:{port}")
+            except BadMessage as error:
+                stats.drop(error.reason)
 
 
-def _recv_exactly(connection: socket.socket, size: int) -> bytes | None:
-    chunks, left = [], size
-    while left:
-        chunk = connection.recv(left)
-        if not chunk:
-            return None
-        chunks.append(chunk)
-        left -= len(chunk)
-    return b"".join(chunks)
+def tcp_messages(chunks: Iterator[bytes], stats: StreamStats, max_points: int = MAX_POINTS) -> Iterator[bytes]:
+    """Whole protocol messages out of a byte stream. Bytes before a magic are skipped (a
+    corrupted or foreign stream resynchronises on the next ``LHPS``) and a header declaring more
+    than ``max_points`` points is dropped before anything is allocated for it; both are counted."""
+    buffer = bytearray()
+    for chunk in chunks:
+        buffer += chunk
+        while True:
+            start = buffer.find(MAGIC)
+            if start < 0:
+                if len(buffer) > len(MAGIC):  # keep a magic's worth: it may continue in the next chunk
+                    stats.drop("byte runs without the magic")
+                    del buffer[: len(buffer) - len(MAGIC) + 1]
+                break
+            if start > 0:
+                stats.drop("byte runs without the magic")
+                del buffer[:start]
+            if len(buffer) < HEADER.size:
+                break
+            count = HEADER.unpack_from(buffer)[3]
+            if count > max_points:
+                stats.drop("headers declaring too many points")
+                del buffer[: len(MAGIC)]
+                continue
+            size = HEADER.size + 12 * count
+            if len(buffer) < size:
+                break
+            yield bytes(buffer[:size])
+            del buffer[:size]
+    if buffer:
+        stats.drop("messages cut off at the end")
 
 
-def tcp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0,
-               ready=None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
-    """Frames from one TCP client until it disconnects."""
+def tcp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0, ready=None,
+               stats: StreamStats | None = None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+    """Frames from one TCP client until it disconnects or stays silent for ``idle_timeout_s``
+    (a pause shorter than that is waited out); bad messages are skipped and counted."""
+    stats = stats or StreamStats()
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as server:
         server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         server.bind((host, port))
@@ -183,21 +240,30 @@ def tcp_frames(port: int, host: str = "127.0.0.1", idle_timeout_s: float = 5.0,
             return
         with connection:
             connection.settimeout(idle_timeout_s)
-            while True:
-                header = _recv_exactly(connection, HEADER.size)
-                if header is None:
-                    return
-                count = HEADER.unpack(header)[3]
-                payload = _recv_exactly(connection, 12 * count)
-                if payload is None:
-                    raise CaptureInputError(f"tcp://{host}:{port}: connection closed inside a frame")
-                yield decode_frame(header + payload, f"tcp://{host}:{port}")
+
+            def chunks() -> Iterator[bytes]:
+                while True:
+                    try:
+                        chunk = connection.recv(1 << 20)
+                    except (TimeoutError, ConnectionError):
+                        return
+                    if not chunk:
+                        return
+                    yield chunk
+
+            for message in tcp_messages(chunks(), stats):
+                try:
+                    yield decode_frame(message, f"tcp://{host}:{port}")
+                except BadMessage as error:
+                    stats.drop(error.reason)
 
 
-def directory_frames(folder: Path, fps: float, idle_timeout_s: float = 5.0,
-                     poll_s: float = 0.01) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+def directory_frames(folder: Path, fps: float, idle_timeout_s: float = 5.0, poll_s: float = 0.01,
+                     stats: StreamStats | None = None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
     """Frame files appearing in ``folder`` (name order), until none is new for ``idle_timeout_s``.
-    A file is read once its size has stopped changing between two polls."""
+    A file is read once its size has stopped changing between two polls; an unreadable file is
+    skipped and counted in ``stats``."""
+    stats = stats or StreamStats()
     seen: set[str] = set()
     sizes: dict[str, int] = {}
     frame_id, last_new = 0, time.monotonic()
@@ -213,7 +279,12 @@ def directory_frames(folder: Path, fps: float, idle_timeout_s: float = 5.0,
         for path in ready:
             seen.add(path.name)
             last_new = time.monotonic()
-            yield frame_id, frame_id / fps, read_frame(path)
+            try:
+                points = read_frame(path)
+            except CaptureInputError:
+                stats.drop("unreadable files")
+                continue
+            yield frame_id, frame_id / fps, points
             frame_id += 1
         if not ready:
             time.sleep(poll_s)
@@ -255,7 +326,8 @@ def replay(
 
 
 def source_frames(source: str, fps: float, idle_timeout_s: float, ready=None, rate: float = 1.0,
-                  recording: dict | None = None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
+                  recording: dict | None = None,
+                  stats: StreamStats | None = None) -> Iterator[tuple[int, float, np.ndarray]]:  # fmt: skip
     """``udp://HOST:PORT``, ``tcp://HOST:PORT``, a folder being written, or a recording (bag, MCAP,
     PCAP: replayed at ``rate``; ``recording`` holds ``recording_frames``' topic/meta/sensor_height/notes)."""
     from livehps.capture.recording import is_recording, recording_frames
@@ -263,7 +335,7 @@ def source_frames(source: str, fps: float, idle_timeout_s: float, ready=None, ra
     for scheme, reader in (("udp://", udp_frames), ("tcp://", tcp_frames)):
         if source.startswith(scheme):
             host, _, port = source[len(scheme) :].rpartition(":")
-            return reader(int(port), host or "127.0.0.1", idle_timeout_s, ready)
+            return reader(int(port), host or "127.0.0.1", idle_timeout_s, ready, stats)
     folder = Path(source)
     if folder.exists() and is_recording(folder):
         if ready is not None:
@@ -273,7 +345,73 @@ def source_frames(source: str, fps: float, idle_timeout_s: float, ready=None, ra
         raise CaptureInputError(f"{source}: not a folder, a recording, udp://HOST:PORT or tcp://HOST:PORT")
     if ready is not None:
         ready.set()
-    return directory_frames(folder, fps, idle_timeout_s)
+    return directory_frames(folder, fps, idle_timeout_s, stats=stats)
+
+
+@dataclass
+class StreamRecord:
+    """What a stream has produced so far (a few hundred bytes per frame); ``save`` writes it."""
+
+    poses: list[np.ndarray] = field(default_factory=list)  # (24, 3) axis-angle per posed frame
+    trans: list[np.ndarray] = field(default_factory=list)
+    joints: list[np.ndarray] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+    latencies: list[float] = field(default_factory=list)
+    frame_ids: list[int] = field(default_factory=list)
+    betas: np.ndarray | None = None
+    received: int = 0  # frames received (posed or not)
+
+    def add(self, pose: StreamPose) -> None:
+        self.poses.append(pose.poses)
+        self.trans.append(pose.trans)
+        self.joints.append(pose.joints)
+        self.times.append(pose.timestamp)
+        self.latencies.append(pose.latency_s)
+        self.frame_ids.append(pose.frame_id)
+        self.betas = pose.betas
+
+    def frame_rate(self, fallback: float) -> float:
+        """The median rate of the increasing time steps (Hz); ``fallback`` without any."""
+        steps = np.diff(self.times)
+        steps = steps[steps > 0]
+        return float(1.0 / np.median(steps)) if len(steps) else fallback
+
+    def save(self, path: Path, fallback_fps: float) -> Path:
+        """AMASS-style ``stream.npz`` written to a temporary name and renamed."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.tmp.npz")
+        np.savez(tmp, poses=np.reshape(self.poses, (len(self.poses), -1)), trans=np.asarray(self.trans),
+                 betas=self.betas, joints=np.asarray(self.joints), timestamps=np.asarray(self.times),
+                 mocap_framerate=np.float64(self.frame_rate(fallback_fps)), gender=np.array("neutral"),
+                 latency_s=np.asarray(self.latencies), frame_id=np.asarray(self.frame_ids))  # fmt: skip
+        os.replace(tmp, path)
+        return path
+
+
+def run_stream(capture: StreamCapture, frames: Iterator[tuple[int, float, np.ndarray]], path: Path, fps: float,
+               every_frame: bool = False, max_frames: int = 0, save_every_s: float = 5.0) -> StreamRecord:  # fmt: skip
+    """Pose ``frames`` as they arrive (the newest of every batch, or all with ``every_frame``),
+    rewriting ``path`` every ``save_every_s`` seconds and once more however the loop ends (the
+    end of the stream, ``max_frames``, an interrupt or an error): nothing posed is lost."""
+    record = StreamRecord()
+    saved_at = time.monotonic()
+    batches = ([frame] for frame in frames) if every_frame else latest_frames(frames)
+    try:
+        for batch in batches:
+            for _, _, points in batch[:-1]:
+                capture.add(points)
+            frame_id, timestamp, points = batch[-1]
+            record.add(capture.push(points, timestamp, frame_id))
+            record.received += len(batch)
+            if time.monotonic() - saved_at > save_every_s:
+                record.save(path, fps)
+                saved_at = time.monotonic()
+            if max_frames and record.received >= max_frames:
+                break
+    finally:
+        if record.poses:
+            record.save(path, fps)
+    return record
 
 
 def latency_summary(latencies: list[float]) -> dict[str, float]:
