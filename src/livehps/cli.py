@@ -482,7 +482,7 @@ def capture_command(
     crop: Annotated[bool, typer.Option(help="Raw full scans: find, track and crop every person.")] = False,
     formats: Annotated[str, typer.Option(help="Comma-separated: npz, bvh, glb.")] = "npz,bvh,glb",
     meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
-    stride: Annotated[int | None, typer.Option(help="Frames between overlapping windows (default L/2).")] = None,
+    stride: Annotated[int | None, typer.Option(min=1, help="Frames between overlapping windows (default L/2).")] = None,
     refine: RefineOption = False,
     topic: TopicOption = None,
     meta: MetaOption = None,
@@ -491,7 +491,7 @@ def capture_command(
     body_model: BodyModelOption = None,
 ) -> None:
     """Capture SMPL motion (pose, shape, translation) from a LiDAR recording."""
-    from livehps.capture import CaptureInputError, load_model, read_input
+    from livehps.capture import CaptureInputError, load_model, people_and_segments, read_input
     from livehps.capture.export import check_outputs, write_outputs
     from livehps.capture.pipeline import capture_sequence
     from livehps.models.checkpoint import CheckpointError
@@ -501,17 +501,12 @@ def capture_command(
         check_outputs(out, tuple(f for f in formats.split(",") if f), meshes, overwrite)
         sequence = read_input(source, fps, topic, meta, sensor_height)
         model = load_model(checkpoint, body, refine)
-        if crop:
-            from livehps.capture.crop import track_people
-
-            people = [track.sequence for track in track_people(sequence)]
-        else:
-            people = [sequence]
-        typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(people)} person(s)")
+        parts = people_and_segments(sequence, crop)
+        typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(parts)} part(s) to capture "
+                   f"({', '.join(stem for stem, _ in parts)})")  # fmt: skip
         total_frames, total_seconds = 0, 0.0
-        for index, person in enumerate(people):
+        for stem, person in parts:
             result = capture_sequence(model, person, stride)
-            stem = "motion" if len(people) == 1 else f"person_{index}"
             written = write_outputs(result, person.frames, person.timestamps, out, stem, body,
                                     tuple(f for f in formats.split(",") if f), meshes)  # fmt: skip
             total_frames += result.n_frames
@@ -523,7 +518,7 @@ def capture_command(
     except (CaptureInputError, CheckpointError, FileNotFoundError, ValueError) as error:
         typer.echo(f"error: {error}", err=True)
         raise typer.Exit(2) from error
-    typer.echo(f"done: {total_frames} frames, {len(people)} person(s), {total_frames / max(total_seconds, 1e-9):.0f} "
+    typer.echo(f"done: {total_frames} frames, {len(parts)} part(s), {total_frames / max(total_seconds, 1e-9):.0f} "
                f"frames/s captured, outputs in {out}")  # fmt: skip
 
 

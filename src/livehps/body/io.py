@@ -248,8 +248,9 @@ def _to_numpy(value: object) -> np.ndarray:
 def _read_raw(path: Path) -> dict[str, object]:
     try:
         if path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as archive:
-                return {key: archive[key] for key in archive.files}
+            from livehps.files import npz_arrays
+
+            return npz_arrays(path)
         if path.suffix == ".pkl":
             loaded = restricted_pickle_load(path.read_bytes())
             if not isinstance(loaded, dict):

@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from livehps.capture.io import CaptureInputError, PointSequence, read_input
-from livehps.capture.pipeline import CaptureResult, capture_sequence
+from livehps.capture.pipeline import CaptureResult, capture_sequence, split_at_gaps
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "weights" / "livehps_pp_small.pt"
 
-__all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "load_model", "read_input"]
+__all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "load_model", "people_and_segments",
+           "read_input"]  # fmt: skip
 
 
 def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = False):
@@ -38,8 +39,22 @@ def capture(source, checkpoint: str | Path | None = None, fps: float = 10.0, cro
     """
     model = model or load_model(checkpoint)
     sequence = source if isinstance(source, PointSequence) else read_input(source, fps)
-    if not crop:
-        return [capture_sequence(model, sequence, stride)]
-    from livehps.capture.crop import track_people
+    return [capture_sequence(model, part, stride) for _, part in people_and_segments(sequence, crop)]
 
-    return [capture_sequence(model, track.sequence, stride) for track in track_people(sequence)]
+
+def people_and_segments(sequence: PointSequence, crop: bool = False) -> list[tuple[str, PointSequence]]:
+    """What one recording captures into: ``(output stem, sequence)`` per person (``crop``: raw
+    scans tracked and cropped) and per segment (``split_at_gaps``); ``motion`` when one of each."""
+    if crop:
+        from livehps.capture.crop import track_people
+
+        people = [track.sequence for track in track_people(sequence)]
+    else:
+        people = [sequence]
+    parts = []
+    for index, person in enumerate(people):
+        segments = split_at_gaps(person)
+        for number, segment in enumerate(segments):
+            stem = "motion" if len(people) == 1 else f"person_{index}"
+            parts.append((stem if len(segments) == 1 else f"{stem}_segment_{number + 1}", segment))
+    return parts

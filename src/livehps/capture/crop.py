@@ -132,9 +132,18 @@ def track_people(sequence: PointSequence, config: CropConfig | None = None) -> l
     config = config or CropConfig()
     planes, detections = [], []
     for frame, points in enumerate(sequence.frames):
+        if len(points) < config.min_points:  # an empty or nearly empty sweep: nobody is detected in it
+            planes.append(None)
+            detections.append(np.zeros((0, 2)))
+            continue
         plane = ground_plane(points, sequence.sources[frame], config.ground_band_m)
         planes.append(plane)
         detections.append(candidates(points, plane, config))
+    fitted = [k for k, plane in enumerate(planes) if plane is not None]
+    if not fitted:
+        raise CaptureInputError(f"{sequence.sources[0]}...: no frame holds {config.min_points}+ points for --crop")
+    planes = [plane if plane is not None else planes[min(fitted, key=lambda k: abs(k - f))]
+              for f, plane in enumerate(planes)]  # fmt: skip
     result = []
     for raw in link(detections, sequence.timestamps, config):
         if len(raw) < config.min_track_frames:

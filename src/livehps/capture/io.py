@@ -236,16 +236,24 @@ def read_folder(folder: Path, fps: float = 10.0) -> PointSequence:
 
 def _sequence_arrays(path: Path) -> dict[str, np.ndarray]:
     if path.suffix.lower() == ".npz":
+        from livehps.files import ArrayFileError, npz_arrays
+
         try:
-            with np.load(path, allow_pickle=False) as data:
-                return {key: data[key] for key in data.files}
-        except (ValueError, OSError, EOFError) as error:  # zipfile errors are OSError/ValueError
-            raise CaptureInputError(f"{path}: unreadable .npz ({error})") from error
+            return npz_arrays(path)
+        except ArrayFileError as error:
+            raise CaptureInputError(str(error)) from None
     import h5py
+
+    from livehps.files import MAX_NPZ_BYTES
 
     try:
         with h5py.File(path, "r") as data:
-            return {key: data[key][()] for key in data.keys() if isinstance(data[key], h5py.Dataset)}
+            datasets = {key: data[key] for key in data.keys() if isinstance(data[key], h5py.Dataset)}
+            declared = sum(dataset.size * dataset.dtype.itemsize for dataset in datasets.values())
+            if declared > MAX_NPZ_BYTES:
+                raise CaptureInputError(f"{path}: declares {declared / 2**30:.1f} GiB of arrays "
+                                        f"(limit {MAX_NPZ_BYTES / 2**30:.0f} GiB)")  # fmt: skip
+            return {key: dataset[()] for key, dataset in datasets.items()}
     except OSError as error:
         raise CaptureInputError(f"{path}: unreadable HDF5 ({error})") from error
 

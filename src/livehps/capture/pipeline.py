@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from livehps.capture.io import PointSequence
+from livehps.capture.io import PointSequence, nominal_fps
 from livehps.data.preprocess import fill_missing_loc, normalise_frame
 from livehps.models.windowing import default_stride, run_windows, window_starts
 from livehps.rotations import matrix_to_axis_angle
@@ -25,6 +25,7 @@ FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)
 FLAG_EMPTY = 2  # an input frame with no point
 FLAG_SPARSE = 4  # fewer than SPARSE_POINTS points: the pose there is a guess from its neighbours
 SPARSE_POINTS = 16
+DEGENERATE_EXTENT_M = 0.01  # a frame whose points all lie within 1 cm counts as one point
 
 
 @dataclass
@@ -52,6 +53,27 @@ class CaptureResult:
     @property
     def n_frames(self) -> int:
         return len(self.poses)
+
+
+MAX_GAP_S = 2.0  # a longer silence starts a new segment: no grid of millions of empty slots
+
+
+def split_at_gaps(sequence: PointSequence, max_gap_s: float = MAX_GAP_S) -> list[PointSequence]:
+    """``sequence`` cut where its timestamps jump by more than ``max_gap_s`` (a sensor restart, a
+    clock jump): segments captured one by one. Shorter gaps stay in one segment as missing frames."""
+    steps = np.diff(sequence.timestamps)
+    cuts = np.flatnonzero(steps > max_gap_s) + 1
+    if not len(cuts):
+        return [sequence]
+    bounds = [0, *cuts.tolist(), len(sequence)]
+    segments = []
+    for index, (start, end) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        times = sequence.timestamps[start:end]
+        gap = f", after a gap of {times[0] - sequence.timestamps[start - 1]:.3g} s" if start else ""
+        note = f"segment {index + 1} of {len(bounds) - 1}: input frames {start}-{end - 1}{gap}"
+        segments.append(PointSequence(sequence.frames[start:end], times, sequence.sources[start:end],
+                                      nominal_fps(times, sequence.fps), sequence.notes + [note]))  # fmt: skip
+    return segments
 
 
 def time_grid(timestamps: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -84,6 +106,8 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
         raise ValueError("this model (LIP) needs IMU readings with the points; capture reads point clouds only")
     started = time.perf_counter()
     length = model.config.window
+    if stride is not None and stride < 1:
+        raise ValueError(f"stride {stride}: the frames between windows must be at least 1")
     stride = stride or default_stride(length)
     fps = sequence.fps
     slots, grid_times = time_grid(sequence.timestamps, fps)
@@ -94,7 +118,12 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     flags = np.zeros(n_slots, dtype=np.uint8)
     flags[source_frame < 0] |= FLAG_MISSING
     flags[(source_frame >= 0) & (counts == 0)] |= FLAG_EMPTY
-    flags[(counts > 0) & (counts < SPARSE_POINTS)] |= FLAG_SPARSE
+    # one position repeated (a stuck driver, a placeholder frame) is as informative as one point
+    informative = counts.copy()
+    for frame, slot in zip(sequence.frames, slots, strict=True):
+        if len(frame) > 1 and np.ptp(frame, axis=0).max() < DEGENERATE_EXTENT_M:
+            informative[slot] = 1
+    flags[(informative > 0) & (informative < SPARSE_POINTS)] |= FLAG_SPARSE
     if not valid.any():
         raise ValueError(f"{sequence.sources[0]}...: no frame of the sequence holds a point")
     blended = run_windows(model, points, loc, stride, batch, blend)
@@ -107,7 +136,7 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
         posed = body(rotmat, betas[None].expand(n_slots, -1), torch.as_tensor(trans, dtype=torch.float32))
         poses = matrix_to_axis_angle(rotmat).double().numpy()
     # confidence: observed frames with enough points, lowered where the windows disagree
-    observed = np.clip(counts / 64.0, 0.0, 1.0)
+    observed = np.clip(informative / 64.0, 0.0, 1.0)
     confidence = observed * np.exp(-blended["spread"] / 0.1)
     elapsed = time.perf_counter() - started
     notes = list(sequence.notes)

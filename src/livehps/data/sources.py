@@ -74,6 +74,19 @@ def _key(record: dict, key: str, where: str, shape: tuple | None = None) -> np.n
     return value
 
 
+def _values(record: dict, key: str, where: str, count: int, at_least: bool = False) -> np.ndarray:
+    """``record[key]`` flattened to float64, with exactly ``count`` values (``at_least``: or more)."""
+    value = _key(record, key, where)
+    try:
+        value = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise DatasetFormatError(f"{where}: {key!r} is not numeric") from None
+    if len(value) < count or (len(value) > count and not at_least):
+        wanted = f"{count} or more" if at_least else str(count)
+        raise DatasetFormatError(f"{where}: {key!r} has {len(value)} values, expected {wanted}")
+    return value
+
+
 def pelvis_to_trans(pelvis: np.ndarray, betas: np.ndarray, body: BodyModel) -> np.ndarray:
     """(T, 3) pelvis positions -> SMPL trans for ``betas`` (the pelvis rest position subtracted)."""
     with torch.no_grad():
@@ -102,13 +115,13 @@ def freemotion(path: Path, body: BodyModel, select: set[str] | None = None) -> l
                 where = f"{path}[{index}] (motion {motion})"
                 pc_key, t_key = ("pc", "T") if view == 0 else (f"pc_{view}", f"T_{view}")
                 points.append(_key(frame, pc_key, where, (None, 3)).astype(np.float64))
-                pose = _key(frame, "gt", where).astype(np.float64).reshape(24, 3)
+                pose = _values(frame, "gt", where, 72).reshape(24, 3)
                 if view in (2, 3):  # this view's scan is rotated: so is the body's global orientation
                     rotation = _key(frame, f"rot{view - 1}", where, (3, 3))
                     pose[0] = (Rotation.from_matrix(rotation) * Rotation.from_rotvec(pose[0])).as_rotvec()
                 poses.append(pose)
-                pelvis.append(_key(frame, t_key, where).astype(np.float64).reshape(3))
-            betas = _key(first, "shape", f"{path}[{items[0][0]}]").astype(np.float64).reshape(-1)[:10]
+                pelvis.append(_values(frame, t_key, where, 3))
+            betas = _values(first, "shape", f"{path}[{items[0][0]}]", 10, at_least=True)[:10]
             sequences.append(SourceSequence(f"{motion}/view{max(view, 1)}", points, np.stack(poses),
                                             pelvis_to_trans(np.stack(pelvis), betas, body), betas, 10.0))  # fmt: skip
     return sequences
@@ -142,7 +155,7 @@ def sloper4d(path: Path, body: BodyModel, crop: bool = False) -> list[SourceSequ
     _key(labels.get("first_person", {}), "lidar_traj", f"{where}['first_person']", (None, None))
     poses = _key(person, "opt_pose", f"{where}['second_person']", (None, 72)).astype(np.float64)
     trans = _key(person, "opt_trans", f"{where}['second_person']", (poses.shape[0], 3)).astype(np.float64)
-    betas = _key(person, "beta", f"{where}['second_person']").astype(np.float64).reshape(-1)[:10]
+    betas = _values(person, "beta", f"{where}['second_person']", 10, at_least=True)[:10]
     clouds = person.get("point_clouds")
     if not isinstance(clouds, list | tuple) or len(clouds) != len(poses):
         count = len(clouds) if isinstance(clouds, list | tuple) else "no"
@@ -169,7 +182,11 @@ def noisemotion(folder: Path, body: BodyModel, surreal_dir: Path | None = None) 
         points = record.get("points") if isinstance(record, dict) else None
         if points is None:
             raise DatasetFormatError(f"{path}: missing key 'points'")
-        frames = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in points]
+        frames = [np.asarray(p, dtype=np.float64) for p in points]
+        odd = [k for k, frame in enumerate(frames) if frame.size % 3]
+        if odd:
+            raise DatasetFormatError(f"{path}: 'points'[{odd[0]}] has {frames[odd[0]].size} values, not x, y, z")
+        frames = [frame.reshape(-1, 3) for frame in frames]
         trans = _key(record, "trans", str(path), (len(frames), 3)).astype(np.float64)
         target = str(_key(record, "target_name", str(path)))
         mat = surreal_dir / (target if target.endswith(".mat") else f"{target}.mat")
@@ -265,7 +282,17 @@ def parse_spec(spec: str) -> tuple[str, Path, dict[str, str]]:
 
 
 def load_source(spec: str, body: BodyModel) -> list[dict[str, np.ndarray]]:
-    """Records (split-file sequences) of one ``SOURCE:PATH`` spec."""
+    """Records (split-file sequences) of one ``SOURCE:PATH`` spec; every problem a
+    ``DatasetFormatError`` that names the file."""
+    try:
+        return _load_source(spec, body)
+    except DatasetFormatError:
+        raise
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError) as error:  # a layout no check foresaw
+        raise DatasetFormatError(f"{spec}: unexpected layout ({type(error).__name__}: {error})") from None
+
+
+def _load_source(spec: str, body: BodyModel) -> list[dict[str, np.ndarray]]:
     source, path, options = parse_spec(spec)
     if not path.exists():
         raise DatasetFormatError(f"{path}: no such file or folder (from {spec!r})")

@@ -30,6 +30,7 @@ MIXAMO_MAPPING = {0: "Hips", 1: "LeftUpLeg", 2: "RightUpLeg", 3: "Spine", 4: "Le
 SMPL_MAPPING = dict(enumerate(JOINT_NAMES))  # our own BVH export (livehps capture)
 MAPPINGS = {"cmu": CMU_MAPPING, "mixamo": MIXAMO_MAPPING, "smpl": SMPL_MAPPING}
 REQUIRED = (0, 1, 2, 4, 5, 7, 8, 12)  # SMPL joints a mapping must name (pelvis, legs, neck)
+CHANNEL_NAMES = ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")
 
 
 @dataclass
@@ -63,6 +64,8 @@ def parse_bvh(path: Path) -> tuple[list[BvhJoint], np.ndarray, float]:
             line_no += 1
             continue
         key = tokens[0].upper()
+        if key in ("JOINT", "END", "OFFSET", "CHANNELS") and not joints:
+            fail(f"{tokens[0]} before ROOT")
         if key in ("ROOT", "JOINT"):
             if len(tokens) < 2:
                 fail(f"{key} without a name")
@@ -75,6 +78,8 @@ def parse_bvh(path: Path) -> tuple[list[BvhJoint], np.ndarray, float]:
             if not stack:
                 fail("unbalanced '}'")
             stack.pop()
+        elif key in ("OFFSET", "CHANNELS") and not stack:
+            fail(f"{tokens[0]} outside a joint's braces")
         elif key == "OFFSET":
             try:
                 joints[stack[-1]].offset = np.array([float(v) for v in tokens[1:4]])
@@ -86,8 +91,11 @@ def parse_bvh(path: Path) -> tuple[list[BvhJoint], np.ndarray, float]:
             except (ValueError, IndexError):
                 fail("CHANNELS needs a count")
             joints[stack[-1]].channels = [c.lower() for c in tokens[2 : 2 + count]]
-            if len(joints[stack[-1]].channels) != count:
+            if len(joints[stack[-1]].channels) != count or len(tokens) - 2 != count:
                 fail(f"CHANNELS announces {count} channels, lists {len(tokens) - 2}")
+            unknown = [c for c in joints[stack[-1]].channels if c not in CHANNEL_NAMES]
+            if unknown:
+                fail(f"unknown channel {unknown[0]!r} (known: {', '.join(CHANNEL_NAMES)})")
         elif key == "MOTION":
             break
         line_no += 1
@@ -107,6 +115,12 @@ def parse_bvh(path: Path) -> tuple[list[BvhJoint], np.ndarray, float]:
         n_frames, frame_time = int(header["frames"]), float(header["frame time"])
     except (KeyError, ValueError):
         fail("expected 'Frames: N' and 'Frame Time: S'")
+    if n_frames <= 0:
+        raise MotionFileError(f"{path}: 'Frames: {n_frames}': a clip needs at least one frame")
+    if not (np.isfinite(frame_time) and 1e-4 <= frame_time <= 10.0):
+        raise MotionFileError(f"{path}: 'Frame Time: {frame_time:g}' s is not a frame period (0.0001-10 s)")
+    if not any(np.linalg.norm(joint.offset) > 0 for joint in joints):
+        raise MotionFileError(f"{path}: every OFFSET is zero: the skeleton has no size")
     n_channels = sum(len(j.channels) for j in joints)
     rows = [line.split() for line in lines[line_no:] if line.strip()]
     if len(rows) < n_frames:

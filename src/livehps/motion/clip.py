@@ -93,9 +93,10 @@ def load_clip(path: str | os.PathLike) -> MotionClip:
     from livehps.motion.amass import clip_from_amass_arrays
 
     path = Path(path)
+    from livehps.files import ArrayFileError, npz_arrays
+
     try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {key: archive[key] for key in archive.files}
-    except (OSError, ValueError) as error:
-        raise MotionFileError(f"{path}: cannot read motion file ({error})") from error
+        arrays = npz_arrays(path)
+    except ArrayFileError as error:
+        raise MotionFileError(f"cannot read motion file: {error}") from None
     return clip_from_amass_arrays(arrays, str(path))

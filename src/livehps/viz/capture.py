@@ -16,14 +16,22 @@ from livehps.viz.motion import video_writer  # noqa: E402
 
 
 def load_result(path: Path) -> dict[str, np.ndarray]:
-    """A ``livehps capture`` .npz and, when present, its ``<stem>_points.npz`` (as frame lists)."""
-    with np.load(path, allow_pickle=False) as data:
-        result = {key: data[key] for key in data.files}
+    """A ``livehps capture`` .npz and, when present, its ``<stem>_points.npz`` (as frame lists);
+    ``ValueError`` naming the file when it is unreadable or lacks what a capture result holds."""
+    from livehps.files import npz_arrays
+
+    result = npz_arrays(path)
+    missing = [key for key in ("poses", "trans", "betas", "joints") if key not in result]
+    if missing:
+        raise ValueError(f"{path}: not a livehps capture result (no {', '.join(missing)}; found {sorted(result)})")
     points_path = path.with_name(path.stem + "_points.npz")
     if points_path.exists():
-        with np.load(points_path, allow_pickle=False) as data:
-            result["frames"] = np.split(data["points"], np.cumsum(data["counts"])[:-1])
-            result["frame_times"] = data["timestamps"]
+        points = npz_arrays(points_path)
+        counts = np.asarray(points.get("counts", []), dtype=np.int64)
+        if "points" not in points or counts.sum() != len(points["points"]) or (counts < 0).any():
+            raise ValueError(f"{points_path}: 'points' and 'counts' do not agree")
+        result["frames"] = np.split(points["points"], np.cumsum(counts)[:-1])
+        result["frame_times"] = points.get("timestamps", np.arange(len(counts), dtype=np.float64))
     return result
 
 
