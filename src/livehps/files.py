@@ -5,6 +5,7 @@ gigabytes), object arrays (pickles) are refused, and the error names the file an
 from __future__ import annotations
 
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -42,5 +43,5 @@ def npz_arrays(path: str | Path, max_bytes: int = MAX_NPZ_BYTES) -> dict[str, np
             return {key: data[key] for key in data.files}
     except ArrayFileError:
         raise
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as error:  # zipfile/numpy errors
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as error:  # zip/numpy errors
         raise ArrayFileError(f"{path}: unreadable .npz ({type(error).__name__}: {error})") from None

@@ -258,8 +258,8 @@ def _read_raw(path: Path) -> dict[str, object]:
             return loaded
     except BodyModelFileError:
         raise
-    except (OSError, ValueError, pickle.UnpicklingError, EOFError) as error:
-        raise BodyModelFileError(f"{path}: cannot read body model file ({error})") from error
+    except Exception as error:  # a malformed or hostile pickle can raise anything the opcodes reach
+        raise BodyModelFileError(f"{path}: cannot read body model file ({type(error).__name__}: {error})") from None
     raise BodyModelFileError(f"{path}: unsupported body model format {path.suffix!r} (use .npz or .pkl)")
 
 
