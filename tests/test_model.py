@@ -336,11 +336,23 @@ def test_validation_reports_the_paper_metrics(tmp_path, sequences, body32):
     assert figures["v_err_ps"] > 0 and 0 < figures["ang_err"] < 180 and figures["jitter"] > 0
 
 
-def test_killed_training_resumes_to_the_same_weights(tmp_path, sequences):
-    config = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(4, 6))
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory, sequences):
+    """A tiny 4 + 6-step schedule run without interruption: (train command, its final checkpoint)."""
+    folder = tmp_path_factory.mktemp("whole")
+    config = tiny_train_yaml(folder, make_split(folder, sequences), steps=(4, 6))
     command = [sys.executable, "-m", "livehps.cli", "train", "--config", config]
     environment = os.environ | {"OMP_NUM_THREADS": "1"}
-    subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True, env=environment)
+    subprocess.run([*command, "--out", str(folder / "whole")], check=True, capture_output=True, env=environment)
+    return command, torch.load(folder / "whole" / "checkpoint.pt", weights_only=True)
+
+
+@pytest.mark.parametrize("kill_after", [2, 4, 8])  # in the first stage, on the stage boundary (4), in the second
+def test_killed_training_resumes_to_the_same_weights(tmp_path, uninterrupted, kill_after):
+    """SIGKILL once the checkpoint reaches ``kill_after`` (wherever the process is then: inside a
+    step, inside a checkpoint write), then --resume: bit-identical to the uninterrupted run."""
+    command, whole = uninterrupted
+    environment = os.environ | {"OMP_NUM_THREADS": "1"}
     killed = tmp_path / "killed"
     process = subprocess.Popen([*command, "--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                env=environment)  # fmt: skip
@@ -348,17 +360,16 @@ def test_killed_training_resumes_to_the_same_weights(tmp_path, sequences):
     while time.time() < deadline:
         if (killed / "checkpoint.pt").exists():
             try:
-                if torch.load(killed / "checkpoint.pt", weights_only=True)["step"] >= 5:
+                if torch.load(killed / "checkpoint.pt", weights_only=True)["step"] >= kill_after:
                     break
             except (RuntimeError, EOFError, KeyError):
                 pass  # being replaced right now
-        time.sleep(0.05)
+        time.sleep(0.02)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     interrupted_at = torch.load(killed / "checkpoint.pt", weights_only=True)["step"]
-    assert 5 <= interrupted_at < 10, interrupted_at
+    assert kill_after <= interrupted_at < 10, interrupted_at
     subprocess.run([*command, "--out", str(killed), "--resume"], check=True, capture_output=True, env=environment)
-    whole = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
     resumed = torch.load(killed / "checkpoint.pt", weights_only=True)
     assert whole["step"] == resumed["step"] == 10
     for key, value in whole["model"].items():
