@@ -115,7 +115,7 @@ def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
     """Three variants at a tiny equal budget; the table has their rows, the dropped stage's steps
     move to fine-tuning, the variants compute different things, a translation head is trained;
     the window study reuses a run whose config it repeats."""
-    from livehps.eval.ablate import variant_config
+    from livehps.train.ablate import variant_config
 
     config = {"model": "small", "window": 16, "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 100,
               "validate_every": 1000, "threads": 1, "model_overrides": {"window": 16},
@@ -200,8 +200,9 @@ def test_lip_trains_with_imus_and_is_refused_by_capture(tmp_path, split_path, bo
 def test_trivial_baselines_score_what_they_are(body_b, split_path):
     """Mean pose with the true root: zero pelvis error and an exact root rotation; upright: the
     head straight above the pelvis; both through the eval harness and the CLI table."""
+    from livehps.body import posed
     from livehps.data.storage import SynthSplit
-    from livehps.eval.evaluate import evaluate_detailed, posed
+    from livehps.eval.evaluate import evaluate_detailed
     from livehps.eval.trivial import TRUE_HEADING, UPRIGHT, mean_rotations, trivial_baselines
 
     rotations = np.array([[0.1, 0.2, 0.3], [0.12, 0.18, 0.33], [0.08, 0.22, 0.27]])[:, None].repeat(24, 1)

@@ -1,7 +1,7 @@
 import numpy as np
 import torch
 
-from livehps.data.preprocess import normalise_frame, sample_indices, trajectory, translation_offset, velocities
+from livehps.preprocess import normalise_frame, sample_indices, trajectory, translation_offset, velocities
 
 
 def test_fps_covers_the_cloud_better_than_random():

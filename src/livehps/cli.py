@@ -453,7 +453,7 @@ def ablate_command(
     body_model: BodyModelOption = None,
 ) -> None:
     """Train and evaluate the paper's ablations (Table 2) and the window-size study at one budget."""
-    from livehps.eval.ablate import VARIANTS, run_ablation
+    from livehps.train.ablate import VARIANTS, run_ablation
     from livehps.train.loop import train_config
 
     chosen = [v for v in variants.split(",") if v] or None

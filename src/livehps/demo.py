@@ -47,7 +47,7 @@ def build_demo_sequence(path: Path = DEMO_SEQUENCE, body_path: str | None = None
 
 def demo_metrics(result, truth: dict[str, np.ndarray], body: BodyModel) -> dict[str, float]:
     """The paper's metrics of a capture against the demo's posed ground truth (standard definitions)."""
-    from livehps.eval.evaluate import posed
+    from livehps.body import posed
     from livehps.eval.metrics import sequence_metrics
 
     pred = posed(body, result.poses, np.repeat(result.betas[None], result.n_frames, 0), result.trans)
@@ -67,7 +67,7 @@ def run_demo(out: Path, body: BodyModel | None = None, checkpoint: Path | None =
     sequence = read_input(DEMO_SEQUENCE)
     (result,) = capture(sequence, model=model)
     written = write_outputs(result, sequence.frames, sequence.timestamps, out, "motion", body)
-    from livehps.eval.evaluate import posed
+    from livehps.body import posed
 
     with np.load(DEMO_SEQUENCE, allow_pickle=False) as data:
         gt = {key: data[key] for key in data.files}

@@ -1,7 +1,7 @@
 """SMPL-format body model: the embedded open model or real SMPL files, one code path."""
 
 from livehps.body.io import BodyModelData, BodyModelFileError, load_body_model_data
-from livehps.body.model import BodyModel, BodyOutput
+from livehps.body.model import BodyModel, BodyOutput, posed
 from livehps.body.skeleton import JOINT_NAMES, N_JOINTS, PARENTS
 
 __all__ = [
@@ -13,4 +13,5 @@ __all__ = [
     "BodyModelFileError",
     "BodyOutput",
     "load_body_model_data",
+    "posed",
 ]

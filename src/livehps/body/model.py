@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -157,3 +158,17 @@ class BodyModel(nn.Module):
             vertices = vertices + transl[:, None]
             joints = joints + transl[:, None]
         return BodyOutput(vertices, joints, global_rotations, rest_joints)
+
+
+def posed(body: BodyModel, poses: np.ndarray, betas: np.ndarray, trans: np.ndarray) -> dict[str, np.ndarray]:
+    """(T, 24, 3) axis-angle poses on (T, 10) betas at (T, 3) translations (m) -> float64 numpy
+    ``joints`` (T, 24, 3), ``vertices`` (T, V, 3), global ``rotations`` and ``local_rotations``
+    (T, 24, 3, 3): the one posing helper of evaluation, validation, diagnostics and the demo."""
+    from livehps.rotations import axis_angle_to_matrix
+
+    with torch.no_grad():
+        local = axis_angle_to_matrix(torch.as_tensor(poses, dtype=torch.float32))
+        out = body(local, torch.as_tensor(betas, dtype=torch.float32), torch.as_tensor(trans, dtype=torch.float32))
+    return {"joints": out.joints.numpy().astype(np.float64), "vertices": out.vertices.numpy().astype(np.float64),
+            "rotations": out.joint_rotations.numpy().astype(np.float64),
+            "local_rotations": local.numpy().astype(np.float64)}  # fmt: skip

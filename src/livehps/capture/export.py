@@ -18,11 +18,10 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from livehps.body import BodyModel
+from livehps.body import BodyModel, posed
 from livehps.body.skeleton import JOINT_NAMES, PARENTS, children
 from livehps.capture.pipeline import CaptureResult
 from livehps.motion.retarget import Y_UP_TO_Z_UP
-from livehps.rotations import axis_angle_to_matrix
 
 Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T
 
@@ -44,10 +43,7 @@ def save_npz(result: CaptureResult, path: Path, body: BodyModel) -> Path:
 
 def posed_vertices(result: CaptureResult, body: BodyModel) -> np.ndarray:
     """(T, V, 3) world vertices of the captured motion."""
-    with torch.no_grad():
-        rotmat = axis_angle_to_matrix(torch.as_tensor(result.poses, dtype=torch.float32))
-        betas = torch.as_tensor(result.betas, dtype=torch.float32)[None].expand(result.n_frames, -1)
-        return body(rotmat, betas, torch.as_tensor(result.trans, dtype=torch.float32)).vertices.numpy()
+    return posed(body, result.poses, np.repeat(result.betas[None], result.n_frames, 0), result.trans)["vertices"]
 
 
 def save_meshes(result: CaptureResult, folder: Path, body: BodyModel, suffix: str = ".ply") -> list[Path]:

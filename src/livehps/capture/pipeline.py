@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from livehps.capture.io import PointSequence, nominal_fps
-from livehps.data.preprocess import fill_missing_loc, normalise_frame
 from livehps.models.windowing import default_stride, run_windows, window_starts
+from livehps.preprocess import fill_missing_loc, normalise_frame
 from livehps.rotations import matrix_to_axis_angle
 
 FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)

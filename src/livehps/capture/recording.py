@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from livehps.capture.io import CaptureInputError, PointSequence, _checked, check_timestamps, nominal_fps
+from livehps.capture.points import CaptureInputError, PointSequence, check_timestamps, checked_points, nominal_fps
 
 RECORDING_SUFFIXES = (".bag", ".db3", ".mcap", ".pcap")
 POINTCLOUD2 = ("sensor_msgs/msg/PointCloud2", "sensor_msgs/PointCloud2")
@@ -128,7 +128,7 @@ class _Cloud:
             parent, rotation, translation = self.transforms[frame_id]
             points = points @ rotation.T + translation
             self.applied.add(f"{frame_id} -> {parent}")
-        return timestamp, _checked(points, source), source
+        return timestamp, checked_points(points, source), source
 
     def summarise(self) -> None:
         if self.dropped:
@@ -247,7 +247,7 @@ def velodyne_frames(path: Path, notes: list[str]) -> Iterator[Frame]:
         for index, (stamp, cloud) in enumerate(vd.read_pcap(str(path), config)):
             source = f"{path}[rotation {index}]"
             timestamp = stamp.device if stamp.device > 0 else stamp.host
-            yield float(timestamp), _checked(np.asarray(cloud)[:, :3], source), source
+            yield float(timestamp), checked_points(np.asarray(cloud)[:, :3], source), source
     except CaptureInputError:
         raise
     except Exception as error:  # the decoder raises ValueError/RuntimeError on unknown models and bad packets
@@ -282,7 +282,7 @@ def ouster_frames(path: Path, meta: Path | None, notes: list[str]) -> Iterator[F
         valid = frame.timestamp[(frame.status & 1) > 0]
         if not len(valid):  # a rotation without one valid column
             continue
-        yield float(valid[0]) * 1e-9, _checked(points, label), label
+        yield float(valid[0]) * 1e-9, checked_points(points, label), label
     source.close()
     if not found:
         raise CaptureInputError(f"{path}: no Ouster lidar packets that match {meta.name} (another sensor's PCAP?)")

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from livehps.capture.io import FRAME_SUFFIXES, MAX_POINTS, CaptureInputError, _checked, read_frame
-from livehps.data.preprocess import normalise_frame
+from livehps.capture.io import FRAME_SUFFIXES, MAX_POINTS, CaptureInputError, checked_points, read_frame
 from livehps.models.windowing import NO_VERTICES
+from livehps.preprocess import normalise_frame
 
 HEADER = struct.Struct("<4sIdI")
 MAGIC = b"LHPS"
@@ -162,7 +162,7 @@ def decode_frame(message: bytes, where: str) -> tuple[int, float, np.ndarray]:
         raise BadMessage(f"{where} frame {frame_id}: timestamp {timestamp}", "non-finite timestamps")
     points = np.frombuffer(message, "<f4", 3 * count, HEADER.size).reshape(count, 3)
     try:
-        return frame_id, timestamp, _checked(points, f"{where} frame {frame_id}")
+        return frame_id, timestamp, checked_points(points, f"{where} frame {frame_id}")
     except CaptureInputError as error:
         raise BadMessage(str(error), "frames with bad points") from None
 

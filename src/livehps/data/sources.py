@@ -29,7 +29,7 @@ from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
 from livehps.body.io import restricted_pickle_load
-from livehps.data.preprocess import fill_missing_loc, normalise_frame, sample_indices
+from livehps.preprocess import fill_missing_loc, normalise_frame, sample_indices
 
 SOURCES = ("freemotion", "freemotion-obj", "sloper4d", "noisemotion", "surreal", "amass")
 

@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from livehps.data.preprocess import fill_missing_loc
+from livehps.body import posed
 from livehps.data.storage import SynthSplit
-from livehps.eval.evaluate import posed
 from livehps.models.windowing import window_starts
+from livehps.preprocess import fill_missing_loc
 
 
 def hip_heading(joints: np.ndarray) -> np.ndarray:

@@ -14,25 +14,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from livehps.body import BodyModel
+from livehps.body import posed
 from livehps.data.imu import simulate_imus
-from livehps.data.preprocess import fill_missing_loc
 from livehps.data.storage import SynthSplit
 from livehps.eval.metrics import SequenceMetrics, sequence_metrics, summarise
 from livehps.models.windowing import run_windows
-from livehps.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from livehps.preprocess import fill_missing_loc
+from livehps.rotations import matrix_to_axis_angle
 
 GT_KEYS = ("points", "loc", "poses", "betas", "trans", "joints")
-
-
-def posed(body: BodyModel, poses: np.ndarray, betas: np.ndarray, trans: np.ndarray) -> dict[str, np.ndarray]:
-    """Joints, vertices, global and local rotations of (T, 24, 3) poses on (T, 10) betas."""
-    with torch.no_grad():
-        local = axis_angle_to_matrix(torch.as_tensor(poses, dtype=torch.float32))
-        out = body(local, torch.as_tensor(betas, dtype=torch.float32), torch.as_tensor(trans, dtype=torch.float32))
-    return {"joints": out.joints.numpy().astype(np.float64), "vertices": out.vertices.numpy().astype(np.float64),
-            "rotations": out.joint_rotations.numpy().astype(np.float64),
-            "local_rotations": local.numpy().astype(np.float64)}  # fmt: skip
 
 
 @torch.no_grad()

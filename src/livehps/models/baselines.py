@@ -26,13 +26,13 @@ from torch import nn
 
 from livehps.body import BodyModel
 from livehps.body.skeleton import PARENTS
-from livehps.data.preprocess import translation_offset
 from livehps.models import frames
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead
 from livehps.models.layers import mlp
 from livehps.models.livehps_pp import N_JOINTS, BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.registry import register
+from livehps.preprocess import translation_offset
 
 
 @register("livehps")
@@ -120,7 +120,7 @@ class LiDARCapConfig:
     gru_layers: int = 2
     gcn_dims: tuple[int, ...] = (32, 32)
     temporal_kernel: int = 3
-    # "prefix": our inputs are farthest-point-sampled already (data.preprocess) and come in selection
+    # "prefix": our inputs are farthest-point-sampled already (livehps.preprocess) and come in selection
     # order, and a prefix of an FPS order is the FPS of that size: the first S points are the
     # centroids (no FPS loop; fpsample's bucket FPS makes this approximate);
     # "fps": run farthest point sampling (for inputs in another order)

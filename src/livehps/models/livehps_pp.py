@@ -15,13 +15,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from livehps.body import BodyModel
-from livehps.data.preprocess import trajectory as trajectory_of
-from livehps.data.preprocess import translation_offset
 from livehps.models import frames
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead
 from livehps.models.layers import PointNet, mlp, sinusoidal_encoding
 from livehps.models.registry import register
+from livehps.preprocess import trajectory as trajectory_of
+from livehps.preprocess import translation_offset
 
 N_JOINTS = 24
 

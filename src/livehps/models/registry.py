@@ -1,4 +1,7 @@
-"""Models built by name (as torchvision/timm): ``build_model("livehps++", config)``."""
+"""Models built by name (as torchvision/timm): ``build_model("livehps++", config)``.
+
+A leaf module: model files import ``register`` from here, and ``livehps.models`` imports every
+model file, so importing anything under ``livehps.models`` fills the registry (no import cycle)."""
 
 from __future__ import annotations
 
@@ -26,26 +29,18 @@ def register(name: str, config: type | None = None) -> Callable:
     return wrap
 
 
-def _load_all() -> None:
-    import livehps.models.baselines  # noqa: F401  (each module registers its models)
-    import livehps.models.livehps_pp  # noqa: F401
-
-
 def config_class(name: str) -> type:
     """The config dataclass of the registered model ``name``."""
-    _load_all()
     if name not in _CONFIGS:
         raise ValueError(f"unknown model {name!r}; available: {sorted(_REGISTRY)}")
     return _CONFIGS[name]
 
 
 def available_models() -> list[str]:
-    _load_all()
     return sorted(_REGISTRY)
 
 
 def build_model(name: str, config, **kwargs) -> nn.Module:
-    _load_all()
     if name not in _REGISTRY:
         raise ValueError(f"unknown model {name!r}; available: {sorted(_REGISTRY)}")
     return _REGISTRY[name](config, **kwargs)

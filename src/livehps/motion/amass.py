@@ -8,46 +8,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from livehps.motion.clip import MotionClip, MotionFileError
-
-
-def _require(arrays: dict, key: str, where: str) -> np.ndarray:
-    if key not in arrays:
-        raise MotionFileError(f"{where}: missing key {key!r}")
-    return np.asarray(arrays[key])
-
-
-def clip_from_amass_arrays(arrays: dict, where: str) -> MotionClip:
-    """AMASS layout: poses (T, 156) SMPL-H or (T, 72) SMPL; the first 22 body joints are kept,
-    SMPL's two hand joints are zero for SMPL-H (their hands are separate finger joints)."""
-    poses = _require(arrays, "poses", where).astype(np.float64)
-    if poses.ndim != 2 or poses.shape[1] not in (72, 156, 165):
-        raise MotionFileError(f"{where}: poses has shape {poses.shape}, expected (T, 72), (T, 156) or (T, 165)")
-    n_frames = poses.shape[0]
-    body = np.zeros((n_frames, 24, 3))
-    if poses.shape[1] == 72:
-        body[:] = poses.reshape(n_frames, 24, 3)
-    else:
-        body[:, :22] = poses[:, :66].reshape(n_frames, 22, 3)
-    fps_key = "mocap_framerate" if "mocap_framerate" in arrays else "mocap_frame_rate"
-    betas = np.zeros(10)
-    if "betas" in arrays:
-        raw = np.asarray(arrays["betas"], dtype=np.float64).reshape(-1)[:10]
-        betas[: raw.size] = raw
-
-    def text(key: str, default: str) -> str:
-        return str(arrays[key]) if key in arrays else default
-
-    return MotionClip(
-        poses=body,
-        trans=_require(arrays, "trans", where).astype(np.float64),
-        fps=float(_require(arrays, fps_key, where)),
-        betas=betas,
-        name=text("name", Path(where).stem),
-        source=text("source", "AMASS"),
-        licence=text("licence", "AMASS licence (non-commercial research)"),
-        gender=text("gender", "neutral"),
-    )
+from livehps.motion.clip import MotionClip, MotionFileError, _require
 
 
 def import_surreal(path: str | os.PathLike) -> MotionClip:

@@ -90,8 +90,6 @@ def save_clip(clip: MotionClip, path: str | os.PathLike) -> Path:
 
 def load_clip(path: str | os.PathLike) -> MotionClip:
     """Read a clip written by :func:`save_clip` or an AMASS SMPL-H npz (22 body joints used)."""
-    from livehps.motion.amass import clip_from_amass_arrays
-
     path = Path(path)
     from livehps.files import ArrayFileError, npz_arrays
 
@@ -100,3 +98,42 @@ def load_clip(path: str | os.PathLike) -> MotionClip:
     except ArrayFileError as error:
         raise MotionFileError(f"cannot read motion file: {error}") from None
     return clip_from_amass_arrays(arrays, str(path))
+
+
+def _require(arrays: dict, key: str, where: str) -> np.ndarray:
+    if key not in arrays:
+        raise MotionFileError(f"{where}: missing key {key!r}")
+    return np.asarray(arrays[key])
+
+
+def clip_from_amass_arrays(arrays: dict, where: str) -> MotionClip:
+    """AMASS layout: poses (T, 156) SMPL-H or (T, 72) SMPL; the first 22 body joints are kept,
+    SMPL's two hand joints are zero for SMPL-H (their hands are separate finger joints)."""
+    poses = _require(arrays, "poses", where).astype(np.float64)
+    if poses.ndim != 2 or poses.shape[1] not in (72, 156, 165):
+        raise MotionFileError(f"{where}: poses has shape {poses.shape}, expected (T, 72), (T, 156) or (T, 165)")
+    n_frames = poses.shape[0]
+    body = np.zeros((n_frames, 24, 3))
+    if poses.shape[1] == 72:
+        body[:] = poses.reshape(n_frames, 24, 3)
+    else:
+        body[:, :22] = poses[:, :66].reshape(n_frames, 22, 3)
+    fps_key = "mocap_framerate" if "mocap_framerate" in arrays else "mocap_frame_rate"
+    betas = np.zeros(10)
+    if "betas" in arrays:
+        raw = np.asarray(arrays["betas"], dtype=np.float64).reshape(-1)[:10]
+        betas[: raw.size] = raw
+
+    def text(key: str, default: str) -> str:
+        return str(arrays[key]) if key in arrays else default
+
+    return MotionClip(
+        poses=body,
+        trans=_require(arrays, "trans", where).astype(np.float64),
+        fps=float(_require(arrays, fps_key, where)),
+        betas=betas,
+        name=text("name", Path(where).stem),
+        source=text("source", "AMASS"),
+        licence=text("licence", "AMASS licence (non-commercial research)"),
+        gender=text("gender", "neutral"),
+    )

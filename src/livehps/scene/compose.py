@@ -15,7 +15,6 @@ import torch
 from scipy.ndimage import gaussian_filter1d
 
 from livehps.body import BodyModel
-from livehps.data.preprocess import fill_missing_loc, normalise_frame, sample_indices
 from livehps.lidar.raycast import (
     DYNAMIC,
     GROUND,
@@ -32,6 +31,7 @@ from livehps.lidar.raycast import (
 from livehps.lidar.sensor import Sensor
 from livehps.motion.clip import MotionClip
 from livehps.motion.ops import blend, offset_path, resample, rotate_heading, sample_betas, with_shape
+from livehps.preprocess import fill_missing_loc, normalise_frame, sample_indices
 from livehps.scene.config import SynthConfig
 from livehps.scene.objects import ObjectMesh, primitive, sample_object
 

@@ -157,7 +157,7 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     ``kpo_joint_error_mm`` (global joints of the tracker and of the KPO, before the solver); plus
     ``joint_error_mm`` (global SMPL joints) and ``joint_error_root_mm`` (root-aligned), the names
     earlier logs used."""
-    from livehps.eval.evaluate import posed
+    from livehps.body import posed
     from livehps.eval.metrics import sequence_metrics, summarise
     from livehps.rotations import matrix_to_axis_angle
 

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
+from livehps.body import posed  # noqa: E402
 from livehps.viz.mesh import draw_mesh  # noqa: E402
 from livehps.viz.motion import video_writer  # noqa: E402
 
@@ -61,19 +62,13 @@ def save_bev(trajectories: dict[str, np.ndarray], path: Path, points: np.ndarray
 def render_capture(result_path: Path, out: Path, body, max_frames: int = 300) -> Path:
     """Video (.gif/.mp4): the frame's points, the posed mesh seen from the side that faces the
     sensor's half-space, and the BEV trajectory with the current position."""
-    import torch
 
     from livehps.motion.retarget import Y_UP_TO_Z_UP
-    from livehps.rotations import axis_angle_to_matrix
 
     result = load_result(result_path)
     poses = result["poses"].reshape(len(result["poses"]), 24, 3)[:max_frames]
     n_frames = len(poses)
-    with torch.no_grad():
-        rotmat = axis_angle_to_matrix(torch.as_tensor(poses, dtype=torch.float32))
-        betas = torch.as_tensor(result["betas"], dtype=torch.float32)[None].expand(n_frames, -1)
-        vertices = body(rotmat, betas, torch.as_tensor(result["trans"][:n_frames], dtype=torch.float32)).vertices
-    vertices = vertices.numpy()
+    vertices = posed(body, poses, np.repeat(result["betas"][None], n_frames, 0), result["trans"][:n_frames])["vertices"]
     faces = body.faces.numpy()
     frames = result.get("frames")
     source = result["source_frame"][:n_frames]

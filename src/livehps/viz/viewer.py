@@ -11,10 +11,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
+from livehps.body import posed
 from livehps.body.skeleton import PARENTS
-from livehps.rotations import axis_angle_to_matrix
 from livehps.viz.capture import load_result
 
 BONES = np.array([(j, p) for j, p in enumerate(PARENTS) if p >= 0])
@@ -59,12 +58,10 @@ class CaptureViewer:
         return self.server.get_port()
 
     def vertices(self, frame: int) -> np.ndarray:
-        with torch.no_grad():
-            rotmat = axis_angle_to_matrix(torch.as_tensor(self.result["poses"].reshape(-1, 24, 3)[frame : frame + 1],
-                                                          dtype=torch.float32))  # fmt: skip
-            betas = torch.as_tensor(self.result["betas"], dtype=torch.float32)[None]
-            trans = torch.as_tensor(self.result["trans"][frame : frame + 1], dtype=torch.float32)
-            return self.body(rotmat, betas, trans).vertices[0].numpy()
+        poses = self.result["poses"].reshape(-1, 24, 3)[frame : frame + 1]
+        return posed(self.body, poses, self.result["betas"][None], self.result["trans"][frame : frame + 1])["vertices"][
+            0
+        ]
 
     def show(self, frame: int) -> None:
         frame = int(np.clip(frame, 0, self.n_frames - 1))
