@@ -1,7 +1,8 @@
 """Soak test of ``livehps stream``: UDP frames at 20 Hz for ``--minutes``, 5 % of the messages
 malformed (cut short, no magic, wrong length, NaN or out-of-range points, random bytes).
 
-Prints the frames sent, posed and skipped, whether every good frame was posed or counted, the
+Prints the frames sent, received, posed and skipped (every good frame must be received, every
+malformed one counted; frames that arrive while the network runs join its window unposed), the
 stream process's memory over time (VmRSS sampled every 10 s: flat means bounded) and its latency.
 
     .venv/bin/python bench/stream_soak.py [--minutes 10] [--rate 20] [--bad 0.05]
@@ -54,7 +55,7 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(tempfile.mkdtemp(prefix="livehps-soak-"))
     process = subprocess.Popen([sys.executable, "-m", "livehps.cli", "stream", f"udp://127.0.0.1:{args.port}",
-                                "--out", str(out), "--every-frame", "--idle-timeout", "5"],
+                                "--out", str(out), "--idle-timeout", "5"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
     time.sleep(8.0)  # model load; frames sent before the port is bound would be lost, not counted
     rng = np.random.default_rng(0)
@@ -80,14 +81,16 @@ def main() -> None:
             delay = started + frame / args.rate - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-    output, _ = process.communicate(timeout=120)
+    output, _ = process.communicate(timeout=300)
     saved = np.load(out / "stream.npz")
     posed = len(saved["poses"])
+    received = int(re.search(r"posed of (\d+) received", output).group(1))
     skipped = sum(int(n) for n in re.findall(r"(\d+) [a-z]", output.split("skipped (not frames):")[-1].splitlines()[0]))
     latency = np.asarray(saved["latency_s"]) * 1000
     print(f"soak: {args.minutes:g} min at {args.rate:g} Hz, {sent_good} good + {sent_bad} malformed messages")
-    print(f"posed {posed} of {sent_good} good frames ({sent_good - posed} lost in transit), skipped and counted "
-          f"{skipped} of {sent_bad} malformed; stream exit code {process.returncode}")  # fmt: skip
+    print(f"received {received} of {sent_good} good frames ({sent_good - received} lost in transit), posed {posed} "
+          f"(the others joined the window while the network ran: bounded latency), skipped and counted {skipped} "
+          f"of {sent_bad} malformed; stream exit code {process.returncode}")  # fmt: skip
     print(f"latency median {np.median(latency):.1f} ms, p99 {np.percentile(latency, 99):.1f} ms")
     rss = np.array([r for _, r in samples])
     print(

@@ -18,12 +18,14 @@ def body32() -> BodyModel:
 
 
 def bone_angle_error_deg(clip: MotionClip, body: BodyModel, source: SourceMotion, mapping: dict) -> float:
-    """Mean angle between retargeted SMPL bones and the source bones they map to."""
+    """Mean angle between retargeted SMPL bones and the source bones they map to (the limbs bone
+    by bone, the spine from pelvis to neck: its vertebrae follow SMPL's own curvature)."""
     joints = global_joints(clip, body)
     positions = source.positions()
     index = {n: i for i, n in enumerate(source.names)}
     errors = []
-    for joint, child in MAIN_CHILD.items():
+    bones = [(0, 12)] + [(j, c) for j, c in MAIN_CHILD.items() if j not in (0, 3, 6, 9)]  # the spine as one segment
+    for joint, child in bones:
         if joint in mapping and child in mapping:
             ours = joints[:, child] - joints[:, joint]
             theirs = positions[:, index[mapping[child]]] - positions[:, index[mapping[joint]]]
@@ -288,3 +290,74 @@ def test_render_clip_writes_an_animated_gif(tmp_path, body32):
     assert frames == 5
     with pytest.raises(ValueError, match=r"\.avi"):
         render_clip(clip, body32, tmp_path / "x.avi")
+
+
+def write_one_axis_bvh(path, body: BodyModel, clip: MotionClip) -> None:
+    """``clip`` as a game-studio BVH: every OFFSET along +Y (the all-zero pose points every limb
+    up), each joint's axes turned from SMPL's by its own rest correction ``C_j`` (the minimal
+    rotation from +Y to its rest bone after a twist about +Y), so the file's local rotations are
+    ``C_p^T L_j C_j``."""
+    from livehps.body.skeleton import JOINT_NAMES, PARENTS
+    from livehps.motion.retarget import Y_UP_TO_Z_UP, _minimal_rotation
+
+    rest = body.J_template.double().numpy()  # Y up, metres: the file's units
+    main = {j: c for j, c in MAIN_CHILD.items() if c < 22}
+    twists = np.random.default_rng(0).uniform(60, 150, 22)  # the rig's own axes, turned about each bone
+    correction = {j: (_minimal_rotation(np.array([0.0, 1.0, 0.0]), rest[main[j]] - rest[j]) if j in main else np.eye(3))
+                  @ Rotation.from_euler("y", twists[j], degrees=True).as_matrix() for j in range(22)}  # fmt: skip
+    local = Rotation.from_rotvec(clip.poses[:, :22].reshape(-1, 3)).as_matrix().reshape(clip.n_frames, 22, 3, 3)
+    lines, order = ["HIERARCHY"], []
+    children = {j: [c for c in range(22) if PARENTS[c] == j] for j in range(22)}
+
+    def emit(joint: int, depth: int) -> None:
+        pad = "  " * depth
+        parent = PARENTS[joint]
+        offset = np.zeros(3) if parent < 0 else correction[parent].T @ (rest[joint] - rest[parent])
+        channels = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if parent < 0 else \
+            "3 Zrotation Xrotation Yrotation"  # fmt: skip
+        lines.extend([f"{pad}{'ROOT' if parent < 0 else 'JOINT'} {JOINT_NAMES[joint]}", f"{pad}{{"])
+        lines.extend([f"{pad}  OFFSET {offset[0]:.6f} {offset[1]:.6f} {offset[2]:.6f}", f"{pad}  CHANNELS {channels}"])
+        order.append(joint)
+        for child in children[joint]:
+            emit(child, depth + 1)
+        if not children[joint]:
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET 0 0.05 0", f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    lines += ["MOTION", f"Frames: {clip.n_frames}", f"Frame Time: {1 / clip.fps:.7f}"]
+    to_y_up = Y_UP_TO_Z_UP.T
+    for t in range(clip.n_frames):
+        values = list(to_y_up @ (clip.trans[t] + rest[0] @ Y_UP_TO_Z_UP.T))
+        for joint in order:
+            parent = PARENTS[joint]
+            if parent < 0:
+                rotation = to_y_up @ local[t, 0] @ correction[0]
+            else:
+                rotation = correction[parent].T @ local[t, joint] @ correction[joint]
+            values += list(Rotation.from_matrix(rotation).as_euler("ZXY", degrees=True))
+        lines.append(" ".join(f"{v:.6f}" for v in values))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_bvh_with_every_limb_along_one_axis_imports_without_twist(tmp_path, body32):
+    """A rest pose with all limbs along +Y: the bone directions alone leave every twist open. The
+    position solver (the default) puts the walk back within the joint limits with matching bones;
+    composing the file's rotations (``method='rotations'``) gives the candy-wrapper knees."""
+    from livehps.motion.bvh import SMPL_MAPPING, source_motion
+
+    walk = locomotion(1, body32, seconds=2.0, fps=30.0)
+    walk.poses[:, 22:] = 0.0
+    path = tmp_path / "one_axis.bvh"
+    write_one_axis_bvh(path, body32, walk)
+    source, _ = source_motion(path)
+    mapping = {j: n for j, n in SMPL_MAPPING.items() if j < 22}
+    solved = import_bvh(path, body32, "smpl")
+    composed = import_bvh(path, body32, "smpl", method="rotations")
+    assert violations(walk.poses).mean() < 0.01  # the source walk is within the limits
+    assert violations(solved.poses).mean() < 0.03, violations(solved.poses).mean()
+    knees = violations(composed.poses)[:, [4, 5]].mean()
+    assert knees > 0.5, knees  # twisted
+    assert bone_angle_error_deg(solved, body32, source, mapping) <= 5.0
+    knee_twist = np.degrees(np.abs(Rotation.from_rotvec(solved.poses[:, 4]).as_euler("XYZ")[:, 1:])).max()
+    assert knee_twist < 25.0, knee_twist  # a hinge: bend about x, no twist about the shin

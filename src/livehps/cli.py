@@ -124,9 +124,10 @@ def motion_import(
     mapping: Annotated[
         str,
         typer.Option(
-            help="BVH joint names: cmu, mixamo, smpl (our export) or a YAML file of SMPL joint -> BVH joint names."
+            help="BVH joint names: auto (the built-in table that fits), cmu, cmu-3dsmax, cmu-daz, iclone, mixamo, "
+            "smpl (our export), or a YAML file of SMPL joint -> BVH joint names."
         ),
-    ] = "cmu",
+    ] = "auto",
     body_model: BodyModelOption = None,
 ) -> None:
     """Import a BVH, DeepMimic .txt, AMASS .npz or SURREAL .mat file as a clip on the body model."""

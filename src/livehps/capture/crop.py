@@ -144,17 +144,23 @@ def track_people(sequence: PointSequence, config: CropConfig | None = None) -> l
         raise CaptureInputError(f"{sequence.sources[0]}...: no frame holds {config.min_points}+ points for --crop")
     planes = [plane if plane is not None else planes[min(fitted, key=lambda k: abs(k - f))]
               for f, plane in enumerate(planes)]  # fmt: skip
-    result = []
+    spans = []  # (frames, seen frames, box centres) per kept track
     for raw in link(detections, sequence.timestamps, config):
         if len(raw) < config.min_track_frames:
             continue
         seen = np.array(sorted(raw))
         frames = np.arange(seen[0], seen[-1] + 1)
         seen_centres = np.array([raw[f] for f in seen])
-        centres = np.stack([np.interp(frames, seen, seen_centres[:, axis]) for axis in range(2)], 1)
-        crops = [box_crop(sequence.frames[f], planes[f], c, config) for f, c in zip(frames, centres, strict=True)]
+        spans.append((frames, seen, np.stack([np.interp(frames, seen, seen_centres[:, axis]) for axis in range(2)], 1)))
+    crops: list[list[np.ndarray]] = [[] for _ in spans]
+    for frame, points in enumerate(sequence.frames):  # one more pass over the frames, every track at once
+        for track, (frames, _, centres) in enumerate(spans):
+            if frames[0] <= frame <= frames[-1]:
+                crops[track].append(box_crop(points, planes[frame], centres[frame - frames[0]], config))
+    result = []
+    for (frames, seen, centres), track_crops in zip(spans, crops, strict=True):
         track_id = len(result)
-        cropped = PointSequence(crops, sequence.timestamps[frames],
+        cropped = PointSequence(track_crops, sequence.timestamps[frames],
                                 [f"{sequence.sources[f]} (person {track_id})" for f in frames], sequence.fps,
                                 sequence.notes + [f"person {track_id}: cropped from raw scans (--crop)"])  # fmt: skip
         result.append(Track(track_id, frames, centres, np.isin(frames, seen), cropped))

@@ -22,8 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from livehps.capture.points import (  # noqa: F401  (re-exported: readers' callers import them from here)
+    EAGER_BYTES,
     MAX_POINTS,
     CaptureInputError,
+    LazyFrames,
     PointSequence,
     check_timestamps,
     checked_points,
@@ -170,7 +172,12 @@ def read_folder(folder: Path, fps: float = 10.0) -> PointSequence:
     files, timestamps, origin = _order_and_times(folder, files, fps)
     sources = [str(f) for f in files]
     check_timestamps(timestamps, sources)
-    frames = [read_frame(f) for f in files]
+    if sum(f.stat().st_size for f in files) <= EAGER_BYTES:
+        frames = [read_frame(f) for f in files]
+    else:  # full sweeps: every file checked now, read again as capture goes (one in memory at a time)
+        for f in files:
+            read_frame(f)
+        frames = LazyFrames(len(files), lambda: (read_frame(f) for f in files))
     rate = nominal_fps(timestamps, fps)
     return PointSequence(frames, timestamps, sources, rate, [f"timestamps from {origin}"])
 
@@ -249,7 +256,11 @@ def read_input(path: str | Path, fps: float = 10.0, topic: str | None = None, me
         return read_recording(path, topic, meta, sensor_height, fps)
     sequence = _read_files(path, fps)
     if sensor_height is not None:
-        sequence.frames = [frame + np.array([0.0, 0.0, sensor_height]) for frame in sequence.frames]
+        lift = np.array([0.0, 0.0, sensor_height])
+        if isinstance(sequence.frames, LazyFrames):
+            sequence.frames = sequence.frames.mapped(lambda frame: frame + lift)
+        else:
+            sequence.frames = [frame + lift for frame in sequence.frames]
         sequence.notes.append(f"points lifted by the sensor height {sensor_height:g} m (ground at z = 0)")
     return sequence
 

@@ -25,6 +25,7 @@ FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)
 FLAG_EMPTY = 2  # an input frame with no point
 FLAG_SPARSE = 4  # fewer than SPARSE_POINTS points: the pose there is a guess from its neighbours
 SPARSE_POINTS = 16
+POSE_CHUNK = 256  # frames posed on the body model at once
 DEGENERATE_EXTENT_M = 0.01  # a frame whose points all lie within 1 cm counts as one point
 
 
@@ -133,7 +134,11 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
         pelvis_rest = body.rest_joints(betas[None])[0, 0].double().numpy()
         trans = blended["pelvis"] - pelvis_rest
         rotmat = torch.as_tensor(blended["rotmat"], dtype=torch.float32)
-        posed = body(rotmat, betas[None].expand(n_slots, -1), torch.as_tensor(trans, dtype=torch.float32))
+        translation = torch.as_tensor(trans, dtype=torch.float32)
+        # posed in chunks: skinning a whole long sequence at once would hold ~1 MB per frame
+        chunks = [slice(start, start + POSE_CHUNK) for start in range(0, n_slots, POSE_CHUNK)]
+        joints = np.concatenate([body(rotmat[part], betas[None].expand(len(rotmat[part]), -1),
+                                      translation[part]).joints.double().numpy() for part in chunks])  # fmt: skip
         poses = matrix_to_axis_angle(rotmat).double().numpy()
     # confidence: observed frames with enough points, lowered where the windows disagree
     observed = np.clip(informative / 64.0, 0.0, 1.0)
@@ -146,7 +151,7 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     if n_slots < length:
         notes.append(f"{n_slots} frames is shorter than the {length}-frame window: padded with the last frame")
     return CaptureResult(
-        poses=poses, trans=trans, betas=blended["betas"], joints=posed.joints.double().numpy(),
+        poses=poses, trans=trans, betas=blended["betas"], joints=joints,
         timestamps=grid_times, fps=fps, confidence=confidence, flags=flags, source_frame=source_frame,
         n_points=counts,
         stats={"frames": n_slots, "input_frames": len(sequence), "missing": n_missing,

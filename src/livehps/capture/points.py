@@ -3,11 +3,15 @@ the checks on points and timestamps (one layer below the readers of ``io`` and `
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 MAX_POINTS = 2_000_000  # per frame; a cropped person has hundreds, a full OS1-128 sweep 262,144
+# inputs with more point data than this are read (decoded) again frame by frame as capture goes
+EAGER_BYTES = int(float(os.environ.get("LIVEHPS_EAGER_MB", "256")) * (1 << 20))
 MAX_COORDINATE_M = 100_000.0  # a LiDAR sees < 1 km: beyond this the units are wrong (or it is an overflow)
 
 
@@ -15,11 +19,50 @@ class CaptureInputError(ValueError):
     """A user's input cannot be read as a point-cloud sequence; the message says where and why."""
 
 
+class LazyFrames(Sequence):
+    """Frames read when they are used, so a long recording of full sweeps is never all in memory:
+    iterating re-reads them from the source (``iterate()`` yields every frame in order),
+    ``transform`` is applied to each on the way. A slice is another ``LazyFrames``; indexing one
+    frame reads up to it (the readers iterate; capture does too)."""
+
+    def __init__(self, count: int, iterate: Callable[[], Iterator[np.ndarray]], start: int = 0,
+                 stop: int | None = None, transform: Callable[[np.ndarray], np.ndarray] | None = None):  # fmt: skip
+        self.count, self.iterate, self.transform = count, iterate, transform
+        self.start, self.stop = start, count if stop is None else stop
+
+    def __len__(self) -> int:
+        return max(0, self.stop - self.start)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        for index, frame in enumerate(self.iterate()):
+            if index >= self.stop:
+                return
+            if index >= self.start:
+                yield self.transform(frame) if self.transform else frame
+
+    def __getitem__(self, key):
+        if isinstance(key, slice):
+            start, stop, step = key.indices(len(self))
+            if step != 1:
+                raise ValueError("LazyFrames slices take every frame")
+            return LazyFrames(self.count, self.iterate, self.start + start, self.start + stop, self.transform)
+        index = key + len(self) if key < 0 else key
+        if not 0 <= index < len(self):
+            raise IndexError(key)
+        return next(iter(self[index : index + 1]))
+
+    def mapped(self, transform: Callable[[np.ndarray], np.ndarray]) -> LazyFrames:
+        """The same frames with ``transform`` applied after this one's."""
+        inner = self.transform
+        combined = transform if inner is None else (lambda frame: transform(inner(frame)))  # noqa: E731
+        return LazyFrames(self.count, self.iterate, self.start, self.stop, combined)
+
+
 @dataclass
 class PointSequence:
     """Frames of world points (metres) with their times (seconds) and where each came from."""
 
-    frames: list[np.ndarray]  # T arrays (N_t, 3) float64
+    frames: Sequence[np.ndarray]  # T arrays (N_t, 3) float64: a list, or LazyFrames read on use
     timestamps: np.ndarray  # (T,) seconds, strictly increasing
     sources: list[str]  # T labels for messages: a file name, or "<file>[frame k]"
     fps: float  # nominal frame rate, Hz

@@ -29,7 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from livehps.capture.points import CaptureInputError, PointSequence, check_timestamps, checked_points, nominal_fps
+from livehps.capture.points import (
+    EAGER_BYTES,
+    CaptureInputError,
+    LazyFrames,
+    PointSequence,
+    check_timestamps,
+    checked_points,
+    nominal_fps,
+)
 
 RECORDING_SUFFIXES = (".bag", ".db3", ".mcap", ".pcap")
 POINTCLOUD2 = ("sensor_msgs/msg/PointCloud2", "sensor_msgs/PointCloud2")
@@ -316,13 +324,18 @@ def read_recording(path: str | Path, topic: str | None = None, meta: str | Path 
                    sensor_height: float | None = None, fps: float = 10.0) -> PointSequence:  # fmt: skip
     """A whole recording as a ``PointSequence`` (offline capture)."""
     notes: list[str] = []
-    times, frames, sources = [], [], []
+    times, frames, sources, held = [], [], [], 0
     for timestamp, points, source in recording_frames(path, topic, meta, sensor_height, notes):
         times.append(timestamp)
-        frames.append(points)
         sources.append(source)
-    if not frames:
+        held += points.nbytes
+        if held <= EAGER_BYTES:
+            frames.append(points)
+    if not sources:
         raise CaptureInputError(f"{path}: the recording holds no frame on the chosen topic")
     timestamps = np.asarray(times, dtype=np.float64)
     check_timestamps(timestamps, sources)
+    if held > EAGER_BYTES:  # full sweeps: decoded again as capture goes, one frame in memory at a time
+        frames = LazyFrames(len(sources), lambda: (p for _, p, _ in recording_frames(path, topic, meta, sensor_height)))
+        notes.append(f"{held / 2**30:.1f} GiB of points: frames are decoded as capture needs them")
     return PointSequence(frames, timestamps, sources, nominal_fps(timestamps, fps), notes)

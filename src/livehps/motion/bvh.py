@@ -8,7 +8,7 @@ Mixamo export) and turned into the Z-up world. Units are detected from the rest 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +28,25 @@ MIXAMO_MAPPING = {0: "Hips", 1: "LeftUpLeg", 2: "RightUpLeg", 3: "Spine", 4: "Le
                   12: "Neck", 13: "LeftShoulder", 14: "RightShoulder", 15: "Head", 16: "LeftArm", 17: "RightArm",
                   18: "LeftForeArm", 19: "RightForeArm", 20: "LeftHand", 21: "RightHand"}  # fmt: skip
 SMPL_MAPPING = dict(enumerate(JOINT_NAMES))  # our own BVH export (livehps capture)
-MAPPINGS = {"cmu": CMU_MAPPING, "mixamo": MIXAMO_MAPPING, "smpl": SMPL_MAPPING}
+# CMU takes re-exported on Reallusion Character Creator's "Motion Dummy" rig (iClone), centimetres
+ICLONE_MAPPING = {0: "CC_Base_Hip", 1: "CC_Base_L_Thigh", 2: "CC_Base_R_Thigh", 3: "CC_Base_Waist",
+                  4: "CC_Base_L_Calf", 5: "CC_Base_R_Calf", 6: "CC_Base_Spine01", 7: "CC_Base_L_Foot",
+                  8: "CC_Base_R_Foot", 9: "CC_Base_Spine02", 10: "CC_Base_L_ToeBase", 11: "CC_Base_R_ToeBase",
+                  12: "CC_Base_NeckTwist01", 13: "CC_Base_L_Clavicle", 14: "CC_Base_R_Clavicle", 15: "CC_Base_Head",
+                  16: "CC_Base_L_Upperarm", 17: "CC_Base_R_Upperarm", 18: "CC_Base_L_Forearm",
+                  19: "CC_Base_R_Forearm", 20: "CC_Base_L_Hand", 21: "CC_Base_R_Hand"}  # fmt: skip
+# cgspeed's 3dsMax-friendly CMU release: the ASF skeleton renamed (lfemur -> LeftHip, ...), ASF units
+CMU_3DSMAX_MAPPING = {0: "Hips", 1: "LeftHip", 2: "RightHip", 3: "lowerback", 4: "LeftKnee", 5: "RightKnee",
+                      6: "Chest", 7: "LeftAnkle", 8: "RightAnkle", 9: "Chest2", 10: "LeftToe", 11: "RightToe",
+                      12: "lowerneck", 13: "LeftCollar", 14: "RightCollar", 15: "Head", 16: "LeftShoulder",
+                      17: "RightShoulder", 18: "LeftElbow", 19: "RightElbow", 20: "LeftWrist",
+                      21: "RightWrist"}  # fmt: skip
+# cgspeed's DAZ/Poser-friendly CMU release (no toes, two spine joints)
+CMU_DAZ_MAPPING = {0: "hip", 1: "lThigh", 2: "rThigh", 3: "abdomen", 4: "lShin", 5: "rShin", 6: "chest",
+                   7: "lFoot", 8: "rFoot", 12: "neck", 13: "lCollar", 14: "rCollar", 15: "head", 16: "lShldr",
+                   17: "rShldr", 18: "lForeArm", 19: "rForeArm", 20: "lHand", 21: "rHand"}  # fmt: skip
+MAPPINGS = {"cmu": CMU_MAPPING, "mixamo": MIXAMO_MAPPING, "smpl": SMPL_MAPPING, "iclone": ICLONE_MAPPING,
+            "cmu-3dsmax": CMU_3DSMAX_MAPPING, "cmu-daz": CMU_DAZ_MAPPING}  # fmt: skip
 REQUIRED = (0, 1, 2, 4, 5, 7, 8, 12)  # SMPL joints a mapping must name (pelvis, legs, neck)
 CHANNEL_NAMES = ("xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation")
 
@@ -188,12 +206,37 @@ def source_motion(path: Path, scale: float | None = None) -> tuple[SourceMotion,
     return source, {j.name: i for i, j in enumerate(joints)}
 
 
-def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int, str] = "cmu",
-               scale: float | None = None) -> MotionClip:  # fmt: skip
-    """A BVH clip retargeted onto ``body``; ``mapping`` is 'cmu', 'mixamo' or {SMPL joint: BVH name}."""
+def detect_mapping(names: list[str]) -> str:
+    """The built-in table that names the most of the file's joints (ties: the first listed), which
+    must cover every joint of ``REQUIRED``; ``MotionFileError`` when none does."""
+    present = {_strip_prefix(name) for name in names}
+    covered = {key: sum(name in present for name in table.values()) for key, table in MAPPINGS.items()
+               if all(table.get(j) in present for j in REQUIRED)}  # fmt: skip
+    if not covered:
+        raise MotionFileError(f"no built-in joint-name table fits this skeleton ({sorted(present)[:12]}...); "
+                              "give --mapping FILE.yaml (SMPL joint -> BVH joint name)")  # fmt: skip
+    return max(covered, key=covered.get)
+
+
+def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int, str] = "auto",
+               scale: float | None = None, fps: float | None = None,
+               method: str = "positions") -> MotionClip:  # fmt: skip
+    """A BVH clip retargeted onto ``body``; ``mapping``: 'auto' (the built-in table that fits the
+    file's joint names), a built-in name ('cmu', 'mixamo', 'iclone', ...), a YAML path, or
+    {SMPL joint: BVH name}. ``fps``: keep every k-th frame for about that rate (before the
+    retargeting, which costs per frame)."""
     path = Path(path)
-    table = load_mapping(mapping) if isinstance(mapping, str) else dict(mapping)
     source, index = source_motion(path, scale)
+    if fps is not None and fps < source.fps:
+        step = max(1, round(source.fps / fps))
+        source = replace(source, rotations=source.rotations[::step], root_positions=source.root_positions[::step],
+                         fps=source.fps / step)  # fmt: skip
+    if mapping == "auto":
+        try:
+            mapping = detect_mapping(source.names)
+        except MotionFileError as error:
+            raise MotionFileError(f"{path}: {error}") from None
+    table = load_mapping(mapping) if isinstance(mapping, str) else dict(mapping)
     unknown = sorted(name for name in table.values() if name not in index)
     missing_required = [j for j in REQUIRED if j not in table or table[j] not in index]
     if missing_required:
@@ -204,7 +247,7 @@ def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int
         )
     table = {j: name for j, name in table.items() if name in index}
     try:
-        return retarget(source, table, body, path.stem, f"BVH ({path.name})", "as the BVH file's licence")
+        return retarget(source, table, body, path.stem, f"BVH ({path.name})", "as the BVH file's licence", method)
     except ValueError as error:
         raise MotionFileError(f"{path}: {error}") from error
 

@@ -54,11 +54,23 @@ def euler_xyz(poses: np.ndarray) -> np.ndarray:
 
 
 def violations(poses: np.ndarray, margin_deg: float = 0.0) -> np.ndarray:
-    """(T, 24) bool: the joint's local rotation leaves the table by more than ``margin_deg``."""
+    """(T, 24) bool: the joint's local rotation leaves the table by more than ``margin_deg``.
+
+    A rotation has two XYZ Euler solutions, ``(x, y, z)`` with ``|y| <= 90`` (scipy's) and
+    ``(x + 180, 180 - y, z + 180)``; it is inside when either is (an elbow bent 110 degrees about
+    y only has the second)."""
+
+    def outside(angles: np.ndarray) -> np.ndarray:
+        low, high = LIMITS_DEG[None, :, :, 0] - margin_deg, LIMITS_DEG[None, :, :, 1] + margin_deg
+        return ((angles < low) | (angles > high)).any(-1)
+
     angles = euler_xyz(poses)
-    outside = (angles < LIMITS_DEG[None, :, :, 0] - margin_deg) | (angles > LIMITS_DEG[None, :, :, 1] + margin_deg)
-    outside[:, 0] = False
-    return outside.any(-1)
+    other = angles + np.array([180.0, 0.0, 180.0])
+    other[..., 1] = 180.0 - angles[..., 1]
+    other = (other + 180.0) % 360.0 - 180.0
+    result = outside(angles) & outside(other)
+    result[:, 0] = False
+    return result
 
 
 def clamp_to_limits(poses: np.ndarray) -> np.ndarray:

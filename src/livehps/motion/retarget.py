@@ -25,6 +25,7 @@ from livehps.motion.clip import MotionClip
 MAIN_CHILD = {0: 3, 3: 6, 6: 9, 9: 12, 12: 15, 1: 4, 4: 7, 7: 10, 2: 5, 5: 8, 8: 11,
               13: 16, 16: 18, 18: 20, 20: 22, 14: 17, 17: 19, 19: 21, 21: 23}  # fmt: skip
 SPINE = (3, 6, 9)
+REQUIRED_POSITIONS = (0, 1, 2, 4, 5, 7, 8, 12)  # what the position-based solver cannot do without
 # Y-up frames (SMPL canonical, DeepMimic, BVH) -> the Z-up world: +90 degrees about X.
 Y_UP_TO_Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()
 
@@ -103,11 +104,159 @@ def rest_frame(source: SourceMotion, mapping: dict[int, str]) -> np.ndarray:
     return np.stack([left, up, np.cross(left, up)], axis=1)
 
 
+def _frames(bone: np.ndarray, pole: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) orthonormal frames with columns (bone, pole made perpendicular, bone x pole)."""
+    bone = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
+    pole = pole - (pole * bone).sum(-1, keepdims=True) * bone
+    pole = pole / np.linalg.norm(pole, axis=-1, keepdims=True)
+    return np.stack([bone, pole, np.cross(bone, pole)], axis=-1)
+
+
+def _pole(preferred: np.ndarray, fallback: np.ndarray, bone: np.ndarray, min_share: float = 0.3) -> np.ndarray:
+    """``preferred`` (T, 3) where it is far enough from collinear with ``bone``, else ``fallback``:
+    blended by how perpendicular ``preferred`` is (a straight knee has no bend plane)."""
+    unit = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
+
+    def perpendicular(v: np.ndarray) -> np.ndarray:
+        v = v - (v * unit).sum(-1, keepdims=True) * unit
+        return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+    strength = np.linalg.norm(preferred - (preferred * unit).sum(-1, keepdims=True) * unit, axis=-1)
+    strength = strength / np.maximum(np.linalg.norm(preferred, axis=-1), 1e-12)
+    weight = np.clip(strength / min_share, 0.0, 1.0)[:, None]
+    return weight * perpendicular(preferred) + (1 - weight) * perpendicular(fallback)
+
+
+def _swing(rest_bone: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) minimal rotations taking the fixed ``rest_bone`` (3,) onto ``target`` (T, 3)."""
+    return np.stack([_minimal_rotation(rest_bone, t) for t in target])
+
+
+def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.ndarray) -> np.ndarray:
+    """SMPL local rotations (T, 24, 3, 3) that put SMPL's bones along the source's, with every
+    twist chosen anatomically (the pole-vector method of IK rigs) rather than inherited from the
+    source's joint axes: the pelvis and spine from the hip and shoulder lines, each upper limb
+    from the direction its knee or elbow points (the foot or the torso where the limb is
+    straight), knees and elbows as pure swings in that frame, the feet from the shin.
+
+    ``points`` maps SMPL joint -> (T, 3) source joint positions in the Z-up world; SMPL's rest
+    (``smpl_rest``, (24, 3), canonical Y up, Z forward, X left) gives the rest bones and poles.
+    Joints without a position keep the identity local rotation (the spine shares with its
+    neighbours by taking the nearest driven bone).
+    """
+    n_frames = len(points[0])
+    world = np.zeros((n_frames, 24, 3, 3))
+    local = np.tile(np.eye(3), (n_frames, 24, 1, 1))
+    have = set(points)
+    rest = smpl_rest
+    left_rest, up_rest, forward_rest = np.eye(3)[0], np.eye(3)[1], np.eye(3)[2]
+    hips = points[1] - points[2]
+    neck = points[12]
+    shoulders = points[13] - points[14] if {13, 14} <= have else (points[16] - points[17] if {16, 17} <= have else hips)
+    up = neck - points[0]
+    forward = np.cross(hips, up)
+
+    def place(joint: int, frame: np.ndarray) -> None:
+        parent = PARENTS[joint]
+        world[:, joint] = frame
+        local[:, joint] = frame if parent < 0 else np.swapaxes(world[:, parent], -1, -2) @ frame
+
+    def aligned(joint: int, child: int, rest_pole: np.ndarray, pole: np.ndarray) -> None:
+        rest_frame = _frames(rest[child] - rest[joint], rest_pole)
+        place(joint, _frames(points[child] - points[joint], pole) @ rest_frame.T)
+
+    def swung(joint: int, child: int) -> None:
+        parent_world = world[:, PARENTS[joint]]
+        target = np.einsum("tji,tj->ti", parent_world, points[child] - points[joint])
+        place(joint, parent_world @ _swing(rest[child] - rest[joint], target))
+
+    def inherit(joint: int) -> None:
+        place(joint, world[:, PARENTS[joint]])
+
+    place(0, _frames(up, hips) @ _frames(up_rest, left_rest).T)
+    # the spine as one segment: the chest's frame (its bone to the neck, the shoulder line) shared out
+    # equally over spine1-3, so a rig whose spine curves otherwise than SMPL's adds no false bends
+    chest_bone = points[12] - points[9] if 9 in have else points[12] - points[0]
+    chest_rest = rest[12] - rest[9] if 9 in have else rest[12] - rest[0]
+    chest = _frames(chest_bone, shoulders) @ _frames(chest_rest, left_rest).T
+    relative = np.swapaxes(world[:, 0], -1, -2) @ chest
+    step = Rotation.from_rotvec(Rotation.from_matrix(relative).as_rotvec() / 3).as_matrix()
+    for joint in SPINE:
+        place(joint, world[:, PARENTS[joint]] @ step)
+    torso = points[12] - points[0]
+    for _ in range(3):  # then turn the whole spine so that pelvis -> neck matches the source's exactly
+        neck = world[:, 0] @ (rest[3] - rest[0]) + sum(world[:, j] @ (rest[MAIN_CHILD[j]] - rest[j]) for j in SPINE)
+        correction = np.stack([_minimal_rotation(a, b) for a, b in zip(neck, torso, strict=True)])
+        for joint in SPINE:
+            world[:, joint] = correction @ world[:, joint]
+        local[:, 3] = np.swapaxes(world[:, 0], -1, -2) @ world[:, 3]
+    if 15 in have:
+        aligned(12, 15, left_rest, shoulders)
+    else:
+        inherit(12)
+    inherit(15)
+    for hip, knee, ankle, toe in ((1, 4, 7, 10), (2, 5, 8, 11)):
+        knee_points = points[knee] - 0.5 * (points[hip] + points[ankle])
+        foot = points[toe] - points[ankle] if toe in have else forward
+        aligned(hip, knee, forward_rest, _pole(knee_points, _pole(foot, forward, points[knee] - points[hip]),
+                                               points[knee] - points[hip]))  # fmt: skip
+        swung(knee, ankle)
+        if toe in have:
+            aligned(ankle, toe, up_rest, points[knee] - points[ankle])
+        else:
+            inherit(ankle)
+        inherit(toe)
+    for collar, shoulder, elbow, wrist in ((13, 16, 18, 20), (14, 17, 19, 21)):
+        if collar in have:
+            aligned(collar, shoulder, up_rest, up)
+        else:  # a rig without collars (or with them on the chest): the shoulder takes the whole swing
+            inherit(collar)
+        elbow_points = points[elbow] - 0.5 * (points[shoulder] + points[wrist])
+        aligned(shoulder, elbow, -forward_rest, _pole(elbow_points, -forward, points[elbow] - points[shoulder]))
+        swung(elbow, wrist)
+        inherit(wrist)
+    for hand in (22, 23):
+        inherit(hand)
+    return local
+
+
+def driven_joints(source: SourceMotion, mapping: dict[int, str]) -> list[int]:
+    """The mapped SMPL joints that drive the position solver: a joint on top of its mapped parent
+    (CMU's lowerback on the hips, cgspeed's collars on the chest) or a spine joint on the neck
+    gives way (it has no bone of its own)."""
+    index = {n: i for i, n in enumerate(source.names)}
+    rest = {joint: source.rest_positions[index[name]] for joint, name in mapping.items()}
+    kept = set(rest)
+    for joint in sorted(rest)[1:]:
+        parent = PARENTS[joint]
+        while parent not in rest and parent > 0:
+            parent = PARENTS[parent]
+        if joint not in REQUIRED_POSITIONS and np.linalg.norm(rest[joint] - rest[parent]) < 1e-3:
+            kept.discard(joint)
+    for joint in SPINE:
+        if joint in kept and np.linalg.norm(rest[joint] - rest[12]) < 1e-3:
+            kept.discard(joint)
+    return sorted(kept)
+
+
 def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, name: str, source_label: str,
-             licence: str) -> MotionClip:  # fmt: skip
-    """Source motion -> SMPL clip on ``body`` (betas 0), grounded so the lowest vertex is at z=0."""
+             licence: str, method: str = "rotations") -> MotionClip:  # fmt: skip
+    """Source motion -> SMPL clip on ``body`` (betas 0), grounded so the lowest vertex is at z=0.
+
+    ``method``: ``rotations`` composes the source's joint rotations with rest offsets (exact for
+    rigs whose rest pose is near a T-pose: DeepMimic, cgspeed); ``positions`` solves every joint
+    from the source's joint positions with anatomical twists (``local_rotations_from_positions``:
+    for rigs whose rest pose has every limb along one axis, where inherited twists are arbitrary)."""
     index = {n: i for i, n in enumerate(source.names)}
     smpl_rest = body.J_template.detach().double().numpy()
+    if method == "positions":
+        positions = source.positions()
+        points = {joint: positions[:, index[name]] for joint, name in mapping.items()}
+        points = {joint: points[joint] for joint in driven_joints(source, mapping)}
+        local = local_rotations_from_positions(points, smpl_rest)
+        n_frames = len(local)
+        poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)
+        return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence)
     canonical = rest_frame(source, mapping)
     offsets: dict[int, np.ndarray] = {}
     for joint in range(24):
@@ -147,7 +296,13 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
         else:
             world[:, joint] = parent_world @ local[:, joint]
     poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)
-    # pelvis path, scaled by leg length so that steps fit the body
+    return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence)
+
+
+def _with_trajectory(poses: np.ndarray, source: SourceMotion, mapping: dict[int, str], index: dict[str, int],
+                     smpl_rest: np.ndarray, body: BodyModel, name: str, source_label: str,
+                     licence: str) -> MotionClip:  # fmt: skip
+    """The clip of ``poses`` with the source's pelvis path, scaled by leg length, grounded."""
     positions = source.positions()
     hip, ankle = index[mapping[1]], index[mapping[7]]
     source_leg = np.linalg.norm(source.rest_positions[hip] - source.rest_positions[index[mapping[4]]]) + np.linalg.norm(

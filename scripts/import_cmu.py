@@ -1,0 +1,111 @@
+"""Import every CMU clip of ``../shared/mocap/cmu`` (three rigs, auto-detected name tables) onto
+the default body at 10 Hz, and measure how faithful each import is.
+
+Per clip: the angle between every mapped source bone (FK of the BVH) and the same SMPL bone of
+the imported clip (median and 99th percentile over frames and bones, degrees), the share of
+joint-frames outside the joint limits (``motion/limits.py``; per joint for the worst), foot
+skating. Clips go to ``OUT/<subject>_<trial>.npz`` with CMU's terms and attribution. Subject 01
+is not in the folder and is never read (reserved for evaluation).
+
+    .venv/bin/python scripts/import_cmu.py [--cmu ../shared/mocap/cmu] [--out runs/cmu] [--fps 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from livehps.body import BodyModel, posed
+from livehps.body.skeleton import JOINT_NAMES
+from livehps.motion.bvh import detect_mapping, import_bvh, load_mapping, parse_bvh, source_motion
+from livehps.motion.clip import save_clip
+from livehps.motion.limits import violations
+from livehps.motion.quality import measure
+from livehps.motion.retarget import MAIN_CHILD, driven_joints
+
+LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), free for research and commercial use, "
+           "not to be resold; created with funding from NSF EIA-0196217")  # fmt: skip
+
+
+def bone_errors(path: Path, clip, body: BodyModel, mapping: dict[int, str], step: int) -> np.ndarray:
+    """(T, B) angle (deg) between each mapped source bone and the imported clip's SMPL bone: the
+    limbs bone by bone, the spine from pelvis to neck (its vertebrae follow SMPL's curvature)."""
+    source, index = source_motion(path)
+    driven = set(driven_joints(source, mapping))
+    positions = source.positions()[::step][: clip.n_frames]
+    joints = posed(body, clip.poses, np.zeros((clip.n_frames, 10)), clip.trans)["joints"]
+    angles = []
+    bones = [(0, 12)] + [(j, c) for j, c in MAIN_CHILD.items() if j not in (0, 3, 6, 9)]  # the spine as one segment
+    for joint, child in bones:
+        if joint not in driven or child not in driven:  # e.g. collars sitting on the chest: no bone
+            continue
+        source_bone = positions[:, index[mapping[child]]] - positions[:, index[mapping[joint]]]
+        smpl_bone = joints[:, child] - joints[:, joint]
+        if np.linalg.norm(source_bone, axis=-1).min() < 1e-4:
+            continue  # a zero-length source bone (LowerBack, Neck): carried by the next one
+        cos = (
+            (source_bone * smpl_bone).sum(-1)
+            / np.linalg.norm(source_bone, axis=-1)
+            / np.linalg.norm(smpl_bone, axis=-1)
+        )
+        angles.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return np.stack(angles, 1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cmu", type=Path, default=Path("../shared/mocap/cmu"))
+    parser.add_argument("--out", type=Path, default=Path("runs/cmu"))
+    parser.add_argument("--fps", type=float, default=10.0)
+    args = parser.parse_args()
+    body = BodyModel()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows, per_joint = [], defaultdict(list)
+    described = {row["file"]: row["description"] for row in csv.DictReader((args.cmu / "clips.csv").open())}
+    for path in sorted(args.cmu.glob("*/*.bvh")):
+        if path.parent.name == "01":
+            raise SystemExit("subject 01 is reserved for evaluation: remove it from the training folder")
+        names = [joint.name for joint in parse_bvh(path)[0]]
+        rig = detect_mapping(names)
+        mapping = {j: n for j, n in load_mapping(rig).items() if n in names}
+        source_fps = 1.0 / parse_bvh(path)[2]
+        step = max(1, round(source_fps / args.fps))
+        clip = import_bvh(path, body, rig, fps=args.fps)
+        clip.licence, clip.source = LICENCE, f"CMU {path.stem} ({described.get(f'{path.parent.name}/{path.name}', '')})"
+        save_clip(clip, args.out / f"{path.stem}.npz")
+        errors = bone_errors(path, clip, body, mapping, step)
+        outside = violations(clip.poses)
+        for joint in range(1, 24):
+            per_joint[(rig, JOINT_NAMES[joint])].append(outside[:, joint])
+        quality = measure(clip, body)
+        rows.append({"clip": path.stem, "rig": rig, "frames": clip.n_frames,
+                     "bone_median_deg": float(np.median(errors)), "bone_p99_deg": float(np.percentile(errors, 99)),
+                     "limit_violations": float(outside.mean()), "foot_skating": quality.foot_skating})  # fmt: skip
+        row = rows[-1]
+        print(f"{path.stem:8s} {rig:11s} {clip.n_frames:5d} frames  bones {row['bone_median_deg']:.2f} / "
+              f"{row['bone_p99_deg']:.2f} deg  outside limits {100 * row['limit_violations']:.1f} %",
+              flush=True)  # fmt: skip
+    print("\n| rig | clips | frames (10 Hz) | bone angle median / p99 (deg) | joint-frames outside limits "
+          "| worst joints |")  # fmt: skip
+    print("| --- | --- | --- | --- | --- | --- |")
+    for rig in sorted({row["rig"] for row in rows}):
+        mine = [row for row in rows if row["rig"] == rig]
+        frames = sum(row["frames"] for row in mine)
+        weights = np.array([row["frames"] for row in mine], dtype=float)
+        worst = sorted(((float(np.concatenate(v).mean()), name) for (r, name), v in per_joint.items() if r == rig),
+                       reverse=True)[:3]  # fmt: skip
+        median = np.average([r["bone_median_deg"] for r in mine], weights=weights)
+        print(f"| {rig} | {len(mine)} | {frames:,} | {median:.2f}"
+              f" / {max(r['bone_p99_deg'] for r in mine):.2f} | "
+              f"{100 * np.average([r['limit_violations'] for r in mine], weights=weights):.1f} % | "
+              + ", ".join(f"{name} {100 * share:.0f} %" for share, name in worst) + " |")  # fmt: skip
+    (args.out / "import_report.json").write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
