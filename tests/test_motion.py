@@ -361,3 +361,30 @@ def test_bvh_with_every_limb_along_one_axis_imports_without_twist(tmp_path, body
     assert bone_angle_error_deg(solved, body32, source, mapping) <= 5.0
     knee_twist = np.degrees(np.abs(Rotation.from_rotvec(solved.poses[:, 4]).as_euler("XYZ")[:, 1:])).max()
     assert knee_twist < 25.0, knee_twist  # a hinge: bend about x, no twist about the shin
+
+
+CMU = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu"
+
+
+@pytest.mark.skipif(not CMU.is_dir(), reason="the CMU mocap folder (../shared/mocap/cmu) is not on this machine")
+@pytest.mark.parametrize("clip_name, rig", [("02/02_01.bvh", "iclone"), ("131/131_03.bvh", "cmu-3dsmax"),
+                                            ("60/60_10.bvh", "cmu-daz")])  # fmt: skip
+def test_real_cmu_clips_of_every_rig_import(body32, clip_name, rig):
+    """One real file of each rig: the name table is found by itself, every bone (the spine as
+    one segment) within 5 degrees, the joint limits kept on (almost) every frame."""
+    from livehps.motion.bvh import detect_mapping, load_mapping, parse_bvh, source_motion
+    from livehps.motion.retarget import driven_joints
+
+    path = CMU / clip_name
+    names = [joint.name for joint in parse_bvh(path)[0]]
+    assert detect_mapping(names) == rig
+    clip = import_bvh(path, body32, fps=10.0)
+    assert 9.5 <= clip.fps <= 10.5 and np.isfinite(clip.poses).all()
+    source, _ = source_motion(path)
+    step = round(source.fps / clip.fps)
+    source.rotations, source.root_positions = source.rotations[::step], source.root_positions[::step]
+    mapping = {j: n for j, n in load_mapping(rig).items() if n in names}
+    mapping = {j: n for j, n in mapping.items() if j in driven_joints(source, mapping)}
+    assert bone_angle_error_deg(clip, body32, source, mapping) <= 5.0
+    assert violations(clip.poses).mean() < 0.05
+    assert not (CMU / "01").exists()  # subject 01 is reserved for evaluation
