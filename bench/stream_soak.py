@@ -57,7 +57,9 @@ def main() -> None:
     process = subprocess.Popen([sys.executable, "-m", "livehps.cli", "stream", f"udp://127.0.0.1:{args.port}",
                                 "--out", str(out), "--idle-timeout", "5"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
-    time.sleep(8.0)  # model load; frames sent before the port is bound would be lost, not counted
+    deadline = time.time() + 120  # frames sent before the port is bound would be lost, not counted
+    while time.time() < deadline and f":{args.port:04X} " not in Path("/proc/net/udp").read_text():
+        time.sleep(0.2)
     rng = np.random.default_rng(0)
     walk = np.linspace(0, 1, 200)
     sent_good = sent_bad = 0

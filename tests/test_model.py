@@ -146,7 +146,7 @@ def test_ablation_switches_change_the_computation(body32, sequences):
     frame = build_model("livehps++", small(normalisation="frame"), body=body32)
     assert frame.tracker.fusion is None and full.tracker.fusion is not None
     sequence = build_model("livehps++", small(normalisation="sequence"), body=body32)
-    points, ref, trajectory = sequence.inputs(batch["points"], batch["loc"])
+    points, ref, trajectory = sequence.network_inputs(batch["points"], batch["loc"])
     assert trajectory is None and torch.equal(ref, batch["loc"][:, :1].expand_as(batch["loc"]))
     shift = (batch["loc"] - batch["loc"][:, :1])[:, :, None].expand_as(points)
     assert torch.allclose(points - batch["points"], shift, atol=1e-6)  # float32 round-off of (p + t) - p

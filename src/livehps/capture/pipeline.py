@@ -103,7 +103,7 @@ def preprocess(sequence: PointSequence, slots: np.ndarray, n_slots: int, n_point
 def capture_sequence(model, sequence: PointSequence, stride: int | None = None, batch: int = 16,
                      blend: str = "hann") -> CaptureResult:  # fmt: skip
     """Capture one person's motion from ``sequence`` (the person already cropped)."""
-    if getattr(model, "uses_imu", False):
+    if model.uses_imu:
         raise ValueError("this model (LIP) needs IMU readings with the points; capture reads point clouds only")
     started = time.perf_counter()
     length = model.config.window

@@ -98,9 +98,10 @@ class StreamCapture:
         window_loc = np.stack([self.loc[0]] * pad + list(self.loc))
         window_loc = torch.as_tensor(window_loc, dtype=torch.float32)[None]
         out = self.model.infer(torch.as_tensor(window_points)[None], window_loc, NO_VERTICES)
-        return StreamPose(frame_id, timestamp, out["pose_axis_angle"][0, -1].numpy(), out["trans"][0, -1].numpy(),
-                          out["betas"][0].numpy(), out["joints"][0, -1].numpy(),
-                          time.perf_counter() - started)  # fmt: skip
+        # copies: a view would keep the whole window's output tensors alive for every posed frame
+        return StreamPose(frame_id, timestamp, out["pose_axis_angle"][0, -1].numpy().copy(),
+                          out["trans"][0, -1].numpy().copy(), out["betas"][0].numpy().copy(),
+                          out["joints"][0, -1].numpy().copy(), time.perf_counter() - started)  # fmt: skip
 
     def push(self, points: np.ndarray, timestamp: float, frame_id: int) -> StreamPose:
         """Add one frame and return its pose."""

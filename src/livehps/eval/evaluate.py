@@ -40,7 +40,7 @@ def predict_sequence(model, split: SynthSplit, sequence: int) -> dict[str, np.nd
     window = split.window(sequence, 0, n_frames, ("points", "loc", "valid", "poses", "joints"))
     loc = fill_missing_loc(window["loc"], window["valid"])
     extra = None
-    if getattr(model, "uses_imu", False):  # LIP: IMU readings simulated from the ground truth
+    if model.uses_imu:  # LIP: IMU readings simulated from the ground truth
         imu = simulate_imus(window["poses"], window["joints"], float(window["fps"]), sequence * 10_007)
 
         def extra(starts: list[int]) -> dict[str, torch.Tensor]:

@@ -39,6 +39,8 @@ from livehps.preprocess import translation_offset
 class LiveHPS(BodyModelHead):
     """LiveHPS: tracker -> joint refinement -> translation -> rotation -> shape (frame-normalised)."""
 
+    trainable = ("tracker", "optimizer", "translation", "rotation", "shape")
+
     def __init__(self, config: ModelConfig, body: BodyModel | None = None):
         super().__init__()
         self.config = config
@@ -74,7 +76,8 @@ class LiveHPS(BodyModelHead):
 class LIP(BodyModelHead):
     """LiDAR + IMU fusion: IMU features added to the frame's point feature before the bi-GRU."""
 
-    uses_imu = True
+    inputs = ("imu",)
+    trainable = ("tracker", "imu", "rotation", "shape")
 
     def __init__(self, config: ModelConfig, body: BodyModel | None = None):
         super().__init__()
@@ -200,6 +203,8 @@ class STGCNBlock(nn.Module):
 
 @register("lidarcap", config=LiDARCapConfig)
 class LiDARCap(BodyModelHead):
+    trainable = ("tracker", "rotation")
+
     def __init__(self, config: LiDARCapConfig, body: BodyModel | None = None):
         super().__init__()
         self.config = config

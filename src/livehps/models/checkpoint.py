@@ -45,6 +45,11 @@ def code_version() -> str:
     return f"{livehps.__version__}+{commit}" if commit else livehps.__version__
 
 
+def unwrap(model: nn.Module) -> nn.Module:
+    """The model inside a ``DistributedDataParallel`` wrapper (the model itself otherwise)."""
+    return model.module if isinstance(model, nn.parallel.DistributedDataParallel) else model
+
+
 def digest_path(path: Path) -> Path:
     """``<checkpoint>.sha256``: the SHA-256 digests a checkpoint file may have (one per line)."""
     return path.with_name(path.name + ".sha256")
@@ -90,7 +95,7 @@ def save_model(path: Path, model: nn.Module, architecture: str, body: BodyModel,
                dtype: torch.dtype | None = None) -> Path:  # fmt: skip
     """A weights-only checkpoint (no optimiser, no guidance network: inference needs neither);
     ``dtype`` stores floating weights as e.g. bfloat16 (loaded back as float32)."""
-    core = model.module if hasattr(model, "module") else model
+    core = unwrap(model)
     weights = {k: v for k, v in core.state_dict().items() if not k.startswith("guidance.")}
     if dtype is not None:
         weights = {k: v.to(dtype) if v.is_floating_point() else v for k, v in weights.items()}

@@ -13,10 +13,25 @@ from livehps.rotations import matrix_to_axis_angle, matrix_to_rot6d, rot6d_to_ma
 
 
 class BodyModelHead(nn.Module):
-    """Mixin of every model: ``pose_body`` (SMPL joints/vertices from 6D rotations, betas and the
-    pelvis position), ``infer`` and ``cast_weights``. Models set ``self.body`` and ``self.config``."""
+    """The base of every model: ``pose_body`` (SMPL joints/vertices from 6D rotations, betas and
+    the pelvis position), ``infer`` and ``cast_weights``. Models set ``self.body`` and
+    ``self.config`` and declare their contract as class attributes:
+
+    - ``inputs``: what ``forward`` reads besides the points and Loc (``"imu"``: IMU readings, LIP);
+    - ``trainable``: the module attributes a training stage may name (``train:`` in a train
+      config); a variant may leave some None (an ablation without them);
+    - ``partial_forward``: ``forward(..., until=...)`` stops after the last module a loss reads.
+    """
 
     body: BodyModel
+    inputs: tuple[str, ...] = ()
+    trainable: tuple[str, ...] = ()
+    partial_forward: bool = False
+    refinement = None  # models/refine.Refinement, set by capture.load_model(refine=True)
+
+    @property
+    def uses_imu(self) -> bool:
+        return "imu" in self.inputs
 
     def to_model_frame(self, points: torch.Tensor, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
                                                                               torch.Tensor | None]:  # fmt: skip
@@ -84,7 +99,7 @@ class BodyModelHead(nn.Module):
         extra = {key: value.to(dtype) for key, value in inputs.items()}
         out = self.forward(points.to(dtype), loc.to(dtype), vertex_ids, **extra)
         out = {key: value.float() for key, value in out.items()}
-        refinement = getattr(self, "refinement", None)
+        refinement = self.refinement
         if refinement is not None:  # test-time refinement (models/refine.py), then the body posed again
             from livehps.models.refine import refine_window
 

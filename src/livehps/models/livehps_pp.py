@@ -238,6 +238,7 @@ class LiveHPSPlusPlus(BodyModelHead):
     """The full network; ``forward`` gives every intermediate that a loss or a metric needs."""
 
     partial_forward = True  # forward(..., until=...) (see forward)
+    trainable = ("guidance", "tracker", "velocity", "optimizer", "translation", "rotation", "shape")
 
     def __init__(self, config: ModelConfig, body: BodyModel | None = None):
         super().__init__()
@@ -260,7 +261,9 @@ class LiveHPSPlusPlus(BodyModelHead):
         self.rotation = SolverBlock(config, 6, pooled=False)
         self.shape = SolverBlock(config, self.body.n_betas, pooled=True)
 
-    def inputs(self, points: torch.Tensor, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    def network_inputs(
+        self, points: torch.Tensor, loc: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """(network points, ref origin (B, L, 3), trajectory or None) for the configured normalisation."""
         trajectory = trajectory_of(loc, time_axis=1)
         if self.config.normalisation == "sequence":
@@ -269,7 +272,7 @@ class LiveHPSPlusPlus(BodyModelHead):
 
     def track(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
         """The learning network alone: its feature and global joints / translation."""
-        network_points, ref, trajectory = self.inputs(points, loc)
+        network_points, ref, trajectory = self.network_inputs(points, loc)
         tracked = self.tracker(network_points, trajectory)
         tracked["ref"] = ref
         tracked["network_points"] = network_points

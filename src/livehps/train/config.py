@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-MODULES = ("guidance", "tracker", "imu", "velocity", "optimizer", "translation", "rotation", "shape")
 LOSS_GROUPS = ("guidance", "distill", "tbt", "nvp", "kpo", "smpl")
 
 
@@ -22,9 +21,6 @@ class Stage:
         for loss in self.losses:
             if loss not in LOSS_GROUPS:
                 raise ValueError(f"stage {self.name}: unknown loss group {loss!r}; known: {LOSS_GROUPS}")
-        for module in self.train:
-            if module not in MODULES:
-                raise ValueError(f"stage {self.name}: unknown module {module!r}; known: {MODULES}")
 
 
 def paper_stages(scale: float = 1.0) -> list[Stage]:

@@ -31,10 +31,11 @@ from livehps.models.checkpoint import (  # noqa: F401  (re-exported: the trainer
     model_config,
     model_from_checkpoint,
     save_model,
+    unwrap,
     write_atomic,
 )
 from livehps.models.config import ModelConfig
-from livehps.train.config import MODULES, Stage, TrainConfig
+from livehps.train.config import Stage, TrainConfig
 from livehps.train.data import WindowDataset
 from livehps.train.flops import Throughput, count_flops, peak_flops
 from livehps.train.losses import LossWeights, guidance_loss, network_losses
@@ -65,11 +66,21 @@ def lr_at(stage: Stage, step: int, warmup: int) -> float:
     return stage.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * progress)))
 
 
+def check_stages(model: nn.Module, stages: list[Stage], architecture: str) -> None:
+    """Every module a stage trains is one the model declares (``BodyModelHead.trainable``)."""
+    for stage in stages:
+        unknown = [name for name in stage.train if name not in model.trainable]
+        if unknown:
+            raise ValueError(f"stage {stage.name}: {architecture} has no module {unknown[0]!r} "
+                             f"(it trains {list(model.trainable)})")  # fmt: skip
+
+
 def set_trainable(model: nn.Module, modules: list[str]) -> list[nn.Parameter]:
-    """Freeze every module not listed (eval mode, so BatchNorm statistics stay too)."""
+    """Freeze every module not listed (eval mode, so BatchNorm statistics stay too); a declared
+    module this variant lacks (None: an ablation without it) is skipped."""
     parameters = []
-    for name in MODULES:
-        module = getattr(model, name, None)
+    for name in model.trainable:
+        module = getattr(model, name)
         if module is None:
             continue
         trainable = name in modules
@@ -102,7 +113,8 @@ def gt_vertices(
 
 def extra_inputs(model: nn.Module, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """Inputs beyond the points that a model takes (LIP: the simulated IMU readings)."""
-    return {"imu": batch["imu"]} if getattr(model, "uses_imu", False) else {}
+    core = unwrap(model)
+    return {"imu": batch["imu"]} if core.uses_imu else {}
 
 
 def step_losses(
@@ -110,7 +122,7 @@ def step_losses(
 ) -> dict[str, torch.Tensor]:
     """All loss terms of one stage for one batch (the forward passes it needs, no more); the vertex
     loss uses every ``vertex_stride``-th vertex."""
-    core = model.module if hasattr(model, "module") else model
+    core = unwrap(model)
     vertex_ids = None
     if vertex_stride > 1:
         vertex_ids = torch.arange(0, core.body.n_vertices, vertex_stride, device=batch["points"].device)
@@ -124,7 +136,7 @@ def step_losses(
             with torch.no_grad():
                 teacher = core.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
         inputs = extra_inputs(core, batch)
-        if getattr(core, "partial_forward", False):  # no module past the last one a loss reads
+        if core.partial_forward:  # no module past the last one a loss reads
             inputs["until"] = "smpl" if "smpl" in terms else "kpo" if terms & {"nvp", "kpo"} else "tbt"
         out = model(batch["points"], batch["loc"], vertex_ids, **inputs)
         vertices = gt_vertices(core.body, batch, vertex_ids) if "smpl" in terms else None
@@ -136,7 +148,7 @@ def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimiz
                     model_cfg: ModelConfig, body: BodyModel) -> None:  # fmt: skip
     """Atomic (temp file + rename, digest beside it, the previous one kept); loadable with
     ``torch.load(weights_only=True)``."""
-    core = model.module if hasattr(model, "module") else model
+    core = unwrap(model)
     state = {
         "model": core.state_dict(), "optimizer": optimizer.state_dict(), "step": step,
         "rng": torch.get_rng_state(), "train_config": asdict(config), "model_config": asdict(model_cfg),
@@ -161,7 +173,7 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     from livehps.eval.metrics import sequence_metrics, summarise
     from livehps.rotations import matrix_to_axis_angle
 
-    core = model.module if hasattr(model, "module") else model
+    core = unwrap(model)
     modes = {module: module.training for module in core.modules()}
     core.eval()
 
@@ -216,7 +228,8 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     body = body or BodyModel()
     model_cfg = model_config(config.model, config.model_overrides, config.architecture)
     model = build_model(config.architecture, model_cfg, body=body)
-    with_imu = getattr(model, "uses_imu", False)
+    check_stages(model, config.stages, config.architecture)
+    with_imu = model.uses_imu
     dataset = WindowDataset(config.train_data, config.window, stride=max(1, config.window // 4), with_imu=with_imu)
     val_dataset = WindowDataset(config.val_data, config.window, with_imu=with_imu) if config.val_data else None
     checkpoint = out / "checkpoint.pt"
