@@ -25,12 +25,12 @@ import torch
 from torch import nn
 
 from livehps.body import BodyModel
-from livehps.body.skeleton import PARENTS
+from livehps.body.skeleton import N_JOINTS, PARENTS
 from livehps.models import frames
+from livehps.models.blocks import BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead
 from livehps.models.layers import mlp
-from livehps.models.livehps_pp import N_JOINTS, BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.registry import register
 from livehps.preprocess import translation_offset
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-N_JOINTS = 24
+from livehps.body.skeleton import N_JOINTS
 
 
 class MotionFileError(ValueError):
