@@ -301,8 +301,12 @@ def _methods(checkpoints: str, body) -> dict:
 def eval_command(
     data: Annotated[str, typer.Option(help="Test data, comma-separated: <split>.h5 or SOURCE:PATH.")],
     checkpoint: Annotated[
-        str, typer.Option(help="Checkpoints, comma-separated, each [NAME=]PATH; default: the shipped model.")
-    ] = "",
+        str | None,
+        typer.Option(
+            help="Checkpoints, comma-separated, each [NAME=]PATH; default: the shipped model; '' for "
+            "none (only --trivial)."
+        ),  # fmt: skip
+    ] = None,
     paper_compatible: Annotated[bool, typer.Option(help="The LiveHPS code's metric definitions.")] = False,
     out: Annotated[Path | None, typer.Option(help="Write table.md/.csv, results.json and plots here.")] = None,
     trivial: Annotated[
@@ -341,7 +345,7 @@ def eval_command(
 
     body = _load_body(body_model)
     try:
-        methods = _methods(checkpoint or f"LiveHPS++ (shipped)={DEFAULT_CHECKPOINT}", body)
+        methods = _methods(f"LiveHPS++ (shipped)={DEFAULT_CHECKPOINT}" if checkpoint is None else checkpoint, body)
         if refine:
             from livehps.models.refine import Refinement
 

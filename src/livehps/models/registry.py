@@ -44,3 +44,8 @@ def build_model(name: str, config, **kwargs) -> nn.Module:
     if name not in _REGISTRY:
         raise ValueError(f"unknown model {name!r}; available: {sorted(_REGISTRY)}")
     return _REGISTRY[name](config, **kwargs)
+
+
+def declared_modules() -> set[str]:
+    """Every module name a registered model declares trainable (``BodyModelHead.trainable``)."""
+    return {name for factory in _REGISTRY.values() for name in getattr(factory, "trainable", ())}

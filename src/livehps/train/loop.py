@@ -67,12 +67,19 @@ def lr_at(stage: Stage, step: int, warmup: int) -> float:
 
 
 def check_stages(model: nn.Module, stages: list[Stage], architecture: str) -> None:
-    """Every module a stage trains is one the model declares (``BodyModelHead.trainable``)."""
+    """Every module a stage trains is declared by some model (``BodyModelHead.trainable``): a
+    typo is an error; one that only other architectures have is skipped (schedules are shared),
+    but a stage must train something of this one."""
+    from livehps.models.registry import declared_modules
+
+    known = declared_modules()
     for stage in stages:
-        unknown = [name for name in stage.train if name not in model.trainable]
+        unknown = [name for name in stage.train if name not in known]
         if unknown:
-            raise ValueError(f"stage {stage.name}: {architecture} has no module {unknown[0]!r} "
-                             f"(it trains {list(model.trainable)})")  # fmt: skip
+            raise ValueError(f"stage {stage.name}: no model has a module {unknown[0]!r} (modules: {sorted(known)})")
+        if stage.train and not set(stage.train) & set(model.trainable):
+            raise ValueError(f"stage {stage.name}: trains {stage.train}, none of which {architecture} has "
+                             f"(it has {list(model.trainable)})")  # fmt: skip
 
 
 def set_trainable(model: nn.Module, modules: list[str]) -> list[nn.Parameter]:
