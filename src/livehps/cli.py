@@ -35,6 +35,7 @@ RefineOption = Annotated[
     ),  # fmt: skip
 ]
 
+CheckpointOption = Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")]
 TopicOption = Annotated[
     str | None, typer.Option(help="PointCloud2 topic of a bag or MCAP (needed when it has several).")
 ]
@@ -385,7 +386,7 @@ def eval_command(
 
 @app.command("diagnose")
 def diagnose_command(
-    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
+    checkpoint: CheckpointOption = None,
     data: Annotated[str, typer.Option(help="Splits, comma-separated <split>.h5.")] = "",
     body_model: BodyModelOption = None,
 ) -> None:
@@ -482,7 +483,7 @@ def capture_command(
         ),
     ],
     out: Annotated[Path, typer.Option(help="Output folder.")],
-    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
+    checkpoint: CheckpointOption = None,
     fps: Annotated[float, typer.Option(help="Frame rate when timestamps are not in the input (Hz).")] = 10.0,
     crop: Annotated[bool, typer.Option(help="Raw full scans: find, track and crop every person.")] = False,
     formats: Annotated[str, typer.Option(help="Comma-separated: npz, bvh, glb.")] = "npz,bvh,glb",
@@ -555,7 +556,7 @@ def stream_command(
         ),
     ],
     out: Annotated[Path, typer.Option(help="Output folder: stream.npz (AMASS-style) when the stream ends.")],
-    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
+    checkpoint: CheckpointOption = None,
     fps: Annotated[float, typer.Option(help="Frame rate of a folder source (Hz).")] = 10.0,
     idle_timeout: Annotated[float, typer.Option(help="Stop after this many seconds without a frame.")] = 5.0,
     max_frames: Annotated[int, typer.Option(help="Stop after this many frames (0: no limit).")] = 0,
@@ -641,7 +642,7 @@ def view_command(
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
-    checkpoint: Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")] = None,
+    checkpoint: CheckpointOption = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Capture the shipped demo recording with the shipped model: exports, pictures, metrics vs GT."""

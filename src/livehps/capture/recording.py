@@ -279,19 +279,23 @@ def ouster_frames(path: Path, meta: Path | None, notes: list[str]) -> Iterator[F
     except Exception as error:  # the SDK raises RuntimeError/ValueError/its own on bad metadata
         raise CaptureInputError(f"{path}: Ouster recording not readable with {meta.name} ({error})") from error
     found = 0
-    for index, frames in enumerate(source):
-        frame = frames[0]
-        if frame is None:
-            continue
-        ranges = frame.field(ChanField.RANGE)
-        points = np.compress(ranges.reshape(-1) > 0, lut(ranges).reshape(-1, 3), axis=0)
-        label = f"{path}[rotation {index}]"
-        found += 1
-        valid = frame.timestamp[(frame.status & 1) > 0]
-        if not len(valid):  # a rotation without one valid column
-            continue
-        yield float(valid[0]) * 1e-9, checked_points(points, label), label
-    source.close()
+    try:
+        for index, frames in enumerate(source):
+            frame = frames[0]
+            valid = frame.timestamp[(frame.status & 1) > 0] if frame is not None else ()
+            if not len(valid):  # no frame, or a rotation without one valid column
+                continue
+            ranges = frame.field(ChanField.RANGE)
+            points = np.compress(ranges.reshape(-1) > 0, lut(ranges).reshape(-1, 3), axis=0)
+            label = f"{path}[rotation {index}]"
+            found += 1
+            yield float(valid[0]) * 1e-9, checked_points(points, label), label
+    except CaptureInputError:
+        raise
+    except Exception as error:  # the SDK raises RuntimeError/ValueError on packets it cannot parse
+        raise CaptureInputError(f"{path}: Ouster packets not decodable ({type(error).__name__}: {error})") from error
+    finally:
+        source.close()
     if not found:
         raise CaptureInputError(f"{path}: no Ouster lidar packets that match {meta.name} (another sensor's PCAP?)")
     notes.append("Ouster: one frame per rotation, first valid column's sensor time stamp")
