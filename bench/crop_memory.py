@@ -24,7 +24,8 @@ from test_recordings import write_bag  # noqa: E402
 
 from livehps.body import BodyModel  # noqa: E402
 
-# runs the command given and prints its peak RSS (KiB): one process per measurement
+# runs the command given and prints its peak RSS (KiB, of the child alone: this small wrapper is
+# what the child inherits ru_maxrss from over exec)
 MEASURE = "import resource, subprocess, sys; r = subprocess.run(sys.argv[1:]); "
 MEASURE += "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(r.returncode)"
 

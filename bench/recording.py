@@ -83,18 +83,20 @@ def write_ros1(path: Path, frames: int) -> None:
             writer.write(connection, stamp, store.serialize_ros1(message, "sensor_msgs/msg/PointCloud2"))
 
 
-READER = """
-import json, resource, sys, time
+READER = r"""
+import json, re, sys, time
 from livehps.capture.recording import recording_frames
+# VmHWM (this process's peak RSS): ru_maxrss would carry the parent's over exec
+hwm = lambda: int(re.search(r"VmHWM:\s+(\d+)", open("/proc/self/status").read())[1])
 path, meta = sys.argv[1], (sys.argv[2] or None)
 started, frames, points = time.perf_counter(), 0, 0
 for _, cloud, _ in recording_frames(path, meta=meta):
     frames += 1
     points += len(cloud)
     if frames == 50:
-        rss_50 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        rss_50 = hwm()
 seconds = time.perf_counter() - started
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+peak = hwm()
 print(json.dumps({"frames": frames, "points_per_frame": points / max(frames, 1), "seconds": seconds,
                   "rss_after_50_mb": rss_50 / 1024, "peak_rss_mb": peak / 1024}))
 """

@@ -28,7 +28,9 @@ def smpl_dict() -> dict:
 
 def peak_rss_mb(code: str) -> tuple[float, str]:
     """Run ``code`` in a fresh interpreter; its peak RSS (MB) and its last output line."""
-    script = f"import resource\n{code}\nprint('RSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+    # VmHWM, not ru_maxrss: Linux carries ru_maxrss over exec from the (large) test process
+    peak = "int(re.search(r'VmHWM:\\s+(\\d+)', open('/proc/self/status').read())[1]) / 1024"
+    script = f"{code}\nimport re\nprint('RSS', {peak})"
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     rss = [float(line.split()[1]) for line in done.stdout.splitlines() if line.startswith("RSS")]
     return (rss[0] if rss else float("inf")), (done.stdout + done.stderr).strip().splitlines()[-2:]

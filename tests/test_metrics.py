@@ -129,8 +129,9 @@ def test_evaluation_harness_on_a_perfect_predictor(tmp_path):
     split = SynthSplit(merge_split(tmp_path, "test", [0]))
     stored_loc = split.h5["loc"][:]
 
-    class Oracle:
+    class Oracle:  # the model contract: a window length, no extra inputs, infer()
         config = type("Config", (), {"window": 8})()
+        uses_imu = False
 
         def __init__(self):
             self.body = body
