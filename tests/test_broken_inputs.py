@@ -164,3 +164,30 @@ def test_data_check_names_file_key_and_sizes(tmp_path, walk):  # noqa: F811
             allow_pickle=True)  # fmt: skip
     result = CliRunner().invoke(app, ["data", "check", f"noisemotion:{tmp_path / 'nm'}"])
     assert result.exit_code == 2 and "Traceback" not in result.output and "view0.npy" in result.output
+
+
+def test_crop_of_long_full_sweep_recordings_does_not_hold_the_sweeps(tmp_path, body_s):  # noqa: F811
+    """``capture --crop`` of a bag of full sweeps read frame by frame (``LIVEHPS_EAGER_MB=0``, the
+    path of recordings above 256 MB) peaks lower than holding every sweep, by most of their size
+    (peak RSS of the capture process measured); ``bench/crop_memory.py`` has the long runs."""
+    import os
+    import subprocess
+    import sys
+
+    from scenes import two_people_scans
+    from test_recordings import write_bag
+
+    scans, _, _ = two_people_scans(body_s, n_frames=90)
+    write_bag(tmp_path / "sweeps.bag", 1, scans, "float32, intensity, padded")
+    peaks = {}
+    for mode, eager_mb in (("frame by frame", "0"), ("all in memory", "100000")):
+        command = [sys.executable, "-m", "livehps.cli", "capture", str(tmp_path / "sweeps.bag"), "--crop",
+                   "--out", str(tmp_path / eager_mb), "--formats", "npz"]  # fmt: skip
+        wrapper = "import resource, subprocess, sys; r = subprocess.run(sys.argv[1:]); "
+        wrapper += "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(r.returncode)"
+        done = subprocess.run([sys.executable, "-c", wrapper, *command], capture_output=True, text=True,
+                              env=os.environ | {"LIVEHPS_EAGER_MB": eager_mb})  # fmt: skip
+        assert done.returncode == 0, done.stderr[-2000:]
+        peaks[mode] = int(done.stdout.strip().splitlines()[-1]) / 1024
+    sweeps_mb = sum(s.nbytes for s in scans) / 2**20
+    assert peaks["all in memory"] - peaks["frame by frame"] > 0.5 * sweeps_mb, (peaks, sweeps_mb)

@@ -74,6 +74,8 @@ def test_memory_bombs_in_pickles_stay_small(tmp_path):
         rss, output = peak_rss_mb(code)
         assert rss < 600, (path.name, rss, output)
         assert any("refused" in line for line in output), output
+    result = CliRunner().invoke(app, ["data", "check", f"sloper4d:{lying}"])  # the 3.3 GB dataset-pickle case
+    assert result.exit_code == 2 and "ndarray of shape (400000000,)" in result.output
     with pytest.raises(pickle.UnpicklingError, match="bytes"):
         restricted_pickle_load(b"\x80\x02c__builtin__\nbytes\nJ\x00\xe4\x0bT\x85R.", smpl_types=False)  # bytes(1.4e9)
 
