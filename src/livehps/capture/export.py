@@ -267,7 +267,9 @@ def check_outputs(out: Path, formats: tuple[str, ...], meshes: str | None, overw
         raise ValueError(f"--meshes {meshes!r}: known mesh formats {list(MESH_FORMATS)}")
     writable_folder(out)
     manifest = out / MANIFEST
-    earlier = [out / name for name in manifest.read_text().split("\n") if name] if manifest.exists() else []
+    names = manifest.read_text().split("\n") if manifest.exists() else []
+    # only plain names in this folder: an edited manifest cannot point --overwrite elsewhere
+    earlier = [out / name for name in names if name and Path(name).name == name and name not in (".", "..")]
     earlier = [path for path in earlier if path.exists()]
     if earlier and not overwrite:
         names = ", ".join(p.name for p in earlier[:3]) + (", ..." if len(earlier) > 3 else "")
