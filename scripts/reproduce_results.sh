@@ -34,3 +34,9 @@ m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sy
 $L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
   --variants "full,Average translation,LIP translation,LiveHPS translation,w/o TBT,w/o NVP+KPO,short-term optimizer,long-term optimizer,frame-wise norm.,sequence-wise norm." \
   --window-sizes 1,8,32
+# 6. recordings, robustness and motion import (docs/capture.md, docs/results.md, docs/motion.md)
+.venv/bin/python scripts/recording_figure.py --out docs/results/recordings.png
+.venv/bin/python bench/recording.py --frames 2000
+.venv/bin/python bench/crop_memory.py --frames 240,480
+.venv/bin/python bench/stream_soak.py --minutes 10
+.venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu"  # subject 01 is never read
