@@ -50,13 +50,9 @@ SensorHeightOption = Annotated[
 
 
 def _load_body(path: Path | None):
-    from livehps.body import BodyModel, BodyModelFileError
+    from livehps.body import BodyModel
 
-    try:
-        return BodyModel.from_file(path)
-    except BodyModelFileError as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    return BodyModel.from_file(path)
 
 
 @body_app.command("info")
@@ -79,13 +75,9 @@ def body_info(body_model: BodyModelOption = None) -> None:
 
 
 def _load_clip(path: Path):
-    from livehps.motion import MotionFileError, load_clip
+    from livehps.motion import load_clip
 
-    try:
-        return load_clip(path)
-    except MotionFileError as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    return load_clip(path)
 
 
 @motion_app.command("info")
@@ -132,24 +124,20 @@ def motion_import(
     body_model: BodyModelOption = None,
 ) -> None:
     """Import a BVH, DeepMimic .txt, AMASS .npz or SURREAL .mat file as a clip on the body model."""
-    from livehps.motion import MotionFileError, save_clip
+    from livehps.motion import save_clip
     from livehps.motion.amass import import_surreal
     from livehps.motion.bvh import import_bvh
     from livehps.motion.deepmimic import import_deepmimic
 
     body = _load_body(body_model)
-    try:
-        if source.suffix.lower() == ".bvh":
-            clip = import_bvh(source, body, mapping)
-        elif source.suffix == ".txt":
-            clip = import_deepmimic(source, body)
-        elif source.suffix == ".mat":
-            clip = import_surreal(source)
-        else:
-            clip = _load_clip(source)
-    except MotionFileError as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    if source.suffix.lower() == ".bvh":
+        clip = import_bvh(source, body, mapping)
+    elif source.suffix == ".txt":
+        clip = import_deepmimic(source, body)
+    elif source.suffix == ".mat":
+        clip = import_surreal(source)
+    else:
+        clip = _load_clip(source)
     typer.echo(f"wrote {save_clip(clip, out)}: {clip.n_frames} frames at {clip.fps:g} Hz")
 
 
@@ -191,12 +179,8 @@ def synth(
     overrides = {}
     if sequences:
         overrides["sequences"] = {k: int(v) for k, v in (item.split("=") for item in sequences.split(","))}
-    try:
-        index, count = (int(v) for v in shard.split("/"))
-        cfg = load_synth_config(config, overrides)
-    except ValueError as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    index, count = (int(v) for v in shard.split("/"))
+    cfg = load_synth_config(config, overrides)
     merged = run(cfg, out, workers=workers, shard=(index, count), body_path=str(body_model) if body_model else None)
     for split, frames in merged.items():
         typer.echo(f"{split}: {frames} frames -> {out / (split + '.h5')}")
@@ -270,15 +254,11 @@ def train_command(
 
     body = _load_body(body_model)
     overrides = {}
-    try:
-        if data:
-            overrides["train_data"] = resolve_data(data.split(","), out / "data", body)
-        if val:
-            overrides["val_data"] = resolve_data(val.split(","), out / "data", body)
-        cfg = train_config(config, overrides)
-    except (ValueError, FileNotFoundError) as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    if data:
+        overrides["train_data"] = resolve_data(data.split(","), out / "data", body)
+    if val:
+        overrides["val_data"] = resolve_data(val.split(","), out / "data", body)
+    cfg = train_config(config, overrides)
     if not cfg.train_data:
         typer.echo("error: no training data (--data DIR/train.h5)", err=True)
         raise typer.Exit(2)
@@ -342,27 +322,22 @@ def eval_command(
     from livehps.data.storage import SynthSplit
     from livehps.eval.evaluate import evaluate_detailed
     from livehps.eval.report import markdown_table, split_label, write_report
-    from livehps.models.checkpoint import CheckpointError
 
     body = _load_body(body_model)
-    try:
-        methods = _methods(f"LiveHPS++ (shipped)={DEFAULT_CHECKPOINT}" if checkpoint is None else checkpoint, body)
-        if refine:
-            from livehps.models.refine import Refinement
+    methods = _methods(f"LiveHPS++ (shipped)={DEFAULT_CHECKPOINT}" if checkpoint is None else checkpoint, body)
+    if refine:
+        from livehps.models.refine import Refinement
 
-            for model in methods.values():
-                model.refinement = Refinement()
-        if trivial:
-            from livehps.eval.trivial import trivial_baselines
+        for model in methods.values():
+            model.refinement = Refinement()
+    if trivial:
+        from livehps.eval.trivial import trivial_baselines
 
-            methods |= trivial_baselines([p for p in trivial.split(",") if p], body)
-        with tempfile.TemporaryDirectory() as cache:
-            paths = resolve_data(data.split(","), Path(cache), body)
-            results = {name: {split_label(path): evaluate_detailed(model, SynthSplit(path), paper_compatible)
-                              for path in paths} for name, model in methods.items()}  # fmt: skip
-    except (CheckpointError, FileNotFoundError, ValueError, OSError) as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+        methods |= trivial_baselines([p for p in trivial.split(",") if p], body)
+    with tempfile.TemporaryDirectory() as cache:
+        paths = resolve_data(data.split(","), Path(cache), body)
+        results = {name: {split_label(path): evaluate_detailed(model, SynthSplit(path), paper_compatible)
+                          for path in paths} for name, model in methods.items()}  # fmt: skip
     definitions = "paper-compatible (LiveHPS code)" if paper_compatible else "standard"
     note = f"Metrics: {definitions} definitions; frame-weighted means over sequences."
     typer.echo(markdown_table(results, note))
@@ -394,17 +369,12 @@ def diagnose_command(
     from livehps.capture import load_model
     from livehps.data.storage import SynthSplit
     from livehps.eval.diagnose import heading_report
-    from livehps.models.checkpoint import CheckpointError
 
     body = _load_body(body_model)
-    try:
-        model = load_model(checkpoint, body)
-        for path in (p for p in data.split(",") if p):
-            report = heading_report(model, SynthSplit(path))
-            typer.echo(f"{path}: " + ", ".join(f"{key}={value:.3g}" for key, value in report.items()))
-    except (CheckpointError, FileNotFoundError, ValueError, OSError) as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    model = load_model(checkpoint, body)
+    for path in (p for p in data.split(",") if p):
+        report = heading_report(model, SynthSplit(path))
+        typer.echo(f"{path}: " + ", ".join(f"{key}={value:.3g}" for key, value in report.items()))
 
 
 @app.command("curves")
@@ -419,11 +389,7 @@ def curves_command(
     for item in (r for r in runs.split(",") if r):
         name, _, path = item.rpartition("=")
         named[name or Path(path).name] = path
-    try:
-        typer.echo(f"wrote {plot_curves(named, out)}")
-    except FileNotFoundError as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    typer.echo(f"wrote {plot_curves(named, out)}")
 
 
 data_app = typer.Typer(help="Datasets: check a copy of a real dataset.", no_args_is_help=True)
@@ -436,13 +402,9 @@ def data_check(
     body_model: BodyModelOption = None,
 ) -> None:
     """Validate a user's copy of a dataset (files, keys, shapes, frame counts, NaNs) and summarise it."""
-    from livehps.data.sources import DatasetFormatError, check
+    from livehps.data.sources import check
 
-    try:
-        summary = check(spec, _load_body(body_model))
-    except (DatasetFormatError, FileNotFoundError) as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    summary = check(spec, _load_body(body_model))
     typer.echo(f"{spec}: OK: {summary['sequences']} sequences, {summary['frames']} frames at {summary['fps']} Hz, "
                f"median {summary['points_per_frame_median']:.0f} points per frame, {summary['empty_frames']} empty "
                f"frames, shortest sequence {summary['shortest_sequence']} frames")  # fmt: skip
@@ -497,33 +459,28 @@ def capture_command(
     body_model: BodyModelOption = None,
 ) -> None:
     """Capture SMPL motion (pose, shape, translation) from a LiDAR recording."""
-    from livehps.capture import CaptureInputError, load_model, people_and_segments, read_input
+    from livehps.capture import load_model, people_and_segments, read_input
     from livehps.capture.export import check_outputs, write_outputs
     from livehps.capture.pipeline import capture_sequence
-    from livehps.models.checkpoint import CheckpointError
 
     body = _load_body(body_model)
-    try:
-        check_outputs(out, tuple(f for f in formats.split(",") if f), meshes, overwrite)
-        sequence = read_input(source, fps, topic, meta, sensor_height)
-        model = load_model(checkpoint, body, refine)
-        parts = people_and_segments(sequence, crop)
-        typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(parts)} part(s) to capture "
-                   f"({', '.join(stem for stem, _ in parts)})")  # fmt: skip
-        total_frames, total_seconds = 0, 0.0
-        for stem, person in parts:
-            result = capture_sequence(model, person, stride)
-            written = write_outputs(result, person.frames, person.timestamps, out, stem, body,
-                                    tuple(f for f in formats.split(",") if f), meshes)  # fmt: skip
-            total_frames += result.n_frames
-            total_seconds += result.stats["seconds"]
-            for note in result.notes:
-                typer.echo(f"  note: {note}")
-            typer.echo(f"  {stem}: {result.n_frames} frames ({result.stats['missing']} missing, "
-                       f"{result.stats['empty']} empty) -> {', '.join(p.name for p in written[:4])}")  # fmt: skip
-    except (CaptureInputError, CheckpointError, FileNotFoundError, ValueError) as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(2) from error
+    check_outputs(out, tuple(f for f in formats.split(",") if f), meshes, overwrite)
+    sequence = read_input(source, fps, topic, meta, sensor_height)
+    model = load_model(checkpoint, body, refine)
+    parts = people_and_segments(sequence, crop)
+    typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(parts)} part(s) to capture "
+               f"({', '.join(stem for stem, _ in parts)})")  # fmt: skip
+    total_frames, total_seconds = 0, 0.0
+    for stem, person in parts:
+        result = capture_sequence(model, person, stride)
+        written = write_outputs(result, person.frames, person.timestamps, out, stem, body,
+                                tuple(f for f in formats.split(",") if f), meshes)  # fmt: skip
+        total_frames += result.n_frames
+        total_seconds += result.stats["seconds"]
+        for note in result.notes:
+            typer.echo(f"  note: {note}")
+        typer.echo(f"  {stem}: {result.n_frames} frames ({result.stats['missing']} missing, "
+                   f"{result.stats['empty']} empty) -> {', '.join(p.name for p in written[:4])}")  # fmt: skip
     typer.echo(f"done: {total_frames} frames, {len(parts)} part(s), {total_frames / max(total_seconds, 1e-9):.0f} "
                f"frames/s captured, outputs in {out}")  # fmt: skip
 
@@ -690,6 +647,8 @@ def _install_error_handler(*apps: typer.Typer) -> None:
     for each in apps:
         for info in each.registered_commands:
             info.callback = _one_line_errors(info.callback)
+        if each.registered_callback is not None and each.registered_callback.callback is not None:
+            each.registered_callback.callback = _one_line_errors(each.registered_callback.callback)  # synth
         _install_error_handler(*(group.typer_instance for group in each.registered_groups))
 
 
