@@ -240,9 +240,10 @@ def velodyne_frames(path: Path, notes: list[str]) -> Iterator[Frame]:
     """One frame per rotation from the 1206-byte Velodyne data packets of a PCAP."""
     import velodyne_decoder as vd
 
-    payloads = [data for _, data in _udp_payloads(path) if len(data) == VELODYNE_PAYLOAD]
+    udp = _udp_payloads(path)
+    payloads = [data for _, data in udp if len(data) == VELODYNE_PAYLOAD]
     if not payloads:
-        ports = sorted({port for port, _ in _udp_payloads(path)})
+        ports = sorted({port for port, _ in udp})
         hint = " (Ouster ports: give its metadata JSON with --meta)" if set(ports) & set(OUSTER_PORTS) else ""
         raise CaptureInputError(
             f"{path}: no Velodyne data packets ({VELODYNE_PAYLOAD}-byte UDP payloads); UDP ports seen: {ports}{hint}"
