@@ -10,7 +10,7 @@ import time
 import torch
 
 from livehps.body import BodyModel
-from livehps.data.synth import assign_splits, load_synth_config, motion_library
+from livehps.data.synth import config_splits, load_synth_config
 from livehps.lidar.sensor import load_sensor
 from livehps.scene.compose import generate_sequence
 
@@ -21,7 +21,7 @@ def main(n_sequences: int = 6) -> None:
     for name in ("noisemotion", "clean"):
         config = load_synth_config(name)
         sensor = load_sensor(config.sensor)
-        clips = assign_splits(motion_library(config, body), config.split_ratio, config.seed)["train"]
+        clips = config_splits(config, body)["train"]
         generate_sequence(config, sensor, body, clips, (99, 0, 0))  # warm-up: mesh caches, Open3D
         start = time.perf_counter()
         frames = points = 0

@@ -78,8 +78,9 @@ def test_pointnet2_building_blocks():
 def test_baseline_loss_falls_on_a_tiny_split(tmp_path, split_path, body_b, architecture, small, paper):
     stages = [Stage("all", 40, ["tbt", "kpo", "smpl"], ["tracker", "optimizer", "translation", "rotation", "shape"],
                     lr=3e-3)]  # fmt: skip
-    config = TrainConfig(model=small, architecture=architecture, train_data=[str(split_path)], window=8,
-                         batch_size=4, stages=stages, warmup_steps=2, checkpoint_every=1000, threads=1)  # fmt: skip
+    config = TrainConfig(model=small, architecture=architecture, train_data=[str(split_path)],
+                         model_overrides={"window": 8}, batch_size=4, stages=stages, warmup_steps=2,
+                         checkpoint_every=1000, threads=1)  # fmt: skip
     torch.manual_seed(0)
     first = train(config, tmp_path / "a", body=body_b, progress=False, stop_after=1)
     last = train(config, tmp_path / "b", body=body_b, progress=False)
@@ -117,7 +118,7 @@ def test_ablate_trains_and_tables_each_variant(tmp_path, split_path):
     the window study reuses a run whose config it repeats."""
     from livehps.train.ablate import variant_config
 
-    config = {"model": "small", "window": 16, "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 100,
+    config = {"model": "small", "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 100,
               "validate_every": 1000, "threads": 1, "model_overrides": {"window": 16},
               "stages": [{"name": "guidance", "steps": 2, "losses": ["guidance"], "train": ["guidance"]},
                          {"name": "nvp_kpo", "steps": 2, "losses": ["nvp", "kpo"],
@@ -180,8 +181,9 @@ def test_lip_trains_with_imus_and_is_refused_by_capture(tmp_path, split_path, bo
     from livehps.capture.pipeline import capture_sequence
 
     stages = [Stage("all", 40, ["tbt", "smpl"], ["tracker", "imu", "rotation", "shape"], lr=3e-3)]
-    config = TrainConfig(model="lip-small", architecture="lip", train_data=[str(split_path)], window=8,
-                         batch_size=4, stages=stages, warmup_steps=2, checkpoint_every=1000, threads=1)  # fmt: skip
+    config = TrainConfig(model="lip-small", architecture="lip", train_data=[str(split_path)],
+                         model_overrides={"window": 8}, batch_size=4, stages=stages, warmup_steps=2,
+                         checkpoint_every=1000, threads=1)  # fmt: skip
     torch.manual_seed(0)
     first = train(config, tmp_path / "a", body=body_b, progress=False, stop_after=1)
     last = train(config, tmp_path / "b", body=body_b, progress=False)

@@ -52,7 +52,7 @@ def test_shipped_sensors_load_with_documented_patterns():
     assert len(first) == 24000 and not np.allclose(first, second)  # non-repetitive
     azimuth = np.degrees(np.arctan2(first[:, 1], first[:, 0]))
     assert np.abs(azimuth).max() <= 70.4 / 2 + 1e-6
-    with pytest.raises(ValueError, match="unknown sensor"):
+    with pytest.raises(ValueError, match="no such sensor"):
         load_sensor("os9-512")
 
 

@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,7 @@ from livehps.train.loop import (
     load_checkpoint,
     model_config,
     model_from_checkpoint,
+    save_model,
     set_trainable,
     step_losses,
 )
@@ -304,9 +306,9 @@ def make_split(tmp_path, sequences, name="train"):
 
 
 def tiny_train_yaml(tmp_path, data, steps=(3, 3)) -> str:
-    config = {"model": "small", "window": 8, "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 1,
+    config = {"model": "small", "batch_size": 2, "warmup_steps": 1, "checkpoint_every": 1,
               "validate_every": 100, "train_data": [str(data)], "threads": 1,
-              "model_overrides": {"attention_dim": 16, "feature_dim": 64},
+              "model_overrides": {"window": 8, "attention_dim": 16, "feature_dim": 64},
               "stages": [{"name": "guidance", "steps": steps[0], "losses": ["guidance"], "train": ["guidance"]},
                          {"name": "all", "steps": steps[1], "losses": ["distill", "tbt", "nvp", "kpo", "smpl"],
                           "train": ["tracker", "velocity", "optimizer", "rotation", "shape"]}]}  # fmt: skip
@@ -478,3 +480,34 @@ def test_resume_from_a_checkpoint_on_a_stage_boundary(tmp_path, sequences):
     assert whole["step"] == resumed["step"] == 4
     for key, value in whole["model"].items():
         assert torch.equal(value, resumed["model"][key]), key
+
+
+def test_training_starts_from_given_weights(tmp_path, sequences, body32):
+    """``train --init``: the run starts from the file's weights (a slim file: the guidance network
+    starts fresh), the stage's frozen modules keep them; another model config is refused by key."""
+    from livehps.config import to_dict
+    from livehps.train.loop import start_from
+
+    data = make_split(tmp_path, sequences)
+    config = tiny_train_yaml(tmp_path, data, steps=(1, 1))
+    subprocess.run([sys.executable, "-m", "livehps.cli", "train", "--config", config, "--out", str(tmp_path / "a")],
+                   check=True, capture_output=True)  # fmt: skip
+    slim = tmp_path / "slim.pt"
+    trained = model_from_checkpoint(tmp_path / "a" / "checkpoint.pt", body32)
+    save_model(slim, trained, "livehps++", body32)
+    settings = yaml.safe_load(Path(config).read_text())
+    settings["stages"] = [{"name": "solver", "steps": 1, "losses": ["smpl"], "train": ["rotation", "shape"]}]
+    Path(config).write_text(yaml.safe_dump(settings))
+    subprocess.run([sys.executable, "-m", "livehps.cli", "train", "--config", config, "--out", str(tmp_path / "b"),
+                    "--init", str(slim)], check=True, capture_output=True)  # fmt: skip
+    continued = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=True)["model"]
+    start = torch.load(slim, weights_only=True)["model"]
+    assert all(torch.equal(continued[k], v) for k, v in start.items() if k.startswith("tracker."))
+    assert any(not torch.equal(continued[k], v) for k, v in start.items() if k.startswith("rotation."))
+    model_cfg = model_config("small", settings["model_overrides"])
+    fresh = build_model("livehps++", model_cfg, body=body32)
+    assert start_from(fresh, str(slim), body32, "livehps++", model_cfg) == ["guidance"]
+    other = model_config("small", {**settings["model_overrides"], "kpo_window": 4})
+    with pytest.raises(CheckpointError, match="kpo_window"):
+        start_from(build_model("livehps++", other, body=body32), str(slim), body32, "livehps++", other)
+    assert to_dict(model_cfg)["feature_dim"] == 64

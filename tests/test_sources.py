@@ -145,7 +145,6 @@ def test_data_check_and_mixed_source_training(tmp_path, walk, body_s):
     assert [SynthSplit(p).n_sequences for p in paths] == [3, 1]
     config = {
         "model": "small",
-        "window": 8,
         "batch_size": 2,
         "warmup_steps": 1,
         "checkpoint_every": 100,

@@ -194,3 +194,75 @@ def test_two_workers_equal_one_and_stats_render_commands(tmp_path):
         assert image.n_frames == TINY["frames_per_sequence"]
     bad = runner.invoke(app, ["synth", "--config", "nosuchconfig", "--out", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "no such synth config" in bad.output
+
+
+def test_synth_clips_folder_of_bvh_files_writes_a_split_from_them(tmp_path, monkeypatch):
+    """``livehps synth --clips-test DIR``: a folder of BVH files (written as CMU's exporters do)
+    becomes the test split, recorded by name and digest in the manifest; ``--clips`` files join
+    the library and are split by clip group, never in two splits."""
+    from test_motion import write_cmu_bvh
+    from typer.testing import CliRunner
+
+    from livehps.cli import app
+    from livehps.motion.bvh import import_bvh
+    from livehps.motion.catalogue import file_digest
+
+    monkeypatch.setenv("LIVEHPS_CACHE", str(tmp_path / "cache"))
+    body = BodyModel()
+    held, more = tmp_path / "held", tmp_path / "more"
+    held.mkdir(), more.mkdir()
+    for k in range(2):
+        write_cmu_bvh(held / f"walk{k}.bvh", body, n_frames=40, frame_time="0.1")
+    for k in range(3):
+        write_cmu_bvh(more / f"mine{k}.bvh", body, n_frames=40, frame_time="0.1")
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump({**TINY, "sequences": {"train": 1, "test": 1}}))
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["synth", "--config", str(config), "--out", str(out), "--clips-test", str(held),
+                                      "--clips", str(more)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    manifest = __import__("json").loads((out / "manifest.json").read_text())
+    assert manifest["clips"]["test"] == ["held_walk0", "held_walk0_mirror", "held_walk1", "held_walk1_mirror"]
+    mine = {f"more_mine{k}" for k in range(3)}
+    where = {split: mine & set(names) for split, names in manifest["clips"].items()}
+    assert set().union(*where.values()) == mine and not where["test"]  # split by clip, none in the fixed test
+    assert sum(len(names) for names in where.values()) == 3
+    files = {entry["name"]: entry["sha256"] for entry in manifest["clip_files"]}
+    assert files["held_walk1"] == file_digest(held / "walk1.bvh") and len(files) == 5
+    # the test sequence's articulation is the BVH motion (10 Hz as written: frames taken, not blended)
+    test = SynthSplit(out / "test.h5")
+    poses = test.window(0, 0, TINY["frames_per_sequence"])["poses"][:, 1:22]
+    source = import_bvh(held / "walk0.bvh", body).poses[:, 1:22]
+    nearest = np.abs(poses[:, None] - source[None]).max(axis=(2, 3)).min(1)
+    assert np.median(nearest) < 1e-3, nearest
+    missing = CliRunner().invoke(app, ["synth", "--config", str(config), "--out", str(tmp_path / "x"),
+                                       "--clips", str(tmp_path / "nowhere")])  # fmt: skip
+    assert missing.exit_code == 2 and "nowhere" in missing.output and "Traceback" not in missing.output
+
+
+def test_library_split_stays_when_user_clips_join_and_train_only_groups_train(tmp_path):
+    def fake(names):
+        return [type("Clip", (), {"name": name})() for name in names]
+
+    library = [f"lib{i}" for i in range(20)]
+    ratios = {"train": 0.7, "val": 0.15, "test": 0.15}
+    alone = assign_splits(fake(library), ratios, seed=0)
+    user = tmp_path / "u"
+    user.mkdir()
+    for side in "ab":
+        for k in range(6):
+            (user / f"p{side}_{k}.bvh").touch()  # only the names are read to split
+    config = SynthConfig(clips=[str(user)], train_only_clips=["lib1*"], same_split=[r"u_p[ab]_(\d)"])
+    pairs = [f"u_p{side}_{k}" for side in "ab" for k in range(6)]
+    joined = assign_splits(fake(library + pairs), ratios, seed=0, config=config)
+    for split in ("train", "val", "test"):  # the library's split is the one it had alone, train-only moved
+        expected = {c.name for c in alone[split]}
+        if split == "train":
+            expected |= {n for n in library if n.startswith("lib1")}
+        else:
+            expected -= {n for n in library if n.startswith("lib1")}
+        assert {c.name for c in joined[split]} & set(library) == expected
+        assert any(c.name in pairs for c in joined[split])  # user clips are cut by the ratios too
+    for k in range(6):  # the two partners of one trial share a split
+        homes = {s for s, clips in joined.items() for c in clips if c.name in (f"u_pa_{k}", f"u_pb_{k}")}
+        assert len(homes) == 1

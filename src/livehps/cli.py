@@ -125,19 +125,9 @@ def motion_import(
 ) -> None:
     """Import a BVH, DeepMimic .txt, AMASS .npz or SURREAL .mat file as a clip on the body model."""
     from livehps.motion import save_clip
-    from livehps.motion.amass import import_surreal
-    from livehps.motion.bvh import import_bvh
-    from livehps.motion.deepmimic import import_deepmimic
+    from livehps.motion.catalogue import import_motion
 
-    body = _load_body(body_model)
-    if source.suffix.lower() == ".bvh":
-        clip = import_bvh(source, body, mapping)
-    elif source.suffix == ".txt":
-        clip = import_deepmimic(source, body)
-    elif source.suffix == ".mat":
-        clip = import_surreal(source)
-    else:
-        clip = _load_clip(source)
+    clip = import_motion(source, _load_body(body_model), mapping)
     typer.echo(f"wrote {save_clip(clip, out)}: {clip.n_frames} frames at {clip.fps:g} Hz")
 
 
@@ -147,12 +137,16 @@ def motion_build(
     fps: Annotated[float, typer.Option(help="Target frame rate (Hz).")] = 10.0,
     procedural: Annotated[int, typer.Option(help="Number of procedural clips.")] = 12,
     seed: int = 0,
+    clips: Annotated[
+        list[str] | None, typer.Option(help="Your own motion files or folders (BVH, AMASS .npz), repeatable.")
+    ] = None,
     body_model: BodyModelOption = None,
 ) -> None:
-    """Import every shipped clip plus a seeded procedural set; print totals by source."""
+    """Import every shipped clip, a seeded procedural set and your own clips; print totals by source."""
     from livehps.motion.catalogue import build_catalogue
 
-    totals = build_catalogue(out, _load_body(body_model), fps=fps, n_procedural=procedural, seed=seed)
+    totals = build_catalogue(out, _load_body(body_model), fps=fps, n_procedural=procedural, seed=seed,
+                             clips=list(clips or []))  # fmt: skip
     typer.echo(f"{totals['clips']} clips, {totals['minutes']} minutes at {fps:g} Hz in {out}")
     for source, figures in totals["by_source"].items():
         typer.echo(f"  {source}: {figures['clips']} clips, {figures['minutes']:.2f} min")
@@ -166,6 +160,16 @@ def synth(
     workers: Annotated[int, typer.Option(help="Worker processes (one core each).")] = 1,
     shard: Annotated[str, typer.Option(help="i/n: generate only this slice of the sequences.")] = "0/1",
     sequences: Annotated[str, typer.Option(help="Override sequence counts, e.g. train=8,val=2,test=2.")] = "",
+    clips: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Your own motion (BVH, AMASS .npz, clip .npz; a file or a folder, repeatable): "
+            "added to the config's library and split by clip."
+        ),
+    ] = None,  # fmt: skip
+    clips_test: Annotated[
+        list[str] | None, typer.Option(help="Motion files or folders that form the test split (and only it).")
+    ] = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Generate (or resume) the splits of a synthesis config; merge each complete split."""
@@ -181,6 +185,8 @@ def synth(
         overrides["sequences"] = {k: int(v) for k, v in (item.split("=") for item in sequences.split(","))}
     index, count = (int(v) for v in shard.split("/"))
     cfg = load_synth_config(config, overrides)
+    cfg.clips = cfg.clips + [str(Path(c).resolve()) for c in clips or []]
+    cfg.clips_test = cfg.clips_test + [str(Path(c).resolve()) for c in clips_test or []]
     merged = run(cfg, out, workers=workers, shard=(index, count), body_path=str(body_model) if body_model else None)
     for split, frames in merged.items():
         typer.echo(f"{split}: {frames} frames -> {out / (split + '.h5')}")
@@ -246,6 +252,9 @@ def train_command(
     data: Annotated[str, typer.Option(help="Training data, comma-separated: <split>.h5 or SOURCE:PATH.")] = "",
     val: Annotated[str, typer.Option(help="Validation data, comma-separated (as --data).")] = "",
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.pt.")] = False,
+    init: Annotated[
+        str, typer.Option(help="Start from these weights (same architecture and model config): continued training.")
+    ] = "",
     body_model: BodyModelOption = None,
 ) -> None:
     """Train a model with the staged schedule (torchrun for several processes)."""
@@ -258,6 +267,8 @@ def train_command(
         overrides["train_data"] = resolve_data(data.split(","), out / "data", body)
     if val:
         overrides["val_data"] = resolve_data(val.split(","), out / "data", body)
+    if init:
+        overrides["init"] = init
     cfg = train_config(config, overrides)
     if not cfg.train_data:
         typer.echo("error: no training data (--data DIR/train.h5)", err=True)

@@ -11,6 +11,19 @@ from typing import Any, TypeVar
 import yaml
 
 T = TypeVar("T")
+CONFIG_ROOT = Path(__file__).resolve().parent / "configs"
+
+
+def named_yaml(folder: Path, name_or_path: str | os.PathLike, what: str) -> Path:
+    """The one name-to-file lookup: a bare name is ``folder/<name>.yaml`` (a shipped config, model,
+    schedule or sensor), anything with a suffix is a path; an unknown name lists the shipped ones."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = folder / f"{name_or_path}.yaml"
+    if not path.exists():
+        shipped = sorted(p.stem for p in folder.glob("*.yaml"))
+        raise ValueError(f"{name_or_path}: no such {what} (shipped: {shipped}, or a YAML path)")
+    return path
 
 
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:

@@ -7,6 +7,7 @@ the same arrays as one uninterrupted run.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing
 import re
@@ -18,25 +19,19 @@ import numpy as np
 from livehps.body import BodyModel
 from livehps.config import to_dict
 from livehps.data.storage import merge_split, part_path, write_part
-from livehps.motion.catalogue import library_clips
+from livehps.motion.catalogue import file_digest, library_clips, motion_files
 from livehps.motion.clip import MotionClip
 from livehps.scene.config import SynthConfig
 
 # ood: clips unlike any training motion (crawl, roll, ...), held out of every other split and reported apart
 SPLITS = ("train", "val", "test", "ood")
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "synth"
 
 
 def load_synth_config(name_or_path: str, overrides: dict | None = None) -> SynthConfig:
     """A shipped config by name (noisemotion, clean, freemotion-like) or a YAML path."""
-    from livehps.config import load_config
+    from livehps.config import CONFIG_ROOT, load_config, named_yaml
 
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = CONFIG_DIR / f"{name_or_path}.yaml"
-    if not path.exists():
-        shipped = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
-        raise ValueError(f"{name_or_path}: no such synth config (shipped: {shipped}, or a YAML path)")
+    path = named_yaml(CONFIG_ROOT / "synth", name_or_path, "synth config")
     return load_config(SynthConfig, path, overrides)
 
 
@@ -51,28 +46,66 @@ def config_of(out: Path) -> SynthConfig:
 
 
 def motion_library(config: SynthConfig, body: BodyModel) -> list[MotionClip]:
-    """Every shipped real clip (and its mirror) plus ``procedural_clips`` seeded procedural ones."""
-    return library_clips(body, config.procedural_clips, config.split_seed)
+    """Every shipped real clip (and its mirror), ``procedural_clips`` seeded procedural ones, and
+    the user's motion files (``clips`` and ``clips_test``)."""
+    return library_clips(body, config.procedural_clips, config.split_seed, clips=config.clips + config.clips_test)
 
 
-def clip_group(name: str) -> str:
-    """A clip's source identity: mirrors and speed variants belong with their original."""
-    return re.sub(r"(_mirror|_x[0-9.]+)+$", "", name)
+def clip_group(name: str, same_split: list[str] | tuple[str, ...] = ()) -> str:
+    """A clip's source identity: mirrors and speed variants belong with their original, and clips
+    matching one ``same_split`` regex with equal captured groups belong together."""
+    base = re.sub(r"(_mirror|_x[0-9.]+)+$", "", name)
+    for index, pattern in enumerate(same_split):
+        match = re.fullmatch(pattern, base)
+        if match:
+            return f"same_split{index}:" + "|".join(match.groups())
+    return base
 
 
-def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int,
-                  ood: tuple[str, ...] | list[str] = ()) -> dict[str, list[MotionClip]]:  # fmt: skip
-    """Clip groups named in ``ood`` form the ood split; the others are shuffled (seeded) and cut by
-    ``ratios``; val and test get at least one group each."""
-    ood_groups = {clip_group(c.name) for c in clips} & set(ood)
-    groups = sorted({clip_group(c.name) for c in clips} - ood_groups)
+def _cut(groups: list[str], ratios: dict[str, float], seed: int, with_test: bool = True) -> dict[str, set[str]]:
+    """Shuffle ``groups`` (seeded) and cut them by ``ratios``; val (and test) get at least one."""
     order = np.random.default_rng(seed).permutation(len(groups))
     shuffled = [groups[i] for i in order]
     n_val = max(1, round(ratios.get("val", 0) * len(groups)))
-    n_test = max(1, round(ratios.get("test", 0) * len(groups)))
-    chosen = {"test": set(shuffled[:n_test]), "val": set(shuffled[n_test : n_test + n_val]),
-              "train": set(shuffled[n_test + n_val :]), "ood": ood_groups}  # fmt: skip
-    return {split: [c for c in clips if clip_group(c.name) in chosen[split]] for split in SPLITS}
+    n_test = max(1, round(ratios.get("test", 0) * len(groups))) if with_test else 0
+    return {"test": set(shuffled[:n_test]), "val": set(shuffled[n_test : n_test + n_val]),
+            "train": set(shuffled[n_test + n_val :])}  # fmt: skip
+
+
+def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int, ood: tuple[str, ...] | list[str] = (),
+                  config: SynthConfig | None = None) -> dict[str, list[MotionClip]]:  # fmt: skip
+    """Clip groups named in ``ood`` form the ood split and the ``config.clips_test`` files the test
+    split. The library's groups and the user's (``config.clips``) are each shuffled (seeded) and cut
+    by ``ratios``, apart, so that adding user clips leaves the library's split as it was (a model
+    trained before on the library never meets one of its training clips in a test). Groups
+    matching ``config.train_only_clips`` that fall in val or test train instead."""
+    from fnmatch import fnmatch
+
+    same = config.same_split if config else ()
+    every = {clip_group(c.name, same) for c in clips}
+    ood_groups = every & set(ood)
+
+    def groups_of(specs: list[str]) -> set[str]:
+        return {clip_group(name, same) for _, name in motion_files(specs)}
+
+    fixed_test = groups_of(config.clips_test) if config else set()
+    user = groups_of(config.clips) - fixed_test - ood_groups if config else set()
+    library = every - ood_groups - fixed_test - user
+    chosen = {"train": set(), "val": set(), "test": set(fixed_test), "ood": ood_groups}
+    for pool in (library, user):
+        if pool:
+            for split, groups in _cut(sorted(pool), ratios, seed, with_test=not fixed_test).items():
+                chosen[split] |= groups
+    for split in ("val", "test"):
+        moved = {g for g in chosen[split] for p in (config.train_only_clips if config else ()) if fnmatch(g, p)}
+        chosen[split] -= moved
+        chosen["train"] |= moved
+    return {split: [c for c in clips if clip_group(c.name, same) in chosen[split]] for split in SPLITS}
+
+
+def config_splits(config: SynthConfig, body: BodyModel) -> dict[str, list[MotionClip]]:
+    """The clips of every split of ``config`` (the library, split by clip group)."""
+    return assign_splits(motion_library(config, body), config.split_ratio, config.split_seed, config.ood_clips, config)
 
 
 _WORKER: dict = {}
@@ -87,8 +120,7 @@ def _init_worker(config: SynthConfig, body_path: str | None) -> None:
     torch.set_num_threads(1)
     body = BodyModel.from_file(body_path)
     _WORKER.update(config=config, body=body, sensor=load_sensor(config.sensor),
-                   splits=assign_splits(motion_library(config, body), config.split_ratio, config.split_seed,
-                                        config.ood_clips),
+                   splits=config_splits(config, body),
                    shapenet=shapenet_models(config.shapenet_dir) if config.shapenet_dir else None)  # fmt: skip
 
 
@@ -103,6 +135,13 @@ def _generate(job: tuple[str, int, str]) -> str:
     return split
 
 
+def clip_digest(clip: MotionClip) -> str:
+    """SHA-256 (16 hex digits) of a clip's motion: poses, trans and rate as float64."""
+    digest = hashlib.sha256(np.ascontiguousarray(clip.poses, np.float64).tobytes())
+    digest.update(np.ascontiguousarray(clip.trans, np.float64).tobytes() + np.float64(clip.fps).tobytes())
+    return digest.hexdigest()[:16]
+
+
 def write_manifest(out: Path, config: SynthConfig, body: BodyModel, splits: dict[str, list[MotionClip]]) -> None:
     versions = {}
     for package in ("livehps", "numpy", "torch", "open3d-cpu", "fpsample", "h5py", "trimesh", "pybullet"):
@@ -112,7 +151,10 @@ def write_manifest(out: Path, config: SynthConfig, body: BodyModel, splits: dict
             versions[package] = None
     manifest = {"config": to_dict(config), "body_model": {"path": body.data_path, "digest": body.digest},
                 "versions": versions, "seed_key": "(config.seed, split index in (train, val, test), sequence index)",
-                "clips": {split: sorted({c.name for c in clips}) for split, clips in splits.items()}}  # fmt: skip
+                "clips": {split: sorted({c.name for c in clips}) for split, clips in splits.items()},
+                "clip_digests": {c.name: clip_digest(c) for clips in splits.values() for c in clips},
+                "clip_files": [{"file": str(path.resolve()), "name": name, "sha256": file_digest(path)}
+                               for path, name in motion_files(config.clips + config.clips_test)]}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
 
@@ -129,7 +171,7 @@ def run(config: SynthConfig, out: Path, workers: int = 1, shard: tuple[int, int]
     from tqdm import tqdm
 
     body = BodyModel.from_file(body_path)
-    splits = assign_splits(motion_library(config, body), config.split_ratio, config.split_seed, config.ood_clips)
+    splits = config_splits(config, body)
     for split in SPLITS:
         if config.sequences.get(split, 0) and not splits[split]:
             raise ValueError(f"split {split!r} has no clips: add clips (procedural_clips) or lower its ratio")

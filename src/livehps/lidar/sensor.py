@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from livehps.config import named_yaml
+
 SENSOR_DIR = Path(__file__).parent / "sensors"
 
 
@@ -96,11 +98,7 @@ def available_sensors() -> list[str]:
 
 def load_sensor(name_or_path: str | os.PathLike) -> Sensor:
     """A shipped sensor by name (``os1-128``, ``vlp-16``, ...) or a YAML file of the same layout."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = SENSOR_DIR / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise ValueError(f"unknown sensor {name_or_path!r}; shipped: {available_sensors()} (or a YAML path)")
+    path = named_yaml(SENSOR_DIR, name_or_path, "sensor")
     spec = yaml.safe_load(path.read_text())
     common = dict(
         name=spec["name"],

@@ -22,17 +22,13 @@ from torch import nn
 
 import livehps
 from livehps.body import BodyModel
-from livehps.config import from_dict, load_config
+from livehps.config import CONFIG_ROOT, from_dict, load_config, named_yaml
 from livehps.models.registry import build_model, config_class
-
-CONFIG_ROOT = Path(__file__).resolve().parents[1] / "configs"
 
 
 def model_config(name_or_path: str, overrides: dict | None = None, architecture: str = "livehps++"):
     """A model config by name (``configs/model/<name>.yaml``) or path, as ``architecture``'s dataclass."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = CONFIG_ROOT / "model" / f"{name_or_path}.yaml"
+    path = named_yaml(CONFIG_ROOT / "model", name_or_path, "model config")
     return load_config(config_class(architecture), path, overrides)
 
 

@@ -1,43 +1,127 @@
-"""The motion catalogue: every shipped real clip plus a seeded procedural set, with an index."""
+"""The motion catalogue: every shipped real clip plus a seeded procedural set, with an index, and
+the user's own motion files (BVH, AMASS ``.npz``, our clips, DeepMimic ``.txt``, SURREAL ``.mat``)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 from pathlib import Path
 
 from livehps.body import BodyModel
 from livehps.motion import deepmimic, procedural
-from livehps.motion.clip import MotionClip, save_clip
+from livehps.motion.clip import MotionClip, MotionFileError, load_clip, save_clip
 from livehps.motion.ops import mirror, resample
+
+MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
+
+
+def clip_cache() -> Path:
+    """Where imported user clips are kept, keyed by file digest, body model and rate (retargeting a
+    BVH costs seconds): ``$LIVEHPS_CACHE/clips``, by default ``~/.cache/livehps/clips``."""
+    return Path(os.environ.get("LIVEHPS_CACHE", Path.home() / ".cache" / "livehps")) / "clips"
+
+
+def import_motion(
+    path: str | os.PathLike, body: BodyModel, mapping: str = "auto", fps: float | None = None
+) -> MotionClip:
+    """One motion file as a clip on ``body``, by suffix: ``.bvh`` (retargeted; ``mapping`` as in
+    ``import_bvh``; ``fps``: decimated to about that rate first), DeepMimic ``.txt``, SURREAL
+    ``.mat``, AMASS or our ``.npz``."""
+    from livehps.motion.amass import import_surreal
+    from livehps.motion.bvh import import_bvh
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".bvh":
+        return import_bvh(path, body, mapping, fps=fps)
+    if suffix == ".txt":
+        return deepmimic.import_deepmimic(path, body)
+    if suffix == ".mat":
+        return import_surreal(path)
+    if suffix == ".npz":
+        return load_clip(path)
+    raise MotionFileError(f"{path}: not a motion file (known: {', '.join(MOTION_SUFFIXES)})")
+
+
+def motion_files(specs: list[str]) -> list[tuple[Path, str]]:
+    """(file, clip name) of every motion file that ``specs`` name: files as given (named by their
+    stem), folders searched recursively, sorted (named ``<folder>_<stem>``, e.g. ``cmu_02_01``)."""
+    files: list[tuple[Path, str]] = []
+    for spec in specs:
+        path = Path(spec).expanduser()
+        if path.is_dir():
+            found = sorted(p for p in path.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES and p.is_file())
+            if not found:
+                raise MotionFileError(f"{path}: no motion files in this folder ({', '.join(MOTION_SUFFIXES)})")
+            files += [(p, f"{path.resolve().name}_{p.stem}") for p in found]
+        elif path.is_file():
+            files.append((path, path.stem))
+        else:
+            raise MotionFileError(f"{path}: no such motion file or folder (a --clips source)")
+    return files
+
+
+def file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirrors: bool = True,
+               cache: Path | None | bool = True) -> list[MotionClip]:  # fmt: skip
+    """Every motion file that ``specs`` name (``motion_files``), imported onto ``body`` (BVH
+    decimated to about ``fps`` before retargeting), with its mirror. Imports are cached by file
+    digest in ``cache`` (True: ``clip_cache()``; False or None: no cache). Two files with one name
+    are refused (their splits would be one clip group)."""
+    cache = clip_cache() if cache is True else (cache or None)
+    files = motion_files(specs)
+    names = [name for _, name in files]
+    for name in names:
+        if names.count(name) > 1:
+            twins = [str(path) for path, other in files if other == name]
+            raise MotionFileError(f"two motion files make the clip name {name!r}: {twins}; rename one")
+    clips: list[MotionClip] = []
+    for path, name in files:
+        key = hashlib.sha256(f"{file_digest(path)}|{body.digest}|{fps}".encode()).hexdigest()[:20]
+        cached = cache / f"{key}.npz" if cache is not None else None
+        if cached is not None and cached.exists():
+            clip = load_clip(cached)
+        else:
+            clip = import_motion(path, body, fps=fps)
+            if cached is not None:
+                save_clip(clip, cached)
+        clip.name = name
+        clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
+    return clips
 
 
 def library_clips(
-    body: BodyModel, n_procedural: int = 12, seed: int = 0, with_mirrors: bool = True
+    body: BodyModel, n_procedural: int = 12, seed: int = 0, with_mirrors: bool = True, clips: list[str] = ()
 ) -> list[MotionClip]:
     """Every shipped real clip (and its mirror) plus ``n_procedural`` seeded procedural clips
-    (walk, run and random joint motion in turn), at their native rates."""
-    clips: list[MotionClip] = []
+    (walk, run and random joint motion in turn), at their native rates, plus the motion files and
+    folders ``clips`` names (``user_clips``)."""
+    library: list[MotionClip] = []
     if not deepmimic.pybullet_available():  # a source that silently vanished would change every split
         raise RuntimeError("the DeepMimic clips come from the pybullet package, which is not installed "
                            "(pip install pybullet==3.2.7; a runtime dependency of livehps)")  # fmt: skip
     for path in deepmimic.clip_paths():
         clip = deepmimic.import_deepmimic(path, body)
-        clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
+        library += [clip, mirror(clip, body)] if with_mirrors else [clip]
     for index in range(n_procedural):
         clip_seed = seed * 1000 + index
         if index % 3 == 0:
-            clips.append(procedural.locomotion(clip_seed, body, gait="walk"))
+            library.append(procedural.locomotion(clip_seed, body, gait="walk"))
         elif index % 3 == 1:
-            clips.append(procedural.locomotion(clip_seed, body, gait="run"))
+            library.append(procedural.locomotion(clip_seed, body, gait="run"))
         else:
-            clips.append(procedural.random_joint_motion(clip_seed, body))
-    return clips
+            library.append(procedural.random_joint_motion(clip_seed, body))
+    return library + user_clips(list(clips), body, with_mirrors=with_mirrors)
 
 
 def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 12, seed: int = 0,
-                    with_mirrors: bool = True) -> dict:  # fmt: skip
+                    with_mirrors: bool = True, clips: list[str] = ()) -> dict:  # fmt: skip
     """Write clips (resampled to ``fps``) and ``index.json`` under ``out``; returns the totals."""
-    clips = library_clips(body, n_procedural, seed, with_mirrors)
+    clips = library_clips(body, n_procedural, seed, with_mirrors, clips)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
     for clip in clips:

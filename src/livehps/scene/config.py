@@ -49,6 +49,13 @@ class SynthConfig:
     ood_clips: list[str] = field(default_factory=lambda: [
         "deepmimic_backflip", "deepmimic_cartwheel", "deepmimic_crawl", "deepmimic_roll",
         "deepmimic_getup_facedown", "deepmimic_getup_faceup"])  # fmt: skip
+    # the user's own motion (files or folders: BVH, AMASS .npz, our clips), split by clip with the rest
+    clips: list[str] = field(default_factory=list)
+    clips_test: list[str] = field(default_factory=list)  # motion files that form the test split, and only it
+    # clip groups (fnmatch patterns) that only train: synthetic coverage, not an activity to score
+    train_only_clips: list[str] = field(default_factory=list)
+    # regexes: clips whose names match one with equal captured groups share a split (e.g. dance partners)
+    same_split: list[str] = field(default_factory=list)
     static: StaticObjects = field(default_factory=StaticObjects)
     dynamic: DynamicObjects = field(default_factory=DynamicObjects)
     occluder_prob: float = 0.0

@@ -46,8 +46,7 @@ class TrainConfig:
     model_overrides: dict = field(default_factory=dict)  # e.g. {optimizer: short} for the ablations
     architecture: str = "livehps++"
     train_data: list[str] = field(default_factory=list)  # <split>.h5 files
-    val_data: list[str] = field(default_factory=list)
-    window: int = 32
+    val_data: list[str] = field(default_factory=list)  # windows of the model config's length (``window``)
     batch_size: int = 8
     stages: list[Stage] = field(default_factory=paper_stages)
     weight_decay: float = 1e-4
@@ -61,3 +60,6 @@ class TrainConfig:
     val_windows: int = 64
     seed: int = 0
     threads: int = 0  # torch threads, 0 = default
+    # weights to start from (a checkpoint or shipped weights of the same architecture and model
+    # config): continued training; modules the file lacks (a slim file's guidance) start fresh
+    init: str = ""

@@ -21,10 +21,9 @@ import torch
 from torch import nn
 
 from livehps.body import BodyModel
-from livehps.config import load_config
+from livehps.config import CONFIG_ROOT, load_config, named_yaml
 from livehps.models import build_model
 from livehps.models.checkpoint import (  # noqa: F401  (re-exported: the trainer's callers load through it)
-    CONFIG_ROOT,
     CheckpointError,
     code_version,
     load_checkpoint,
@@ -42,10 +41,7 @@ from livehps.train.losses import LossWeights, guidance_loss, network_losses
 
 
 def train_config(name_or_path: str, overrides: dict | None = None) -> TrainConfig:
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = CONFIG_ROOT / "train" / f"{name_or_path}.yaml"
-    return load_config(TrainConfig, path, overrides)
+    return load_config(TrainConfig, named_yaml(CONFIG_ROOT / "train", name_or_path, "train config"), overrides)
 
 
 def stage_at(stages: list[Stage], step: int) -> tuple[int, int]:
@@ -219,6 +215,28 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     )
 
 
+def start_from(model: nn.Module, path: str, body: BodyModel, architecture: str, model_cfg: ModelConfig) -> list[str]:
+    """Load ``path``'s weights into ``model`` for continued training; returns the modules that start
+    fresh because the file lacks them (only the training-only guidance network may be absent)."""
+    from livehps.config import to_dict
+
+    state = load_checkpoint(path, body)
+    if state["architecture"] != architecture:
+        raise CheckpointError(f"{path}: a {state['architecture']} checkpoint cannot start a {architecture} run")
+    ours = {k: v for k, v in to_dict(model_cfg).items() if k != "use_guidance"}
+    theirs = {k: v for k, v in state["model_config"].items() if k != "use_guidance"}
+    differ = sorted(k for k in ours.keys() | theirs.keys() if ours.get(k) != theirs.get(k))
+    if differ:
+        raise CheckpointError(f"{path}: model config differs from the run's in {differ}")
+    weights = {k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()}
+    result = model.load_state_dict(weights, strict=False)
+    missing = sorted({key.split(".")[0] for key in result.missing_keys})
+    if result.unexpected_keys or set(missing) - {"guidance"}:
+        raise CheckpointError(f"{path}: weights do not fit the run's model (missing {missing}, "
+                              f"unexpected {result.unexpected_keys[:5]})")  # fmt: skip
+    return missing
+
+
 def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel | None = None, progress: bool = True,
           stop_after: int | None = None) -> dict[str, float]:  # fmt: skip
     """Run (or continue) the schedule; returns the last losses and validation figures."""
@@ -237,8 +255,9 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     model = build_model(config.architecture, model_cfg, body=body)
     check_stages(model, config.stages, config.architecture)
     with_imu = model.uses_imu
-    dataset = WindowDataset(config.train_data, config.window, stride=max(1, config.window // 4), with_imu=with_imu)
-    val_dataset = WindowDataset(config.val_data, config.window, with_imu=with_imu) if config.val_data else None
+    window = model_cfg.window  # the model's window is the one source of truth for the training windows
+    dataset = WindowDataset(config.train_data, window, stride=max(1, window // 4), with_imu=with_imu)
+    val_dataset = WindowDataset(config.val_data, window, with_imu=with_imu) if config.val_data else None
     checkpoint = out / "checkpoint.pt"
     step, optimizer_state = 0, None
     if resume and checkpoint.exists():
@@ -248,6 +267,8 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         if step and stage_at(config.stages, step - 1)[0] != stage_at(config.stages, step)[0]:
             optimizer_state = None  # saved at a stage boundary: the next stage starts a fresh optimiser anyway
         torch.set_rng_state(state["rng"])
+    if config.init and step == 0:
+        start_from(model, config.init, body, config.architecture, model_cfg)
     wrapped = model
     if world_size > 1:
         wrapped = nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)

@@ -8,3 +8,7 @@ distance_m: [5.0, 25.0]
 static: {count: [0, 0]}
 dynamic: {count: [0, 0]}
 occluder_prob: 0.0
+# random joint motion covers poses for training; it is no activity a test should score (issue 14)
+train_only_clips: ["procedural_joints_*"]
+# CMU subjects 60 and 61 dance salsa together: the same trial of both partners shares a split
+same_split: ["cmu_6[01]_(\\d+)"]

@@ -9,3 +9,7 @@ distance_m: [5.0, 25.0]
 static: {count: [1, 3], contact_prob: 0.5, near_m: [0.2, 1.0], scale: [0.7, 1.3]}
 dynamic: {count: [1, 2], pass_m: [0.2, 1.2]}
 occluder_prob: 0.3
+# random joint motion covers poses for training; it is no activity a test should score (issue 14)
+train_only_clips: ["procedural_joints_*"]
+# CMU subjects 60 and 61 dance salsa together: the same trial of both partners shares a split
+same_split: ["cmu_6[01]_(\\d+)"]

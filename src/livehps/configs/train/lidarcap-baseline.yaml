@@ -1,7 +1,6 @@
 # The LiDARCap baseline at the default model's budget (1,600 steps x batch 8): tracker, then end to end.
 architecture: lidarcap
 model: lidarcap-small
-window: 32
 batch_size: 8
 vertex_stride: 4
 warmup_steps: 100

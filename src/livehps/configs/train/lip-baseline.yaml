@@ -2,7 +2,6 @@
 # tracker (joints + translation, IMU fusion) -> solver -> end-to-end.
 architecture: lip
 model: lip-small
-window: 32
 batch_size: 8
 vertex_stride: 4
 warmup_steps: 100

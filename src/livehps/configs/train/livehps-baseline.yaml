@@ -3,7 +3,6 @@
 # tracker -> refinement + translation -> solver -> end-to-end.
 architecture: livehps
 model: livehps-small
-window: 32
 batch_size: 16
 vertex_stride: 8
 warmup_steps: 100

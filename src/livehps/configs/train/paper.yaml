@@ -1,7 +1,6 @@
 # The paper's setting (GPU): batch 64, L = 32, lr 1e-3, AdamW; the staged schedule (the paper is
 # silent on stage lengths: about 200 epochs over the stages for a NoiseMotion-sized set).
 model: paper
-window: 32
 batch_size: 64
 warmup_steps: 500
 checkpoint_every: 1000

@@ -1,6 +1,5 @@
 # CPU-sized schedule for the small model: the paper's stages, fewer steps.
 model: small
-window: 32
 batch_size: 8
 vertex_stride: 4  # the vertex loss on every 4th vertex: a CPU-cost estimate of lambda7 * L(V)
 warmup_steps: 50
