@@ -47,6 +47,31 @@ def test_registry_lists_every_model():
     assert {"livehps++", "livehps", "lidarcap"} <= set(available_models())
 
 
+@pytest.mark.parametrize("architecture", ["livehps++", "livehps", "lidarcap", "lip"])
+def test_every_model_returns_the_typed_output(body_b, architecture):
+    """The model contract (``models/head.ModelOutput``): every key a forward returns is declared,
+    every required key is there with the documented shape, and ``infer`` gives ``Inference``."""
+    from typing import get_type_hints
+
+    from livehps.models.head import Inference, ModelOutput
+
+    small = {"livehps++": "small"}.get(architecture, f"{architecture}-small")
+    model = build_model(architecture, model_config(small, {"window": 8}, architecture), body=body_b).eval()
+    points, loc = torch.randn(2, 8, 256, 3) * 0.3, torch.randn(2, 8, 3) + torch.tensor([6.0, 0.0, 0.0])
+    inputs = {"imu": torch.randn(2, 8, 4, 12)} if model.uses_imu else {}
+    with torch.no_grad():
+        out = model(points, loc, **inputs)
+    declared = set(get_type_hints(ModelOutput))
+    assert set(out) <= declared, set(out) - declared
+    assert ModelOutput.__required_keys__ <= set(out), ModelOutput.__required_keys__ - set(out)
+    shapes = {"joints_tbt": (2, 8, 24, 3), "joints_kpo": (2, 8, 24, 3), "translation_kpo": (2, 8, 3),
+              "offset_kpo": (2, 8, 3), "rot6d": (2, 8, 24, 6), "rotmat": (2, 8, 24, 3, 3), "betas": (2, 10),
+              "smpl_trans": (2, 8, 3), "smpl_joints": (2, 8, 24, 3)}  # fmt: skip
+    assert {key: tuple(out[key].shape) for key in shapes} == shapes
+    assert torch.allclose(out["offset_kpo"], loc - out["translation_kpo"], atol=1e-5)
+    assert set(model.infer(points, loc, **inputs)) == set(get_type_hints(Inference))
+
+
 @pytest.mark.parametrize(("architecture", "small", "paper"), BASELINES)
 def test_baseline_shapes_and_paper_sizes(body_b, architecture, small, paper):
     model = build_model(architecture, model_config(small, {}, architecture), body=body_b).eval()

@@ -29,7 +29,7 @@ from livehps.body.skeleton import N_JOINTS, PARENTS
 from livehps.models import frames
 from livehps.models.blocks import BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.config import ModelConfig
-from livehps.models.head import BodyModelHead
+from livehps.models.head import BodyModelHead, ModelOutput
 from livehps.models.layers import mlp
 from livehps.models.registry import register
 from livehps.preprocess import translation_offset
@@ -54,7 +54,7 @@ class LiveHPS(BodyModelHead):
         nn.init.zeros_(self.optimizer.head[-1].bias)
 
     def forward(self, points: torch.Tensor, loc: torch.Tensor,
-                vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+                vertex_ids: torch.Tensor | None = None) -> ModelOutput:  # fmt: skip
         points, loc, to_world = self.to_model_frame(points, loc)
         tracked = self.tracker(points, None)
         feature = tracked["feature"]
@@ -64,7 +64,7 @@ class LiveHPS(BodyModelHead):
         translation = loc - offset
         joints = refined_local + loc[:, :, None]
         out = {"feature": feature, "joints_tbt": joints_local + loc[:, :, None], "translation_tbt": loc,
-               "offset_tbt": torch.zeros_like(loc), "joints_kpo": joints, "joints_refined": joints,
+               "joints_kpo": joints, "joints_refined": joints,
                "translation_kpo": translation, "offset_kpo": translation_offset(loc, translation)}  # fmt: skip
         root_relative, torso = self.solver_joints(joints)
         rot6d = self.root_from_torso(self.rotation(root_relative, feature), torso)
@@ -89,7 +89,7 @@ class LIP(BodyModelHead):
         self.shape = SolverBlock(config, self.body.n_betas, pooled=True)
 
     def forward(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None,
-                imu: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+                imu: torch.Tensor | None = None) -> ModelOutput:  # fmt: skip
         """points (B, L, P, 3), loc (B, L, 3), imu (B, L, 4, 12) orientation (9) + acceleration (3)."""
         if imu is None:
             raise ValueError("LIP needs IMU readings (imu=(B, L, 4, 12))")
@@ -229,7 +229,7 @@ class LiDARCap(BodyModelHead):
         })  # fmt: skip
 
     def forward(self, points: torch.Tensor, loc: torch.Tensor,
-                vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+                vertex_ids: torch.Tensor | None = None) -> ModelOutput:  # fmt: skip
         batch, length, n_points, _ = points.shape
         xyz, features = points.reshape(batch * length, n_points, 3), None
         for level in self.tracker["levels"]:
@@ -247,7 +247,6 @@ class LiDARCap(BodyModelHead):
         translation = loc  # "Average": LiDARCap has no translation branch
         betas = torch.zeros(batch, self.body.n_betas, device=points.device, dtype=points.dtype)
         out = {"feature": feature, "joints_tbt": joints, "translation_tbt": translation,
-               "offset_tbt": torch.zeros_like(loc), "joints_kpo": joints, "translation_kpo": translation,
-               "offset_kpo": torch.zeros_like(loc)}  # fmt: skip
+               "joints_kpo": joints, "translation_kpo": translation, "offset_kpo": torch.zeros_like(loc)}  # fmt: skip
         out.update(self.pose_body(rot6d, betas, translation, vertex_ids))
         return out

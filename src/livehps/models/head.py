@@ -3,6 +3,8 @@ inference API (``infer``) and bf16 weight casting."""
 
 from __future__ import annotations
 
+from typing import TypedDict
+
 import torch
 from torch import nn
 
@@ -10,6 +12,47 @@ from livehps.body import BodyModel
 from livehps.body.skeleton import N_JOINTS
 from livehps.models import frames
 from livehps.rotations import matrix_to_axis_angle, matrix_to_rot6d, rot6d_to_matrix
+
+
+class _EveryModelOutput(TypedDict):
+    """The keys every model's ``forward`` returns, for B windows of L frames (metres, world frame;
+    J = 24 joints, V vertices, F the frame-feature width). The stages' losses read these keys."""
+
+    feature: torch.Tensor  # (B, L, F) per-frame feature
+    joints_tbt: torch.Tensor  # (B, L, J, 3) the body tracker's joints
+    translation_tbt: torch.Tensor  # (B, L, 3) the tracker's pelvis position T
+    joints_kpo: torch.Tensor  # (B, L, J, 3) the refined joints the solver reads (= joints_tbt without a refiner)
+    translation_kpo: torch.Tensor  # (B, L, 3) the refined pelvis position
+    offset_kpo: torch.Tensor  # (B, L, 3) Loc - translation_kpo
+    rot6d: torch.Tensor  # (B, L, J, 6) the solver's rotations, global orientation first
+    rotmat: torch.Tensor  # (B, L, J, 3, 3) the same as matrices
+    betas: torch.Tensor  # (B, n_betas) one shape per window
+    smpl_trans: torch.Tensor  # (B, L, 3) SMPL translation (the pelvis minus its rest position)
+    smpl_joints: torch.Tensor  # (B, L, J, 3) the body model's joints
+    vertices: torch.Tensor  # (B, L, V, 3) the body model's vertices (the ``vertex_ids`` subset)
+
+
+class ModelOutput(_EveryModelOutput, total=False):
+    """``forward``'s output: the keys of every model plus those only some models have."""
+
+    offset_tbt: torch.Tensor  # (B, L, 3) Loc - translation_tbt, where a tracker predicts it
+    velocity: torch.Tensor  # (B, L, J, 3) NVP joint velocities per frame (LiveHPS++)
+    velocity_translation: torch.Tensor  # (B, L, 3) NVP translation velocity (LiveHPS++)
+    joints_refined: torch.Tensor  # (B, L, J, 3) LiveHPS's refinement block output
+
+
+class Inference(TypedDict):
+    """What ``infer`` returns (float32): pose as axis-angle (B, L, J, 3), 6D and matrices, betas
+    (B, n_betas), SMPL ``trans`` and the pelvis ``translation`` (B, L, 3), joints, vertices."""
+
+    pose_axis_angle: torch.Tensor
+    pose_6d: torch.Tensor
+    rotmat: torch.Tensor
+    betas: torch.Tensor
+    trans: torch.Tensor
+    translation: torch.Tensor
+    joints: torch.Tensor
+    vertices: torch.Tensor
 
 
 class BodyModelHead(nn.Module):
@@ -20,7 +63,9 @@ class BodyModelHead(nn.Module):
     - ``inputs``: what ``forward`` reads besides the points and Loc (``"imu"``: IMU readings, LIP);
     - ``trainable``: the module attributes a training stage may name (``train:`` in a train
       config); a variant may leave some None (an ablation without them);
-    - ``partial_forward``: ``forward(..., until=...)`` stops after the last module a loss reads.
+    - ``partial_forward``: ``forward(..., until=...)`` stops after the last module a loss reads;
+    - ``forward(points, loc, vertex_ids=None, **inputs) -> ModelOutput`` (the keys above; a
+      partial forward returns the keys up to its stage).
     """
 
     body: BodyModel
@@ -90,7 +135,7 @@ class BodyModelHead(nn.Module):
 
     @torch.no_grad()
     def infer(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None,
-              **inputs: torch.Tensor) -> dict[str, torch.Tensor]:  # fmt: skip
+              **inputs: torch.Tensor) -> Inference:  # fmt: skip
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> pose (axis-angle, 6D, matrices),
         betas, SMPL trans, pelvis translation, joints, vertices (float32); ``vertex_ids`` limits
         the vertices (an empty tensor skips them: capture needs none); ``inputs``: a model's extra

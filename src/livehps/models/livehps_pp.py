@@ -18,7 +18,7 @@ from livehps.body.skeleton import N_JOINTS
 from livehps.models import frames
 from livehps.models.blocks import BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.config import ModelConfig
-from livehps.models.head import BodyModelHead
+from livehps.models.head import BodyModelHead, ModelOutput
 from livehps.models.layers import mlp, sinusoidal_encoding
 from livehps.models.registry import register
 from livehps.preprocess import trajectory as trajectory_of
@@ -186,7 +186,7 @@ class LiveHPSPlusPlus(BodyModelHead):
 
     def forward(
         self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None, until: str = "smpl"
-    ) -> dict[str, torch.Tensor]:
+    ) -> ModelOutput:
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres);
         ``vertex_ids`` limits the output vertices to a subset (a cheaper vertex loss); ``until``
         (``tbt``, ``kpo``, ``smpl``) stops after that module: a training stage runs what its losses need."""
