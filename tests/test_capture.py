@@ -373,11 +373,21 @@ def test_cli_stream_from_a_folder(frames, checkpoint, tmp_path):
     source = tmp_path / "frames"
     write_frames(source, frames[:10], "npy")
     common = ["stream", str(source), "--checkpoint", str(checkpoint), "--idle-timeout", "0.5"]
-    result = CliRunner().invoke(app, [*common, "--out", str(tmp_path / "all"), "--every-frame"])
+    result = CliRunner().invoke(app, [*common, "--out", str(tmp_path / "all"), "--every-frame", "--formats", "bvh,glb"])
     assert result.exit_code == 0, result.output
     assert "10 frames posed of 10 received; processing latency median" in result.output
     with np.load(tmp_path / "all" / "stream.npz") as data:
         assert data["poses"].shape == (10, 72) and data["latency_s"].shape == (10,)
+        streamed = data["joints"]
+    # the streamed poses went through capture's exporters: the BVH and glb skeletons are the joints
+    from livehps.capture.export import MANIFEST
+
+    motion, names = source_motion(tmp_path / "all" / "stream.bvh")
+    assert np.abs(motion.positions()[:, [names[n] for n in JOINT_NAMES]] - streamed).max() < 1e-3
+    assert np.abs(read_glb_joints(tmp_path / "all" / "stream.glb") - streamed).max() < 1e-3
+    assert (tmp_path / "all" / MANIFEST).read_text().split() == ["stream.bvh", "stream.glb"]
+    again = CliRunner().invoke(app, [*common, "--out", str(tmp_path / "all"), "--formats", "bvh"])
+    assert again.exit_code == 2 and "--overwrite" in again.output
     result = CliRunner().invoke(app, [*common, "--out", str(tmp_path / "latest")])
     assert result.exit_code == 0, result.output
     with np.load(tmp_path / "latest" / "stream.npz") as data:

@@ -525,6 +525,10 @@ def stream_command(
     ],
     out: Annotated[Path, typer.Option(help="Output folder: stream.npz (AMASS-style) when the stream ends.")],
     checkpoint: CheckpointOption = None,
+    formats: Annotated[
+        str, typer.Option(help="Also export when the stream ends, as capture does: bvh, glb (comma-separated).")
+    ] = "",
+    overwrite: Annotated[bool, typer.Option(help="With --formats: replace an earlier run's exports in OUT.")] = False,
     fps: Annotated[float, typer.Option(help="Frame rate of a folder source (Hz).")] = 10.0,
     idle_timeout: Annotated[float, typer.Option(help="Stop after this many seconds without a frame.")] = 5.0,
     max_frames: Annotated[int, typer.Option(help="Stop after this many frames (0: no limit).")] = 0,
@@ -547,7 +551,7 @@ def stream_command(
     import torch
 
     from livehps.capture import load_model
-    from livehps.capture.export import writable_folder
+    from livehps.capture.export import check_outputs, writable_folder, write_outputs
     from livehps.capture.stream import StreamCapture, StreamStats, latency_summary, run_stream, source_frames
 
     def terminate(signum, frame):  # SIGTERM like Ctrl-C: the result is written on the way out
@@ -556,7 +560,9 @@ def stream_command(
     signal.signal(signal.SIGTERM, terminate)
     torch.set_num_threads(threads)  # a batch-1 window gains little from a pool that the reader thread preempts
     body = _load_body(body_model)
-    writable_folder(out)  # checked before listening: stream.npz is rewritten as poses arrive
+    exports = tuple(f for f in formats.split(",") if f and f != "npz")  # stream.npz is written anyway
+    # checked before listening: stream.npz is rewritten as poses arrive, the exports come at the end
+    check_outputs(out, exports, None, overwrite) if exports else writable_folder(out)
     capture = StreamCapture(load_model(checkpoint, body))
     notes: list[str] = []
     stats = StreamStats()
@@ -581,6 +587,9 @@ def stream_command(
     summary = latency_summary(record.latencies)
     typer.echo(f"{summary['frames']} frames posed of {record.received} received; processing latency median "
                f"{summary['median_ms']:.1f} ms, p99 {summary['p99_ms']:.1f} ms -> {out / 'stream.npz'}")  # fmt: skip
+    if exports:
+        for path in write_outputs(record.result(fps), None, None, out, "stream", body, exports):
+            typer.echo(f"  wrote {path}")
 
 
 @app.command("view")

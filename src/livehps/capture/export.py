@@ -283,11 +283,12 @@ def check_outputs(out: Path, formats: tuple[str, ...], meshes: str | None, overw
     shutil.rmtree(out / STAGING, ignore_errors=True)  # an interrupted run's half-written files
 
 
-def write_outputs(result: CaptureResult, frames: list[np.ndarray], timestamps: np.ndarray, out: Path, stem: str,
-                  body: BodyModel, formats: tuple[str, ...] = ("npz", "bvh", "glb"),
+def write_outputs(result: CaptureResult, frames: list[np.ndarray] | None, timestamps: np.ndarray | None, out: Path,
+                  stem: str, body: BodyModel, formats: tuple[str, ...] = ("npz", "bvh", "glb"),
                   meshes: str | None = None) -> list[Path]:  # fmt: skip
     """Every requested export of one person into ``out``: ``<stem>.npz`` / ``.bvh`` / ``.glb``,
-    ``<stem>_points.npz`` (the input points, for render/view) and ``<stem>_meshes/`` on request.
+    ``<stem>_points.npz`` (the input points, for render/view; not when ``frames`` is None: a
+    stream keeps no points) and ``<stem>_meshes/`` on request.
 
     Files are written into ``out/.livehps-partial/`` and moved into ``out`` once all of them are
     complete, so an interrupted run leaves no half-written output; their names join ``outputs.txt``."""
@@ -298,7 +299,8 @@ def write_outputs(result: CaptureResult, frames: list[np.ndarray], timestamps: n
     staging.mkdir(parents=True, exist_ok=True)
     try:
         written = [EXPORTERS[f][0](result, staging / f"{stem}{EXPORTERS[f][1]}", body) for f in formats]
-        written.append(save_points(frames, timestamps, staging / f"{stem}_points.npz"))
+        if frames is not None:
+            written.append(save_points(frames, timestamps, staging / f"{stem}_points.npz"))
         if meshes:
             written.append(staging / f"{stem}_meshes")
             save_meshes(result, written[-1], body, "." + meshes.lstrip("."))

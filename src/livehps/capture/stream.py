@@ -377,6 +377,18 @@ class StreamRecord:
         steps = steps[steps > 0]
         return float(1.0 / np.median(steps)) if len(steps) else fallback
 
+    def result(self, fallback_fps: float):
+        """The posed frames as a ``CaptureResult`` (for the exporters: BVH, glb): the frames as
+        posed (one per pose, at the stream's median rate), confidence 1, no flags."""
+        from livehps.capture.pipeline import CaptureResult
+
+        count = len(self.poses)
+        return CaptureResult(poses=np.asarray(self.poses), trans=np.asarray(self.trans), betas=self.betas,
+                             joints=np.asarray(self.joints), timestamps=np.asarray(self.times),
+                             fps=self.frame_rate(fallback_fps), confidence=np.ones(count),
+                             flags=np.zeros(count, dtype=np.int64), source_frame=np.asarray(self.frame_ids),
+                             n_points=np.zeros(count, dtype=np.int64))  # fmt: skip
+
     def save(self, path: Path, fallback_fps: float) -> Path:
         """AMASS-style ``stream.npz`` written to a temporary name and renamed."""
         path.parent.mkdir(parents=True, exist_ok=True)
