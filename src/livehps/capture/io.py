@@ -32,7 +32,6 @@ from livehps.capture.points import (  # noqa: F401  (re-exported: readers' calle
     nominal_fps,
 )
 
-FRAME_SUFFIXES = (".ply", ".pcd", ".las", ".laz", ".bin", ".npy")
 SEQUENCE_SUFFIXES = (".npz", ".h5", ".hdf5")
 
 
@@ -95,8 +94,14 @@ def _read_npy(path: Path) -> np.ndarray:
         raise CaptureInputError(f"{path}: unreadable .npy ({error})") from error
 
 
+# per-frame file readers by suffix: path -> (N, >=3) array; a reader added here is read everywhere
 READERS = {".ply": _read_ply, ".pcd": _read_pcd, ".las": _read_las, ".laz": _read_las, ".bin": _read_bin,
            ".npy": _read_npy}  # fmt: skip
+
+
+def frame_suffixes() -> tuple[str, ...]:
+    """The per-frame file suffixes that ``READERS`` knows (read at call time)."""
+    return tuple(READERS)
 
 
 def read_frame(path: str | Path) -> np.ndarray:
@@ -163,9 +168,9 @@ def _order_and_times(folder: Path, files: list[Path], fps: float) -> tuple[list[
 
 def read_folder(folder: Path, fps: float = 10.0) -> PointSequence:
     """Every per-frame file of one format in ``folder``, in time order."""
-    files = [f for f in folder.iterdir() if f.is_file() and f.suffix.lower() in FRAME_SUFFIXES]
+    files = [f for f in folder.iterdir() if f.is_file() and f.suffix.lower() in frame_suffixes()]
     if not files:
-        raise CaptureInputError(f"{folder}: no point-cloud frames ({', '.join(FRAME_SUFFIXES)}) in this folder")
+        raise CaptureInputError(f"{folder}: no point-cloud frames ({', '.join(frame_suffixes())}) in this folder")
     suffixes = sorted({f.suffix.lower() for f in files})
     if len(suffixes) > 1:
         raise CaptureInputError(f"{folder}: frames in several formats {suffixes}; keep one per folder")
@@ -271,9 +276,9 @@ def _read_files(path: Path, fps: float) -> PointSequence:
         return read_folder(path, fps)
     if path.suffix.lower() in SEQUENCE_SUFFIXES:
         return read_sequence_file(path, fps)
-    if path.suffix.lower() in FRAME_SUFFIXES:
+    if path.suffix.lower() in frame_suffixes():
         raise CaptureInputError(f"{path}: one frame file; give the folder that holds the sequence's frames")
     raise CaptureInputError(
-        f"{path}: unknown input (a folder of {FRAME_SUFFIXES} frames, a {SEQUENCE_SUFFIXES} file, a ROS bag, "
+        f"{path}: unknown input (a folder of {frame_suffixes()} frames, a {SEQUENCE_SUFFIXES} file, a ROS bag, "
         ".mcap or .pcap recording)"
     )

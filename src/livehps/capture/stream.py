@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from livehps.capture.io import FRAME_SUFFIXES, MAX_POINTS, CaptureInputError, checked_points, read_frame
+from livehps.capture.io import MAX_POINTS, CaptureInputError, checked_points, frame_suffixes, read_frame
 from livehps.models.windowing import NO_VERTICES
 from livehps.preprocess import normalise_frame
 
@@ -271,7 +271,7 @@ def directory_frames(folder: Path, fps: float, idle_timeout_s: float = 5.0, poll
     while time.monotonic() - last_new < idle_timeout_s:
         ready = []
         for path in sorted(folder.iterdir()):
-            if path.name in seen or path.suffix.lower() not in FRAME_SUFFIXES or path.name.startswith("."):
+            if path.name in seen or path.suffix.lower() not in frame_suffixes() or path.name.startswith("."):
                 continue
             size = path.stat().st_size
             if sizes.get(path.name) == size and size > 0:
