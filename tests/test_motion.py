@@ -388,3 +388,28 @@ def test_real_cmu_clips_of_every_rig_import(body32, clip_name, rig):
     assert bone_angle_error_deg(clip, body32, source, mapping) <= 5.0
     assert violations(clip.poses).mean() < 0.05
     assert not (CMU / "01").exists()  # subject 01 is reserved for evaluation
+
+
+def test_pose_coverage_ignores_place_and_heading_and_matches_brute_force(body32):
+    """``motion/coverage``: a clip turned and moved is covered exactly by the original; other
+    distances equal the brute-force mean per-joint distance; leave-one-out skips the clip's group."""
+    from livehps.motion import coverage
+    from livehps.motion.ops import offset_path
+
+    walk = locomotion(0, body32, seconds=3, fps=10.0)
+    moved = offset_path(rotate_heading(walk, body32, 2.1), np.array([4.0, -3.0, 0.0]))
+    moved.name = "moved"
+    assert coverage.coverage([walk], [moved], body32)[0].distances_mm.max() < 1e-3
+    other = random_clip(30, fps=10.0, seed=3)
+    (result,) = coverage.coverage([walk], [other], body32)
+    library = coverage.pose_features(walk, body32)
+    query = coverage.pose_features(other, body32)
+    brute = 1000 * np.linalg.norm(query[:, None] - library[None], axis=-1).mean(-1).min(1)
+    assert np.allclose(result.distances_mm, brute, atol=1e-6) and result.median_mm > 50
+    assert result.share_over_100mm == pytest.approx((brute > 100).mean())
+    mirrored = mirror(walk, body32)
+    results = coverage.leave_one_out([walk, mirrored, other], [walk.name, other.name], body32,
+                                     lambda name: name.replace("_mirror", ""))  # fmt: skip
+    assert [r.name for r in results] == [walk.name, other.name]
+    alone = coverage.coverage([other], [walk], body32)[0]  # the walk's own mirror was left out
+    assert np.allclose(results[0].distances_mm, alone.distances_mm)

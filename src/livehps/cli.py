@@ -152,6 +152,58 @@ def motion_build(
         typer.echo(f"  {source}: {figures['clips']} clips, {figures['minutes']:.2f} min")
 
 
+@motion_app.command("coverage")
+def motion_coverage(
+    clips: Annotated[
+        list[str] | None, typer.Option(help="Motion files or folders to score against the whole library (repeatable).")
+    ] = None,
+    library: Annotated[
+        list[str] | None, typer.Option(help="Motion files or folders added to the shipped library (repeatable).")
+    ] = None,
+    procedural: Annotated[int, typer.Option(help="Procedural clips in the library (the synthesis configs: 24).")] = 24,
+    leave_one_out: Annotated[
+        str,
+        typer.Option(
+            help="Score the library's own clips matching this pattern (e.g. 'deepmimic_*'), each "
+            "against the library without its group (mirror, speed variants)."
+        ),
+    ] = "",  # fmt: skip
+    fps: Annotated[float, typer.Option(help="Rate both are compared at (Hz).")] = 10.0,
+    body_model: BodyModelOption = None,
+) -> None:
+    """Pose coverage: each frame's distance to the nearest library frame (mean per-joint error on
+    the default body, pelvis position and heading removed), per clip and over all frames."""
+    from fnmatch import fnmatch
+
+    from livehps.data.synth import clip_group
+    from livehps.motion import coverage
+    from livehps.motion.catalogue import library_clips, user_clips
+
+    body = _load_body(body_model)
+    shipped = library_clips(body, procedural, 0, clips=list(library or []))
+    results = []
+    if clips:
+        results += coverage.coverage(shipped, user_clips(list(clips), body, with_mirrors=False), body, fps)
+    if leave_one_out:
+        names = [clip.name for clip in shipped if fnmatch(clip.name, leave_one_out)]
+        if not names:
+            typer.echo(f"error: no library clip matches {leave_one_out!r}", err=True)
+            raise typer.Exit(2)
+        results += coverage.leave_one_out(shipped, names, body, clip_group, fps)
+    if not results:
+        typer.echo("error: give --clips or --leave-one-out", err=True)
+        raise typer.Exit(2)
+    frames = sum(clip.n_frames for clip in shipped)
+    typer.echo(f"library: {len(shipped)} clips ({frames} frames at their own rates); distances in mm")
+    typer.echo(f"{'clip':32s} {'frames':>6s} {'median':>7s} {'p90':>7s} {'>100mm':>7s}")
+    for result in results:
+        typer.echo(f"{result.name:32s} {len(result.distances_mm):6d} {result.median_mm:7.1f} {result.p90_mm:7.1f} "
+                   f"{result.share_over_100mm:7.1%}")  # fmt: skip
+    total = coverage.summary(results)
+    typer.echo(f"{'all':32s} {total['frames']:6d} {total['median_mm']:7.1f} {total['p90_mm']:7.1f} "
+               f"{total['share_over_100mm']:7.1%}")  # fmt: skip
+
+
 @synth_app.callback(invoke_without_command=True)
 def synth(
     ctx: typer.Context,
