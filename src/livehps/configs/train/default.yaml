@@ -1,7 +1,8 @@
 # The shipped default model (docs/model_card.md): the small network in the sensor-relative and
 # torso frames. Continued training (`--init` the earlier default, 4,800 steps x batch 16 = 76,800
-# windows of the paper's five stages on the earlier data) on the data with CMU motion: 5,300 steps
-# x batch 16 = 84,800 windows more, 161,600 in all. The earlier default's file is slim (no guidance
+# windows of the paper's five stages on the earlier data) on the data with CMU motion: 4,600 steps
+# x batch 16 = 73,600 windows more, 150,400 in all (fine-tuning, at 6 windows/s the dearest stage,
+# cut from 1,500 to 800 steps during the run to fit the session). The earlier default's file is slim (no guidance
 # network), so the continued schedule has no guidance stage and no distillation term: a freshly
 # trained teacher's features would pull the trained tracker's to an unrelated space
 # (`default-scratch.yaml` is the paper's five stages from scratch). Learning rates as before
@@ -19,4 +20,4 @@ stages:
   - {name: tbt, steps: 1200, losses: [tbt], train: [tracker], lr: 0.0005}
   - {name: nvp_kpo, steps: 600, losses: [nvp, kpo], train: [velocity, optimizer, translation], lr: 0.0005}
   - {name: solver, steps: 2000, losses: [smpl], train: [rotation, shape], lr: 0.001}
-  - {name: finetune, steps: 1500, losses: [tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}
+  - {name: finetune, steps: 800, losses: [tbt, nvp, kpo, smpl], train: [tracker, velocity, optimizer, translation, rotation, shape], lr: 0.0002}
