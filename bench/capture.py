@@ -23,8 +23,8 @@ from livehps.lidar.sensor import load_sensor
 from livehps.models import build_model
 from livehps.models.refine import Refinement
 from livehps.motion.procedural import locomotion
-from livehps.scene.compose import generate_sequence
 from livehps.scene.config import SynthConfig
+from livehps.synth.compose import generate_sequence
 from livehps.train.loop import model_config
 
 

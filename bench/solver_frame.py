@@ -15,9 +15,9 @@ import time
 import torch
 
 from livehps.body import BodyModel
-from livehps.data.storage import SynthSplit
 from livehps.eval.diagnose import heading_report
 from livehps.models import build_model
+from livehps.synth.storage import SynthSplit
 from livehps.train.config import Stage, TrainConfig
 from livehps.train.data import WindowDataset
 from livehps.train.loop import load_checkpoint, lr_at, model_config, sample_batch, set_trainable, step_losses

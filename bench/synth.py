@@ -10,9 +10,9 @@ import time
 import torch
 
 from livehps.body import BodyModel
-from livehps.data.synth import config_splits, load_synth_config
 from livehps.lidar.sensor import load_sensor
-from livehps.scene.compose import generate_sequence
+from livehps.synth.compose import generate_sequence
+from livehps.synth.run import config_splits, load_synth_config
 
 
 def main(n_sequences: int = 6) -> None:

@@ -29,7 +29,7 @@ from livehps.capture.io import read_input  # noqa: E402
 from livehps.lidar import packets  # noqa: E402
 from livehps.lidar.raycast import GROUND, HUMAN, STATIC, MeshInstance, ground_quad  # noqa: E402
 from livehps.motion.procedural import locomotion  # noqa: E402
-from livehps.scene.compose import place_motion, pose_frames  # noqa: E402
+from livehps.synth.compose import place_motion, pose_frames  # noqa: E402
 
 FRAMES, HEIGHT = 16, 1.5
 

@@ -1,20 +1,31 @@
 #!/usr/bin/env bash
 # The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
-# On the 2-core CPU of this project: synthesis ~6 min, the default model ~90 min (76,800 windows),
-# each baseline up to as long, evaluation ~5 min, the ablations ~2 h (at the earlier 12,800-window budget).
+# On the 2-core CPU of this project: synthesis ~8 min, the default model ~3 h (76,800 windows from
+# scratch, then 73,600 continued), each baseline ~2 h, evaluation ~5 min, the ablations ~2 h (at
+# the earlier 12,800-window budget).
 set -euo pipefail
 D=${1:-runs/results}
 L=.venv/bin/livehps
 mkdir -p "$D/runs"
-# 1. data: NoiseMotion-style and clean splits; clips are split by clip group with split_seed 0 in
-#    every config, so no test clip is in any training split; crawl, roll, flips and get-ups form the
-#    ood split (never trained on, reported apart)
-$L synth --config noisemotion --out "$D/noisemotion" --workers 2 --sequences train=240,val=16,test=16,ood=16
-$L synth --config clean --out "$D/clean" --workers 2 --sequences train=80,val=8,test=16,ood=16
+# 1. data: NoiseMotion-style and clean splits with the CMU clips (../shared/mocap/cmu: 89 takes,
+#    subject 01 absent; --clips adds them to the library, split by clip apart from the library's own
+#    clips, so the library's split stays as it was); crawl, roll, flips and get-ups form the ood split
+#    (never trained on, reported apart); the random-joint clips train only. ~4 min here.
+CMU=${CMU:-../shared/mocap/cmu}
+$L synth --config noisemotion --out "$D/noisemotion" --workers 2 --sequences train=480,val=16,test=24,ood=16 --clips "$CMU"
+$L synth --config clean --out "$D/clean" --workers 2 --sequences train=160,val=8,test=16,ood=8 --clips "$CMU"
 TRAIN="$D/noisemotion/train.h5,$D/clean/train.h5"
 VAL="$D/noisemotion/val.h5"
-# 2. the default model and the baselines, same data, same budget (4,800 steps x batch 16)
-$L train --config default --out "$D/runs/livehps_pp" --data "$TRAIN" --val "$VAL"
+# 2. the default model: the paper's five stages from scratch on the library-only data (76,800
+#    windows, ~2 h here; the shipped weights' first part: this run, made before commit 5f1661e, whose
+#    config also held two random-joint clips out of training), then the continued schedule on the
+#    data with CMU (`default`, 73,600 windows, ~1 h 10 min here). The baselines: the same recipe
+#    from scratch at 76,800 windows (`livehps-baseline` matches `default-scratch`).
+$L synth --config noisemotion --out "$D/library/noisemotion" --workers 2 --sequences train=240,val=16,test=16,ood=16
+$L synth --config clean --out "$D/library/clean" --workers 2 --sequences train=80,val=8,test=16,ood=16
+$L train --config default-scratch --out "$D/runs/livehps_pp_scratch" \
+  --data "$D/library/noisemotion/train.h5,$D/library/clean/train.h5" --val "$D/library/noisemotion/val.h5"
+$L train --config default --init "$D/runs/livehps_pp_scratch/checkpoint.pt" --out "$D/runs/livehps_pp" --data "$TRAIN" --val "$VAL"
 $L train --config livehps-baseline --out "$D/runs/livehps" --data "$TRAIN" --val "$VAL"
 $L train --config lidarcap-baseline --out "$D/runs/lidarcap" --data "$TRAIN" --val "$VAL"
 $L train --config lip-baseline --out "$D/runs/lip" --data "$TRAIN" --val "$VAL"  # IMUs simulated from GT

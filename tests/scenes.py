@@ -8,7 +8,7 @@ from livehps.body import BodyModel
 from livehps.lidar.raycast import HUMAN, PERSON, MeshInstance, cast_rays, ground_quad
 from livehps.lidar.sensor import load_sensor
 from livehps.motion.procedural import locomotion, random_joint_motion
-from livehps.scene.compose import place_motion, pose_frames
+from livehps.synth.compose import place_motion, pose_frames
 
 
 def two_people_scans(body: BodyModel, n_frames: int = 20, fps: float = 10.0, seed: int = 0):

@@ -12,13 +12,13 @@ from typer.testing import CliRunner
 from livehps.body import BodyModel
 from livehps.cli import app
 from livehps.config import from_dict
-from livehps.data.storage import merge_split, part_path, write_part
 from livehps.lidar.sensor import load_sensor
 from livehps.models import available_models, build_model
 from livehps.models.baselines import farthest_point_indices, skeleton_adjacency
 from livehps.motion.procedural import locomotion, random_joint_motion
-from livehps.scene.compose import generate_sequence
 from livehps.scene.config import SynthConfig
+from livehps.synth.compose import generate_sequence
+from livehps.synth.storage import merge_split, part_path, write_part
 from livehps.train.config import Stage, TrainConfig
 from livehps.train.loop import model_config, save_model, train
 
@@ -228,9 +228,9 @@ def test_trivial_baselines_score_what_they_are(body_b, split_path):
     """Mean pose with the true root: zero pelvis error and an exact root rotation; upright: the
     head straight above the pelvis; both through the eval harness and the CLI table."""
     from livehps.body import posed
-    from livehps.data.storage import SynthSplit
     from livehps.eval.evaluate import evaluate_detailed
     from livehps.eval.trivial import TRUE_HEADING, UPRIGHT, mean_rotations, trivial_baselines
+    from livehps.synth.storage import SynthSplit
 
     rotations = np.array([[0.1, 0.2, 0.3], [0.12, 0.18, 0.33], [0.08, 0.22, 0.27]])[:, None].repeat(24, 1)
     assert np.allclose(mean_rotations(rotations), [0.1, 0.2, 0.3], atol=0.01)

@@ -24,8 +24,8 @@ from livehps.models import build_model
 from livehps.motion.bvh import source_motion
 from livehps.motion.procedural import locomotion
 from livehps.motion.retarget import Y_UP_TO_Z_UP
-from livehps.scene.compose import generate_sequence
 from livehps.scene.config import SynthConfig
+from livehps.synth.compose import generate_sequence
 from livehps.train.loop import model_config, save_model
 
 

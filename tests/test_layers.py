@@ -14,6 +14,7 @@ LAYERS = [
     {"motion"},
     {"lidar"},
     {"scene"},
+    {"synth"},
     {"data"},
     {"models"},
     {"viz"},

@@ -141,8 +141,8 @@ def test_shapenet_directory_loader(tmp_path):
 def test_motion_during_the_sweep(body32):
     from livehps.config import from_dict
     from livehps.motion.procedural import locomotion
-    from livehps.scene.compose import generate_sequence
     from livehps.scene.config import SynthConfig
+    from livehps.synth.compose import generate_sequence
 
     clips = [locomotion(2, body32, seconds=4, gait="run")]
     base = {"frames_per_sequence": 6, "distance_m": [6.0, 7.0], "static": {"count": [0, 0]}}

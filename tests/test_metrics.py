@@ -111,14 +111,14 @@ def test_evaluation_harness_on_a_perfect_predictor(tmp_path):
 
     from livehps.body import BodyModel
     from livehps.config import from_dict
-    from livehps.data.storage import SynthSplit, merge_split, part_path, write_part
     from livehps.eval.evaluate import evaluate_split
     from livehps.lidar.sensor import load_sensor
     from livehps.models.windowing import window_starts
     from livehps.motion.procedural import locomotion
     from livehps.rotations import axis_angle_to_matrix
-    from livehps.scene.compose import generate_sequence
     from livehps.scene.config import SynthConfig
+    from livehps.synth.compose import generate_sequence
+    from livehps.synth.storage import SynthSplit, merge_split, part_path, write_part
 
     assert window_starts(20, 8, 4) == [0, 4, 8, 12] and window_starts(16, 8, 8) == [0, 8]
     assert window_starts(20, 8, 8) == [0, 8, 12]
@@ -220,12 +220,12 @@ def test_saved_predictions_recompute_and_equal_capture(tmp_path):
     from livehps.capture.pipeline import capture_sequence
     from livehps.cli import app
     from livehps.config import from_dict
-    from livehps.data.storage import SynthSplit, merge_split, part_path, write_part
     from livehps.lidar.sensor import load_sensor
     from livehps.models import build_model
     from livehps.motion.procedural import locomotion
-    from livehps.scene.compose import generate_sequence
     from livehps.scene.config import SynthConfig
+    from livehps.synth.compose import generate_sequence
+    from livehps.synth.storage import SynthSplit, merge_split, part_path, write_part
     from livehps.train.loop import model_config, save_model
 
     body = BodyModel()

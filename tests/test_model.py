@@ -13,13 +13,13 @@ import yaml
 
 from livehps.body import BodyModel, load_body_model_data
 from livehps.config import from_dict
-from livehps.data.storage import merge_split, part_path, write_part
 from livehps.lidar.sensor import load_sensor
 from livehps.models import available_models, build_model
 from livehps.models.config import ModelConfig
 from livehps.motion.procedural import locomotion
-from livehps.scene.compose import generate_sequence
 from livehps.scene.config import SynthConfig
+from livehps.synth.compose import generate_sequence
+from livehps.synth.storage import merge_split, part_path, write_part
 from livehps.train.config import Stage
 from livehps.train.data import window_tensors
 from livehps.train.loop import (
@@ -423,7 +423,7 @@ def test_guidance_losses_skip_frames_without_human_points():
 def test_training_windows_come_from_memory_with_the_stored_values(tmp_path, sequences):
     """The dataset decodes the split once; every window equals a direct HDF5 read of it, and the
     IMU readings exist only when asked for."""
-    from livehps.data.storage import SynthSplit
+    from livehps.synth.storage import SynthSplit
     from livehps.train.data import WindowDataset
 
     path = make_split(tmp_path, sequences)

@@ -20,8 +20,8 @@ from livehps.lidar.raycast import HUMAN, MeshInstance
 from livehps.lidar.sensor import load_sensor
 from livehps.models import build_model
 from livehps.motion.procedural import locomotion
-from livehps.scene.compose import generate_sequence, place_motion, pose_frames
 from livehps.scene.config import SynthConfig
+from livehps.synth.compose import generate_sequence, place_motion, pose_frames
 from livehps.train.loop import model_config, save_model
 
 N_FRAMES = 12

@@ -15,8 +15,8 @@ from typer.testing import CliRunner
 from livehps.body import BodyModel
 from livehps.cli import app
 from livehps.data.sources import DatasetFormatError, load_source, resolve_data
-from livehps.data.storage import SynthSplit
 from livehps.motion.procedural import locomotion
+from livehps.synth.storage import SynthSplit
 
 
 @pytest.fixture(scope="module")

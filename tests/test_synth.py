@@ -11,12 +11,12 @@ import yaml
 
 from livehps.body import BodyModel
 from livehps.config import from_dict
-from livehps.data.storage import FRAME_KEYS, SynthSplit, merge_split, part_path, write_part
-from livehps.data.synth import SPLITS, assign_splits, clip_group, jobs_for, load_synth_config, merge, run
 from livehps.lidar.sensor import load_sensor
 from livehps.motion.procedural import locomotion, random_joint_motion
-from livehps.scene.compose import generate_sequence
 from livehps.scene.config import SynthConfig
+from livehps.synth.compose import generate_sequence
+from livehps.synth.run import SPLITS, assign_splits, clip_group, jobs_for, load_synth_config, merge, run
+from livehps.synth.storage import FRAME_KEYS, SynthSplit, merge_split, part_path, write_part
 
 TINY = {"name": "tiny", "seed": 3, "frames_per_sequence": 12, "sequences": {"train": 2, "val": 1, "test": 1},
         "procedural_clips": 6, "static": {"count": [1, 2]}, "dynamic": {"count": [1, 1]}, "occluder_prob": 0.5,

@@ -175,9 +175,9 @@ def motion_coverage(
     the default body, pelvis position and heading removed), per clip and over all frames."""
     from fnmatch import fnmatch
 
-    from livehps.data.synth import clip_group
     from livehps.motion import coverage
     from livehps.motion.catalogue import library_clips, user_clips
+    from livehps.synth.run import clip_group
 
     body = _load_body(body_model)
     shipped = library_clips(body, procedural, 0, clips=list(library or []))
@@ -230,7 +230,7 @@ def synth(
     if config is None or out is None:
         typer.echo(ctx.get_help())
         raise typer.Exit(2)
-    from livehps.data.synth import load_synth_config, run
+    from livehps.synth.run import load_synth_config, run
 
     overrides = {}
     if sequences:
@@ -249,7 +249,7 @@ def synth(
 @synth_app.command("merge")
 def synth_merge(out: Path) -> None:
     """Join the parts written by all shards into <split>.h5 files."""
-    from livehps.data.synth import config_of, merge
+    from livehps.synth.run import config_of, merge
 
     for split, frames in merge(out, config_of(out)).items():
         typer.echo(f"{split}: {frames} frames -> {out / (split + '.h5')}")
@@ -260,8 +260,8 @@ def synth_stats(out: Path, plot: Annotated[Path | None, typer.Option(help="PNG o
     """Points per person vs distance, noise ratio and label shares of each split."""
     import numpy as np
 
-    from livehps.data.storage import SynthSplit
     from livehps.lidar.raycast import LABEL_NAMES
+    from livehps.synth.storage import SynthSplit
     from livehps.viz.scan import plot_statistics, split_statistics
 
     stats = {}
@@ -291,7 +291,7 @@ def synth_render(
     sequence: int = 0,
 ) -> None:
     """Draw one sequence's labelled crops (GIF/MP4)."""
-    from livehps.data.storage import SynthSplit
+    from livehps.synth.storage import SynthSplit
     from livehps.viz.scan import render_sequence
 
     typer.echo(f"wrote {render_sequence(SynthSplit(out / f'{split}.h5'), sequence, output)}")
@@ -382,9 +382,9 @@ def eval_command(
 
     from livehps.capture import DEFAULT_CHECKPOINT
     from livehps.data.sources import resolve_data
-    from livehps.data.storage import SynthSplit
     from livehps.eval.evaluate import evaluate_detailed
     from livehps.eval.report import markdown_table, split_label, write_report
+    from livehps.synth.storage import SynthSplit
 
     body = _load_body(body_model)
     methods = _methods(f"LiveHPS++ (shipped)={DEFAULT_CHECKPOINT}" if checkpoint is None else checkpoint, body)
@@ -430,8 +430,8 @@ def diagnose_command(
 ) -> None:
     """Where the heading is lost: refined joints vs SMPL joints vs SMPL root, tilt, heading spread."""
     from livehps.capture import load_model
-    from livehps.data.storage import SynthSplit
     from livehps.eval.diagnose import heading_report
+    from livehps.synth.storage import SynthSplit
 
     body = _load_body(body_model)
     model = load_model(checkpoint, body)

@@ -24,8 +24,8 @@ DEMO_SYNTH = {"name": "demo", "frames_per_sequence": 96, "sequences": {"train": 
 
 def build_demo_sequence(path: Path = DEMO_SEQUENCE, body_path: str | None = None) -> Path:
     """Synthesise the demo recording (deterministic) and store it as a capture input + GT."""
-    from livehps.data.storage import SynthSplit
-    from livehps.data.synth import load_synth_config, run
+    from livehps.synth.run import load_synth_config, run
+    from livehps.synth.storage import SynthSplit
 
     config = load_synth_config("noisemotion", DEMO_SYNTH)
     with tempfile.TemporaryDirectory() as folder:

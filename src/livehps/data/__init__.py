@@ -1,1 +1,1 @@
-"""Datasets: the paper's preprocessing, synthesis runs and their HDF5 storage, windowed reads."""
+"""Datasets: real datasets as split files (``sources``), simulated IMU readings (``imu``)."""

@@ -220,12 +220,12 @@ def _load_object_npy(path: Path) -> object:
 
 def motion_sequences(kind: str, folder: Path, body: BodyModel, config: str = "clean") -> list[dict]:
     """AMASS / SURREAL clips ray-cast by our simulator: ready records (one sequence per clip)."""
-    from livehps.data.synth import load_synth_config
     from livehps.lidar.sensor import load_sensor
     from livehps.motion.amass import import_surreal
     from livehps.motion.clip import load_clip
     from livehps.motion.ops import resample
-    from livehps.scene.compose import generate_sequence
+    from livehps.synth.compose import generate_sequence
+    from livehps.synth.run import load_synth_config
 
     synth = load_synth_config(config)
     pattern, reader = ("*.mat", import_surreal) if kind == "surreal" else ("*.npz", load_clip)
@@ -317,7 +317,7 @@ def _load_source(spec: str, body: BodyModel) -> list[dict[str, np.ndarray]]:
 def resolve_data(specs: list[str], cache: Path, body: BodyModel) -> list[str]:
     """Split files for ``specs``: synthesis splits as they are, every other source converted once
     into ``cache/<source>-<hash>.h5`` (the hash covers the spec and the body model)."""
-    from livehps.data.storage import merge_split, part_path, write_part
+    from livehps.synth.storage import merge_split, part_path, write_part
 
     paths = []
     for spec in specs:

@@ -9,9 +9,9 @@ import numpy as np
 import torch
 
 from livehps.body import posed
-from livehps.data.storage import SynthSplit
 from livehps.models.windowing import window_starts
 from livehps.preprocess import fill_missing_loc
+from livehps.synth.storage import SynthSplit
 
 
 def hip_heading(joints: np.ndarray) -> np.ndarray:

@@ -16,11 +16,11 @@ import torch
 
 from livehps.body import posed
 from livehps.data.imu import simulate_imus
-from livehps.data.storage import SynthSplit
 from livehps.eval.metrics import SequenceMetrics, sequence_metrics, summarise
 from livehps.models.windowing import run_windows
 from livehps.preprocess import fill_missing_loc
 from livehps.rotations import matrix_to_axis_angle
+from livehps.synth.storage import SynthSplit
 
 GT_KEYS = ("points", "loc", "poses", "betas", "trans", "joints")
 

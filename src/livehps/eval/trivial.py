@@ -19,9 +19,9 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
-from livehps.data.storage import SynthSplit
 from livehps.motion.retarget import Y_UP_TO_Z_UP
 from livehps.preprocess import fill_missing_loc
+from livehps.synth.storage import SynthSplit
 
 TRUE_HEADING = "mean pose, true heading"
 UPRIGHT = "mean pose, upright"

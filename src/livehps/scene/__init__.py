@@ -1,1 +1,1 @@
-"""Scenes around a person: object sources (primitives, pybullet meshes, ShapeNet) and composition."""
+"""Scenes around a person: the synthesis config and the object sources (primitives, pybullet meshes, ShapeNet)."""

@@ -13,9 +13,9 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-from livehps.data.storage import SynthSplit
 from livehps.eval.evaluate import evaluate_detailed
 from livehps.eval.report import COLUMNS, split_label
+from livehps.synth.storage import SynthSplit
 from livehps.train.config import TrainConfig
 from livehps.train.loop import model_config, model_from_checkpoint, train
 

@@ -7,9 +7,9 @@ import torch
 from torch.utils.data import Dataset
 
 from livehps.data.imu import simulate_imus
-from livehps.data.storage import SynthSplit
 from livehps.preprocess import fill_missing_loc
 from livehps.rotations import axis_angle_to_matrix, matrix_to_rot6d
+from livehps.synth.storage import SynthSplit
 
 KEYS = ("points", "loc", "human_points", "n_human", "valid", "poses", "betas", "joints", "trans")
 

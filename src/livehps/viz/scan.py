@@ -11,8 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
-from livehps.data.storage import SynthSplit  # noqa: E402
 from livehps.lidar.raycast import LABEL_NAMES  # noqa: E402
+from livehps.synth.storage import SynthSplit  # noqa: E402
 
 LABEL_COLOURS = {0: "#8c8c8c", 1: "#d62728", 2: "#1f77b4", 3: "#ff7f0e", 4: "#2ca02c"}
 

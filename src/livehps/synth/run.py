@@ -18,10 +18,10 @@ import numpy as np
 
 from livehps.body import BodyModel
 from livehps.config import to_dict
-from livehps.data.storage import merge_split, part_path, write_part
 from livehps.motion.catalogue import file_digest, library_clips, motion_files
 from livehps.motion.clip import MotionClip
 from livehps.scene.config import SynthConfig
+from livehps.synth.storage import merge_split, part_path, write_part
 
 # ood: clips unlike any training motion (crawl, roll, ...), held out of every other split and reported apart
 SPLITS = ("train", "val", "test", "ood")
@@ -125,7 +125,7 @@ def _init_worker(config: SynthConfig, body_path: str | None) -> None:
 
 
 def _generate(job: tuple[str, int, str]) -> str:
-    from livehps.scene.compose import generate_sequence
+    from livehps.synth.compose import generate_sequence
 
     split, index, out = job
     config = _WORKER["config"]
