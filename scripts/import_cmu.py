@@ -26,7 +26,7 @@ from livehps.motion.bvh import detect_mapping, import_bvh, load_mapping, parse_b
 from livehps.motion.clip import save_clip
 from livehps.motion.limits import violations
 from livehps.motion.quality import measure
-from livehps.motion.retarget import MAIN_CHILD, driven_joints
+from livehps.motion.retarget import MAIN_CHILD, driven_joints, foot_contacts, sole_heights
 
 LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), free for research and commercial use, "
            "not to be resold; created with funding from NSF EIA-0196217")  # fmt: skip
@@ -83,12 +83,20 @@ def main() -> None:
         for joint in range(1, 24):
             per_joint[(rig, JOINT_NAMES[joint])].append(outside[:, joint])
         quality = measure(clip, body)
+        soles, speed, lowest = sole_heights(clip, body)
+        contact = foot_contacts(soles, speed)
+        at_contact = np.abs(soles[contact]) if contact.any() else np.zeros(1)
         rows.append({"clip": path.stem, "rig": rig, "frames": clip.n_frames,
                      "bone_median_deg": float(np.median(errors)), "bone_p99_deg": float(np.percentile(errors, 99)),
-                     "limit_violations": float(outside.mean()), "foot_skating": quality.foot_skating})  # fmt: skip
+                     "limit_violations": float(outside.mean()), "foot_skating": quality.foot_skating,
+                     "contact_sole_p95_mm": 1000 * float(np.percentile(at_contact, 95)),
+                     "contact_within_3cm": float((at_contact <= 0.03).mean()),
+                     "lowest_grounding_float_mm": 1000 * float(np.median(soles[contact]) - lowest.min())
+                     if contact.any() else 0.0})  # fmt: skip
         row = rows[-1]
         print(f"{path.stem:8s} {rig:11s} {clip.n_frames:5d} frames  bones {row['bone_median_deg']:.2f} / "
-              f"{row['bone_p99_deg']:.2f} deg  outside limits {100 * row['limit_violations']:.1f} %",
+              f"{row['bone_p99_deg']:.2f} deg  outside limits {100 * row['limit_violations']:.1f} %  feet at contact "
+              f"p95 {row['contact_sole_p95_mm']:.0f} mm (lowest vertex: +{row['lowest_grounding_float_mm']:.0f})",
               flush=True)  # fmt: skip
     print("\n| rig | clips | frames (10 Hz) | bone angle median / p99 (deg) | joint-frames outside limits "
           "| worst joints |")  # fmt: skip
@@ -104,6 +112,11 @@ def main() -> None:
               f" / {max(r['bone_p99_deg'] for r in mine):.2f} | "
               f"{100 * np.average([r['limit_violations'] for r in mine], weights=weights):.1f} % | "
               + ", ".join(f"{name} {100 * share:.0f} %" for share, name in worst) + " |")  # fmt: skip
+    contact = np.array([row["contact_within_3cm"] for row in rows])
+    floats = np.array([row["lowest_grounding_float_mm"] for row in rows])
+    print(f"\nfeet at contact within 3 cm of the floor: {100 * contact.mean():.1f} % of contact foot-frames on "
+          f"average (worst clip {100 * contact.min():.1f} %); grounding on the lowest vertex instead would float "
+          f"the feet by median {np.median(floats):.0f} mm, max {floats.max():.0f} mm")  # fmt: skip
     (args.out / "import_report.json").write_text(json.dumps(rows, indent=1))
 
 

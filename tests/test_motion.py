@@ -413,3 +413,28 @@ def test_pose_coverage_ignores_place_and_heading_and_matches_brute_force(body32)
     assert [r.name for r in results] == [walk.name, other.name]
     alone = coverage.coverage([other], [walk], body32)[0]  # the walk's own mirror was left out
     assert np.allclose(results[0].distances_mm, alone.distances_mm)
+
+
+def test_contact_grounding_keeps_the_feet_on_the_floor_despite_a_low_frame(body32):
+    """One crouch or capture glitch below the feet (3 frames dropped by 16 cm, as the boxing clip
+    the issue found): grounding on the lowest vertex floats every other frame by 16 cm; grounding
+    on the feet's contacts keeps them within 3 cm of the floor where they stand."""
+    import dataclasses
+
+    from livehps.motion.retarget import foot_contacts, ground, sole_heights
+
+    walk = locomotion(0, body32, seconds=4, fps=30.0)
+    trans = walk.trans.copy()
+    trans[50:53, 2] -= 0.16
+    glitch = dataclasses.replace(walk, trans=trans)
+    for method, floats in (("lowest", True), ("contacts", False)):
+        grounded = ground(dataclasses.replace(glitch, trans=glitch.trans.copy()), body32, method)
+        soles, speed, _ = sole_heights(grounded, body32)
+        contact = foot_contacts(soles, speed)
+        contact[50:53] = False
+        assert contact.mean() > 0.3  # a walk stands on one foot or two most of the time
+        heights = soles[contact]
+        if floats:
+            assert np.median(heights) > 0.12
+        else:
+            assert np.percentile(np.abs(heights), 95) < 0.03, np.percentile(np.abs(heights), 95)

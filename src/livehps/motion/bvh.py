@@ -247,7 +247,17 @@ def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int
         )
     table = {j: name for j, name in table.items() if name in index}
     try:
-        return retarget(source, table, body, path.stem, f"BVH ({path.name})", "as the BVH file's licence", method)
+        # real captures: one crouching frame or a glitch below the feet must not float the whole clip
+        return retarget(
+            source,
+            table,
+            body,
+            path.stem,
+            f"BVH ({path.name})",
+            "as the BVH file's licence",
+            method,
+            grounding="contacts",
+        )
     except ValueError as error:
         raise MotionFileError(f"{path}: {error}") from error
 

@@ -14,6 +14,7 @@ from livehps.motion.clip import MotionClip, MotionFileError, load_clip, save_cli
 from livehps.motion.ops import mirror, resample
 
 MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
+IMPORT_VERSION = "2"  # in the cache key: bump when an importer's output changes (2: BVH grounded on foot contacts)
 
 
 def clip_cache() -> Path:
@@ -81,7 +82,7 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
             raise MotionFileError(f"two motion files make the clip name {name!r}: {twins}; rename one")
     clips: list[MotionClip] = []
     for path, name in files:
-        key = hashlib.sha256(f"{file_digest(path)}|{body.digest}|{fps}".encode()).hexdigest()[:20]
+        key = hashlib.sha256(f"{file_digest(path)}|{body.digest}|{fps}|{IMPORT_VERSION}".encode()).hexdigest()[:20]
         cached = cache / f"{key}.npz" if cache is not None else None
         if cached is not None and cached.exists():
             clip = load_clip(cached)

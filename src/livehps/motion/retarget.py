@@ -240,8 +240,9 @@ def driven_joints(source: SourceMotion, mapping: dict[int, str]) -> list[int]:
 
 
 def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, name: str, source_label: str,
-             licence: str, method: str = "rotations") -> MotionClip:  # fmt: skip
-    """Source motion -> SMPL clip on ``body`` (betas 0), grounded so the lowest vertex is at z=0.
+             licence: str, method: str = "rotations", grounding: str = "lowest") -> MotionClip:  # fmt: skip
+    """Source motion -> SMPL clip on ``body`` (betas 0), grounded (``ground``: ``lowest`` vertex
+    at z = 0, or the feet's ``contacts`` on it).
 
     ``method``: ``rotations`` composes the source's joint rotations with rest offsets (exact for
     rigs whose rest pose is near a T-pose: DeepMimic, cgspeed); ``positions`` solves every joint
@@ -256,7 +257,7 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
         local = local_rotations_from_positions(points, smpl_rest)
         n_frames = len(local)
         poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)
-        return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence)
+        return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence, grounding)
     canonical = rest_frame(source, mapping)
     offsets: dict[int, np.ndarray] = {}
     for joint in range(24):
@@ -296,12 +297,12 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
         else:
             world[:, joint] = parent_world @ local[:, joint]
     poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)
-    return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence)
+    return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence, grounding)
 
 
 def _with_trajectory(poses: np.ndarray, source: SourceMotion, mapping: dict[int, str], index: dict[str, int],
                      smpl_rest: np.ndarray, body: BodyModel, name: str, source_label: str,
-                     licence: str) -> MotionClip:  # fmt: skip
+                     licence: str, grounding: str = "lowest") -> MotionClip:  # fmt: skip
     """The clip of ``poses`` with the source's pelvis path, scaled by leg length, grounded."""
     positions = source.positions()
     hip, ankle = index[mapping[1]], index[mapping[7]]
@@ -312,7 +313,7 @@ def _with_trajectory(poses: np.ndarray, source: SourceMotion, mapping: dict[int,
     pelvis = positions[:, index[mapping[0]]] * (smpl_leg / source_leg)
     trans = pelvis - smpl_rest[0]
     clip = MotionClip(poses=poses, trans=trans, fps=source.fps, name=name, source=source_label, licence=licence)
-    return ground(clip, body)
+    return ground(clip, body, grounding)
 
 
 def lowest_vertex_height(clip: MotionClip, body: BodyModel, batch: int = 256) -> np.ndarray:
@@ -331,9 +332,64 @@ def lowest_vertex_height(clip: MotionClip, body: BodyModel, batch: int = 256) ->
     return np.concatenate(heights)
 
 
-def ground(clip: MotionClip, body: BodyModel) -> MotionClip:
-    """Shift the clip vertically so that its lowest vertex over all frames touches z = 0."""
+FOOT_JOINTS = ((7, 10), (8, 11))  # (ankle, toes) of the left and the right foot
+CONTACT_SPEED = 0.3  # m/s: a foot slower than this (horizontally) may stand on the floor
+CONTACT_BAND = 0.05  # m: ... and its sole within this of the clip's low soles
+
+
+def foot_vertices(body: BodyModel) -> list[np.ndarray]:
+    """(V,) bool masks of the left and the right foot: vertices skinned mostly to its ankle or toes."""
+    owner = body.weights.argmax(1).numpy()
+    return [np.isin(owner, joints) for joints in FOOT_JOINTS]
+
+
+def ankle_speed(joints: np.ndarray, fps: float) -> np.ndarray:
+    """(T, 2) horizontal speed (m/s) of the two ankles of (T, 24, 3) joints."""
+    if len(joints) < 2:
+        return np.zeros((len(joints), 2))
+    return np.linalg.norm(np.gradient(joints[:, [7, 8], :2], axis=0), axis=-1) * fps
+
+
+def sole_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame: (T, 2) height of each foot's lowest vertex (left, right; ``foot_vertices``),
+    (T, 2) horizontal speed of each ankle (m/s), (T,) lowest vertex height."""
+    feet = foot_vertices(body)
+    soles, joints, lowest = [], [], []
+    betas = torch.as_tensor(clip.betas[None], dtype=body.v_template.dtype)
+    with torch.no_grad():
+        for start in range(0, clip.n_frames, batch):
+            stop = min(start + batch, clip.n_frames)
+            out = body(torch.as_tensor(clip.poses[start:stop], dtype=body.v_template.dtype),
+                       betas.expand(stop - start, -1),
+                       torch.as_tensor(clip.trans[start:stop], dtype=body.v_template.dtype))  # fmt: skip
+            z = out.vertices[..., 2].double().numpy()
+            soles.append(np.stack([z[:, foot].min(1) for foot in feet], 1))
+            joints.append(out.joints.double().numpy())
+            lowest.append(z.min(1))
+    return np.concatenate(soles), ankle_speed(np.concatenate(joints), clip.fps), np.concatenate(lowest)
+
+
+def foot_contacts(soles: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """(T, 2) bool: the foot is still and its sole among the clip's low ones (within ``CONTACT_BAND``
+    of the 5th percentile of all sole heights)."""
+    return (speed < CONTACT_SPEED) & (soles < np.percentile(soles, 5) + CONTACT_BAND)
+
+
+def floor_height(soles: np.ndarray, speed: np.ndarray, lowest: np.ndarray, method: str) -> float:
+    """The floor's height under a motion (``ground``) from its (T, 2) sole heights, (T, 2) ankle
+    speeds and (T,) lowest vertex heights."""
+    if method not in ("lowest", "contacts"):
+        raise ValueError(f"unknown grounding {method!r}: lowest or contacts")
+    contact = foot_contacts(soles, speed)
+    return float(np.median(soles[contact])) if method == "contacts" and contact.any() else float(lowest.min())
+
+
+def ground(clip: MotionClip, body: BodyModel, method: str = "lowest") -> MotionClip:
+    """Shift the clip vertically onto the floor z = 0. ``lowest``: its lowest vertex over all
+    frames touches it; ``contacts``: the soles of the feet where they stand still (``foot_contacts``)
+    rest on it (median height), so that one frame with a hand or knee below the feet (a crouch,
+    a capture glitch) does not float the rest; ``lowest`` where no foot ever stands still."""
     trans = clip.trans.copy()
-    trans[:, 2] -= lowest_vertex_height(clip, body).min()
+    trans[:, 2] -= floor_height(*sole_heights(clip, body), method)
     clip.trans = trans
     return clip

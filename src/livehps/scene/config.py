@@ -44,6 +44,9 @@ class SynthConfig:
     split_ratio: dict[str, float] = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
     distance_m: tuple[float, float] = (5.0, 25.0)
     betas_sigma: float = 1.0
+    # how each sequence is put on the floor (motion/retarget.ground): "lowest" vertex (the shipped
+    # default's data) or the feet's "contacts" (a crouch or a glitch below the feet floats nothing)
+    grounding: str = "lowest"
     procedural_clips: int = 24
     # clip groups unlike any everyday motion: the ood split (reported apart, never trained on)
     ood_clips: list[str] = field(default_factory=lambda: [

@@ -31,6 +31,7 @@ from livehps.lidar.raycast import (
 from livehps.lidar.sensor import Sensor
 from livehps.motion.clip import MotionClip
 from livehps.motion.ops import blend, offset_path, resample, rotate_heading, sample_betas, with_shape
+from livehps.motion.retarget import ankle_speed, floor_height, foot_vertices
 from livehps.preprocess import fill_missing_loc, normalise_frame, sample_indices
 from livehps.scene.config import SynthConfig
 from livehps.scene.objects import ObjectMesh, primitive, sample_object
@@ -193,8 +194,11 @@ def generate_sequence(
     betas[: body.n_betas] = sample_betas(rng, body.n_betas, config.betas_sigma)
     motion = place_motion(replace(motion, betas=betas), body, centre_xy, rng)
     vertices, joints = pose_frames(motion, body)
-    # ground the new shape: the lowest vertex of the sequence touches z = 0 (one forward pass)
-    lift = vertices[..., 2].min()
+    # ground the new shape (one forward pass): the lowest vertex of the sequence, or the feet where
+    # they stand still (``grounding: contacts``), on z = 0
+    masks = foot_vertices(body)
+    soles = np.stack([vertices[:, mask, 2].min(1) for mask in masks], 1)
+    lift = floor_height(soles, ankle_speed(joints, fps), vertices[..., 2].min(1), config.grounding)
     vertices[..., 2] -= lift
     joints[..., 2] -= lift
     motion.trans[:, 2] -= lift
