@@ -153,6 +153,7 @@ def test_evaluation_harness_on_a_perfect_predictor(tmp_path):
     assert oracle.calls == [0, 4, 8, 12] and summary["frames"] + summary["unseen_frames"] == 20
     assert summary["j_err_pst"] < 1e-3 and summary["v_err_ps"] < 1e-3 and summary["ang_err"] < 0.05
     assert summary["accel_err"] < 1e-3 and summary["jitter"] > 0.0  # the GT moves: jitter needs no GT
+    assert summary["gt_jitter"] == pytest.approx(summary["jitter"], rel=1e-3)  # the prediction is the GT here
 
 
 def test_paper_angle_follows_the_livehps_chains_by_hand():

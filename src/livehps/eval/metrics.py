@@ -164,6 +164,7 @@ class SequenceMetrics:
     trans_err: float
     foot_skating: float
     frames: int  # frames scored: those with at least one human point (all, when that is unknown)
+    gt_jitter: float = 0.0  # the ground truth's own Jitter (same stencils): the floor a smooth prediction is judged by
     unseen_frames: int = 0  # frames without a human point: not in the figures above
     j_err_pst_unseen: float = 0.0  # J Err (PST) on those frames alone (0 when there is none)
 
@@ -192,7 +193,8 @@ def sequence_metrics(pred: dict[str, np.ndarray], gt: dict[str, np.ndarray], fps
         motion = (lambda j: root_aligned(j, j[:, 0])) if paper_compatible else (lambda j: j)  # noqa: E731
         return SequenceMetrics(**per_frame.as_dict() | {
             "accel_err": accel_error(motion(pred["joints"]), motion(gt["joints"]), fps, seen),
-            "jitter": jitter(motion(pred["joints"]), fps, seen), "foot_skating": foot_skating(pred["joints"], fps),
+            "jitter": jitter(motion(pred["joints"]), fps, seen), "gt_jitter": jitter(motion(gt["joints"]), fps, seen),
+            "foot_skating": foot_skating(pred["joints"], fps),
             "unseen_frames": int(unseen.sum()), "j_err_pst_unseen": unseen_error})  # fmt: skip
     pj, gj = pred["joints"], gt["joints"]
     pv, gv = pred["vertices"], gt["vertices"]
@@ -209,6 +211,7 @@ def sequence_metrics(pred: dict[str, np.ndarray], gt: dict[str, np.ndarray], fps
         ),  # fmt: skip
         accel_err=accel_error(motion_pred, motion_gt, fps),
         jitter=jitter(motion_pred, fps),
+        gt_jitter=jitter(motion_gt, fps),
         pa_mpjpe=mean_error_mm(procrustes_aligned(pj, gj), gj),
         pck_03=pck(pj_local, gj_local, 0.3),
         pck_05=pck(pj_local, gj_local, 0.5),

@@ -14,8 +14,8 @@ from livehps.eval.evaluate import PREDICTION_KEYS, SplitResult
 
 COLUMNS = [("j_err_ps", "J Err (PS) mm"), ("v_err_ps", "V Err (PS) mm"), ("j_err_pst", "J Err (PST) mm"),
            ("v_err_pst", "V Err (PST) mm"), ("ang_err", "Ang Err deg"), ("accel_err", "Accel Err m/s^2"),
-           ("jitter", "Jitter 10^2 m/s^3"), ("pa_mpjpe", "PA-MPJPE mm"), ("trans_err", "Transl. mm"),
-           ("j_err_pst_unseen", "J Err (PST) no-point frames mm")]  # fmt: skip
+           ("jitter", "Jitter 10^2 m/s^3"), ("gt_jitter", "GT Jitter"), ("pa_mpjpe", "PA-MPJPE mm"),
+           ("trans_err", "Transl. mm"), ("j_err_pst_unseen", "J Err (PST) no-point frames mm")]  # fmt: skip
 
 
 def split_label(path: str | Path) -> str:
