@@ -1,11 +1,26 @@
-"""Training speed on this CPU: small windows/s per stage of its schedule and over the schedule, the
-paper model's step time at batch 8 (fine-tuning, every loss), FLOPs per window (PyTorch's counter,
-``train/flops.py``), achieved GFLOP/s and utilisation of the measured fp32 GEMM peak, peak memory."""
+"""Training speed on this CPU: small windows/s per stage of a schedule (``--schedule``, default
+``default-scratch``: the paper's five stages) and over it, the paper model's step time at batch 8
+(fine-tuning, every loss), FLOPs per window (PyTorch's counter, ``train/flops.py``), achieved GFLOP/s
+and utilisation of the measured fp32 GEMM peak, peak memory.
+
+``--baseline-ref GIT_REF`` also runs this same bench on the code of ``GIT_REF`` (a git worktree on
+``PYTHONPATH``), alternating the two twice, and prints each stage's speed ratio (ours / theirs):
+this machine's speed swings between runs, a ratio measured side by side does not.
+
+    .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5]
+"""
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import torch
 
@@ -16,7 +31,6 @@ from livehps.train.flops import count_flops, peak_flops
 from livehps.train.loop import model_config, set_trainable, step_losses, train_config
 from livehps.train.losses import LossWeights
 
-STAGES = {stage.name: stage for stage in train_config("small").stages}
 BATCH = 8
 
 
@@ -59,32 +73,103 @@ def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int =
     return sorted(times[1:])[len(times[1:]) // 2], flops
 
 
-def main() -> None:
+def measure(schedule: str, models: tuple[str, ...]) -> dict:
+    """Per model and stage: seconds per step, windows/s, GFLOP per window, GFLOP/s, utilisation."""
     body = BodyModel()
     batch = fake_batch(body, BATCH)
     peak = peak_flops(torch.float32)
-    print(f"fp32 GEMM peak (measured, {torch.get_num_threads()} threads): {peak / 1e9:.0f} GFLOP/s; "
-          f"bf16: {peak_flops(torch.bfloat16) / 1e9:.0f} GFLOP/s")  # fmt: skip
-    for name in ("small", "paper"):
+    figures: dict = {"peak_gflops": peak / 1e9, "threads": torch.get_num_threads()}
+    stages = {stage.name: stage for stage in train_config(schedule).stages}
+    for name in models:
         model = build_model("livehps++", model_config(name), body=body)
-        print(f"{name}: {sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters (guidance included), "
-              f"vertex loss on every {train_config(name).vertex_stride}. vertex")  # fmt: skip
-        config = train_config(name)
+        stride = train_config(name).vertex_stride
+        rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {}}
         total_steps = total_seconds = total_flops = 0.0
-        for label, stage in STAGES.items():
+        for label, stage in stages.items():
             if name == "paper" and label != "finetune":
                 continue
-            seconds, flops = step_time(model, batch, stage, config.vertex_stride, repeats=5 if name == "small" else 1)
-            total_steps += stage.steps
-            total_seconds += stage.steps * seconds
-            total_flops += stage.steps * flops
-            print(f"  train step, batch {BATCH}, stage {label:9s}: {seconds:6.2f} s -> {BATCH / seconds:5.1f} w/s, "
-                  f"{flops / BATCH / 1e9:6.2f} GFLOP/window, {flops / seconds / 1e9:6.1f} GFLOP/s, "
-                  f"utilisation {100 * flops / seconds / peak:4.1f} %")  # fmt: skip
+            seconds, flops = step_time(model, batch, stage, stride, repeats=5 if name == "small" else 1)
+            total_steps, total_seconds, total_flops = (total_steps + stage.steps, total_seconds + stage.steps * seconds,
+                                                       total_flops + stage.steps * flops)  # fmt: skip
+            rows["stages"][label] = {"seconds": seconds, "windows_per_s": BATCH / seconds,
+                                     "gflop_per_window": flops / BATCH / 1e9, "gflops": flops / seconds / 1e9,
+                                     "utilisation": flops / seconds / peak}  # fmt: skip
+        rows["schedule_windows_per_s"] = BATCH * total_steps / total_seconds
+        rows["schedule_utilisation"] = total_flops / total_seconds / peak
+    figures["max_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return figures
+
+
+def report(figures: dict, schedule: str) -> None:
+    print(f"fp32 GEMM peak (measured, {figures['threads']} threads): {figures['peak_gflops']:.0f} GFLOP/s")
+    for name in ("small", "paper"):
+        if name not in figures:
+            continue
+        rows = figures[name]
+        print(f"{name}: {rows['parameters_m']:.1f} M parameters (guidance included), schedule {schedule}")
+        for label, row in rows["stages"].items():
+            print(f"  train step, batch {BATCH}, stage {label:9s}: {row['seconds']:6.2f} s -> "
+                  f"{row['windows_per_s']:5.1f} w/s, {row['gflop_per_window']:6.2f} GFLOP/window, "
+                  f"{row['gflops']:6.1f} GFLOP/s, utilisation {100 * row['utilisation']:4.1f} %")  # fmt: skip
         if name == "small":
-            print(f"  over the small schedule's stages (step-weighted): {BATCH * total_steps / total_seconds:5.1f} "
-                  f"windows/s, utilisation {100 * total_flops / total_seconds / peak:4.1f} %")  # fmt: skip
-    print(f"peak memory (max RSS): {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+            print(f"  over the schedule's stages (step-weighted): {rows['schedule_windows_per_s']:5.1f} windows/s, "
+                  f"utilisation {100 * rows['schedule_utilisation']:4.1f} %")  # fmt: skip
+    print(f"peak memory (max RSS): {figures['max_rss_mb']:.0f} MB")
+
+
+def run_elsewhere(src: Path | None, schedule: str, models: str) -> dict:
+    """This bench in a fresh process, on the package under ``src`` (None: this checkout's)."""
+    with tempfile.NamedTemporaryFile(suffix=".json") as out:
+        env = dict(os.environ)
+        if src is not None:
+            env["PYTHONPATH"] = str(src)
+        subprocess.run([sys.executable, __file__, "--schedule", schedule, "--models", models, "--json", out.name],
+                       check=True, env=env, stdout=subprocess.DEVNULL)  # fmt: skip
+        return json.loads(Path(out.name).read_text())
+
+
+def compare(ref: str, schedule: str, models: str) -> None:
+    """Ours and ``ref``'s bench alternated twice (A B A B); the faster of each pair's runs per stage."""
+    from livehps.config import CONFIG_ROOT, named_yaml
+
+    root = Path(__file__).resolve().parents[1]
+    schedule = str(named_yaml(CONFIG_ROOT / "train", schedule, "train config").resolve())  # the same stages for both
+    with tempfile.TemporaryDirectory() as folder:
+        tree = Path(folder) / "ref"
+        subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", str(tree), ref], check=True,
+                       capture_output=True)  # fmt: skip
+        try:
+            runs = {"ours": [], "ref": []}
+            for _ in range(2):
+                runs["ours"].append(run_elsewhere(None, schedule, models))
+                runs["ref"].append(run_elsewhere(tree / "src", schedule, models))
+        finally:
+            subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    print(f"\nside by side with {ref} (best of 2 alternated runs each; ratio = ours / {ref}):")
+    for name in models.split(","):
+        for label in runs["ours"][0][name]["stages"]:
+            ours = max(r[name]["stages"][label]["windows_per_s"] for r in runs["ours"])
+            theirs = max(r[name]["stages"].get(label, {}).get("windows_per_s", float("nan")) for r in runs["ref"])
+            print(f"  {name} {label:9s}: {ours:6.1f} vs {theirs:6.1f} windows/s, ratio {ours / theirs:5.2f}")
+        ours = max(r[name]["schedule_windows_per_s"] for r in runs["ours"])
+        theirs = max(r[name]["schedule_windows_per_s"] for r in runs["ref"])
+        print(f"  {name} schedule : {ours:6.1f} vs {theirs:6.1f} windows/s, ratio {ours / theirs:5.2f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--schedule", default="default-scratch", help="train config whose stages are timed")
+    parser.add_argument("--models", default="small,paper")
+    parser.add_argument("--baseline-ref", default="", help="git ref to compare with, side by side")
+    parser.add_argument("--json", default="", help="write the figures here (used by --baseline-ref)")
+    args = parser.parse_args()
+    figures = measure(args.schedule, tuple(args.models.split(",")))
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures))
+        return
+    report(figures, args.schedule)
+    if args.baseline_ref:
+        compare(args.baseline_ref, args.schedule, args.models)
 
 
 if __name__ == "__main__":
