@@ -340,9 +340,10 @@ def test_validation_reports_the_paper_metrics(tmp_path, sequences, body32):
 
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory, sequences):
-    """A tiny 4 + 6-step schedule run without interruption: (train command, its final checkpoint)."""
+    """A tiny 4 + 16-step schedule run without interruption: (train command, its final checkpoint).
+    16 steps in the second stage: a kill after step 8 must land before the run ends, on a fast machine too."""
     folder = tmp_path_factory.mktemp("whole")
-    config = tiny_train_yaml(folder, make_split(folder, sequences), steps=(4, 6))
+    config = tiny_train_yaml(folder, make_split(folder, sequences), steps=(4, 16))
     command = [sys.executable, "-m", "livehps.cli", "train", "--config", config]
     environment = os.environ | {"OMP_NUM_THREADS": "1"}
     subprocess.run([*command, "--out", str(folder / "whole")], check=True, capture_output=True, env=environment)
@@ -370,10 +371,10 @@ def test_killed_training_resumes_to_the_same_weights(tmp_path, uninterrupted, ki
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     interrupted_at = torch.load(killed / "checkpoint.pt", weights_only=True)["step"]
-    assert kill_after <= interrupted_at < 10, interrupted_at
+    assert kill_after <= interrupted_at < 20, interrupted_at
     subprocess.run([*command, "--out", str(killed), "--resume"], check=True, capture_output=True, env=environment)
     resumed = torch.load(killed / "checkpoint.pt", weights_only=True)
-    assert whole["step"] == resumed["step"] == 10
+    assert whole["step"] == resumed["step"] == 20
     for key, value in whole["model"].items():
         assert torch.equal(value, resumed["model"][key]), key
 
