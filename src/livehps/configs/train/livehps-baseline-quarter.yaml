@@ -1,0 +1,16 @@
+# livehps-baseline at a quarter of its budget (1,200 steps x batch 16 = 19,200 windows), the
+# LiveHPS side of the equal-budget comparison with default-scratch-quarter (docs/results.md).
+architecture: livehps
+model: livehps-small
+batch_size: 16
+vertex_stride: 8
+warmup_steps: 25
+checkpoint_every: 200
+validate_every: 300
+val_windows: 48
+threads: 1
+stages:
+  - {name: tracker, steps: 750, losses: [tbt], train: [tracker], lr: 0.001}
+  - {name: refine, steps: 150, losses: [kpo], train: [optimizer, translation], lr: 0.001}
+  - {name: solver, steps: 250, losses: [smpl], train: [rotation, shape], lr: 0.001}
+  - {name: finetune, steps: 50, losses: [tbt, kpo, smpl], train: [tracker, optimizer, translation, rotation, shape], lr: 0.0002}
