@@ -182,7 +182,7 @@ def generate_sequence(
     seed_key: tuple[int, ...],
     shapenet: list[Path] | None = None,
 ) -> dict[str, np.ndarray]:
-    """All frames of one sequence, as arrays (see ``data.storage`` for the layout)."""
+    """All frames of one sequence, as arrays (see ``synth.storage`` for the layout)."""
     rng = np.random.default_rng(seed_key)
     n_frames = config.frames_per_sequence
     fps = sensor.rate_hz
