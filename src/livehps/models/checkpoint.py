@@ -136,12 +136,17 @@ def load_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> d
     return state
 
 
+def float_weights(state: dict) -> dict[str, torch.Tensor]:
+    """A checkpoint's weights with floating tensors as float32 (shipped files may store bf16)."""
+    return {k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()}
+
+
 def model_from_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> nn.Module:
     """The trained network of a checkpoint, in eval mode."""
     body = body or BodyModel()
     state = load_checkpoint(path, body)
     model_cfg = from_dict(config_class(state["architecture"]), state["model_config"])
-    weights = {k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()}
+    weights = float_weights(state)
     if hasattr(model_cfg, "use_guidance") and not any(k.startswith("guidance.") for k in weights):
         model_cfg.use_guidance = False  # a slim (inference) checkpoint
     model = build_model(state["architecture"], model_cfg, body=body)

@@ -3,6 +3,7 @@ the user's own motion files (BVH, AMASS ``.npz``, our clips, DeepMimic ``.txt``,
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -64,16 +65,23 @@ def motion_files(specs: list[str]) -> list[tuple[Path, str]]:
 
 
 def file_digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    """SHA-256 of a file's bytes, computed once per process for a file as it is (path, size, mtime)."""
+    stat = path.stat()
+    return _digest(str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=4096)
+def _digest(path: str, size: int, mtime_ns: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirrors: bool = True,
-               cache: Path | None | bool = True) -> list[MotionClip]:  # fmt: skip
+               cache: Path | None = None) -> list[MotionClip]:  # fmt: skip
     """Every motion file that ``specs`` name (``motion_files``), imported onto ``body`` (BVH
     decimated to about ``fps`` before retargeting), with its mirror. Imports are cached by file
-    digest in ``cache`` (True: ``clip_cache()``; False or None: no cache). Two files with one name
-    are refused (their splits would be one clip group)."""
-    cache = clip_cache() if cache is True else (cache or None)
+    digest in ``cache`` (default ``clip_cache()``). Two files with one name are refused (their
+    splits would be one clip group)."""
+    cache = cache or clip_cache()
     files = motion_files(specs)
     names = [name for _, name in files]
     for name in names:
@@ -83,13 +91,12 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
     clips: list[MotionClip] = []
     for path, name in files:
         key = hashlib.sha256(f"{file_digest(path)}|{body.digest}|{fps}|{IMPORT_VERSION}".encode()).hexdigest()[:20]
-        cached = cache / f"{key}.npz" if cache is not None else None
-        if cached is not None and cached.exists():
+        cached = cache / f"{key}.npz"
+        if cached.exists():
             clip = load_clip(cached)
         else:
             clip = import_motion(path, body, fps=fps)
-            if cached is not None:
-                save_clip(clip, cached)
+            save_clip(clip, cached)
         clip.name = name
         clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
     return clips

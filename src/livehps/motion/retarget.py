@@ -318,18 +318,7 @@ def _with_trajectory(poses: np.ndarray, source: SourceMotion, mapping: dict[int,
 
 def lowest_vertex_height(clip: MotionClip, body: BodyModel, batch: int = 256) -> np.ndarray:
     """(T,) height (z) of the lowest body vertex in each frame, metres."""
-    heights = []
-    betas = torch.as_tensor(clip.betas[None], dtype=body.v_template.dtype)
-    with torch.no_grad():
-        for start in range(0, clip.n_frames, batch):
-            stop = min(start + batch, clip.n_frames)
-            out = body(
-                torch.as_tensor(clip.poses[start:stop], dtype=body.v_template.dtype),
-                betas.expand(stop - start, -1),
-                torch.as_tensor(clip.trans[start:stop], dtype=body.v_template.dtype),
-            )
-            heights.append(out.vertices[..., 2].amin(1).double().numpy())
-    return np.concatenate(heights)
+    return sole_heights(clip, body, batch)[2]
 
 
 FOOT_JOINTS = ((7, 10), (8, 11))  # (ankle, toes) of the left and the right foot
@@ -380,8 +369,8 @@ def floor_height(soles: np.ndarray, speed: np.ndarray, lowest: np.ndarray, metho
     speeds and (T,) lowest vertex heights."""
     if method not in ("lowest", "contacts"):
         raise ValueError(f"unknown grounding {method!r}: lowest or contacts")
-    contact = foot_contacts(soles, speed)
-    return float(np.median(soles[contact])) if method == "contacts" and contact.any() else float(lowest.min())
+    contact = foot_contacts(soles, speed) if method == "contacts" else np.zeros(1, dtype=bool)
+    return float(np.median(soles[contact])) if contact.any() else float(lowest.min())
 
 
 def ground(clip: MotionClip, body: BodyModel, method: str = "lowest") -> MotionClip:

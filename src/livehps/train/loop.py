@@ -26,6 +26,7 @@ from livehps.models import build_model
 from livehps.models.checkpoint import (  # noqa: F401  (re-exported: the trainer's callers load through it)
     CheckpointError,
     code_version,
+    float_weights,
     load_checkpoint,
     model_config,
     model_from_checkpoint,
@@ -228,8 +229,7 @@ def start_from(model: nn.Module, path: str, body: BodyModel, architecture: str, 
     differ = sorted(k for k in ours.keys() | theirs.keys() if ours.get(k) != theirs.get(k))
     if differ:
         raise CheckpointError(f"{path}: model config differs from the run's in {differ}")
-    weights = {k: v.float() if v.is_floating_point() else v for k, v in state["model"].items()}
-    result = model.load_state_dict(weights, strict=False)
+    result = model.load_state_dict(float_weights(state), strict=False)
     missing = sorted({key.split(".")[0] for key in result.missing_keys})
     if result.unexpected_keys or set(missing) - {"guidance"}:
         raise CheckpointError(f"{path}: weights do not fit the run's model (missing {missing}, "
