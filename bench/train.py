@@ -1,11 +1,15 @@
 """Training speed on this CPU: small windows/s per stage of a schedule (``--schedule``, default
-``default-scratch``: the paper's five stages) and over it, the paper model's step time at batch 8
-(fine-tuning, every loss), FLOPs per window (PyTorch's counter, ``train/flops.py``), achieved GFLOP/s
-and utilisation of the measured fp32 GEMM peak, peak memory.
+``default-scratch``: the paper's five stages, at the schedule's batch size) and over it, the paper
+model's step time at batch 8 (fine-tuning, every loss), FLOPs per window (PyTorch's counter,
+``train/flops.py``), achieved GFLOP/s and utilisation of the measured fp32 GEMM peak, peak memory.
+As the trainer runs: freed memory kept in the heap (``runtime.py``) and frozen modules' outputs
+cached where a stage draws at least as many windows as the training set holds (``--windows``, the
+shipped data's 2,324), the caching's time spread over the stage's steps.
 
 ``--baseline-ref GIT_REF`` also runs this same bench on the code of ``GIT_REF`` (a git worktree on
 ``PYTHONPATH``), alternating the two twice, and prints each stage's speed ratio (ours / theirs):
-this machine's speed swings between runs, a ratio measured side by side does not.
+this machine's speed swings between runs, a ratio measured side by side does not. Code from before
+a feature runs without it (this script asks for what it finds).
 
     .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5]
 """
@@ -31,7 +35,29 @@ from livehps.train.flops import count_flops, peak_flops
 from livehps.train.loop import model_config, set_trainable, step_losses, train_config
 from livehps.train.losses import LossWeights
 
-BATCH = 8
+PAPER_BATCH = 8
+
+try:  # features the code under test may predate (--baseline-ref)
+    from livehps.runtime import keep_freed_memory
+except ImportError:
+    keep_freed_memory = None
+try:
+    from livehps.train.loop import cacheable, collate, frozen_outputs
+except ImportError:
+    cacheable = None
+
+
+class FakeWindows:
+    """The fake batch as a dataset (``frozen_outputs`` reads one)."""
+
+    def __init__(self, batch: dict[str, torch.Tensor]):
+        self.batch = batch
+
+    def __len__(self) -> int:
+        return len(self.batch["points"])
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return {key: value[index] for key, value in self.batch.items() if key != "index"}
 
 
 def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch.Tensor]:
@@ -53,13 +79,25 @@ def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch
     }
 
 
-def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int = 3) -> tuple[float, int]:
-    """(median seconds of a training step, FLOPs of one step's forward and backward)."""
+def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int = 3,
+              windows: int = 0) -> tuple[float, int]:  # fmt: skip
+    """(median seconds of a training step, FLOPs of one step's forward and backward); with the
+    trainer's cache of frozen outputs where it would build one for ``windows`` training windows
+    (its time per window x ``windows`` / the stage's steps added to each step)."""
     parameters = set_trainable(model, stage.train)
     optimizer = torch.optim.AdamW(parameters, lr=1e-4)
+    batch_size = len(batch["points"])
+    cache, cache_seconds, options = {}, 0.0, {}
+    if cacheable is not None and stage.steps * batch_size >= windows and cacheable(model, stage):
+        frozen_outputs(model, FakeWindows(batch), cacheable(model, stage))  # warm-up, as the steps get
+        started = time.perf_counter()
+        cache = frozen_outputs(model, FakeWindows(batch), cacheable(model, stage))
+        cache_seconds = (time.perf_counter() - started) / batch_size * windows / stage.steps
+        batch = collate(FakeWindows(batch), list(range(batch_size)))
+        options = {"cache": cache}
 
     def forward_backward() -> None:
-        loss = sum(step_losses(model, batch, stage, LossWeights(), vertex_stride).values())
+        loss = sum(step_losses(model, batch, stage, LossWeights(), vertex_stride, **options).values())
         optimizer.zero_grad()
         loss.backward()
 
@@ -70,17 +108,21 @@ def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int =
         forward_backward()
         optimizer.step()
         times.append(time.perf_counter() - start)
-    return sorted(times[1:])[len(times[1:]) // 2], flops
+    return sorted(times[1:])[len(times[1:]) // 2] + cache_seconds, flops
 
 
-def measure(schedule: str, models: tuple[str, ...]) -> dict:
+def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
     """Per model and stage: seconds per step, windows/s, GFLOP per window, GFLOP/s, utilisation."""
+    if keep_freed_memory is not None:
+        keep_freed_memory()
     body = BodyModel()
-    batch = fake_batch(body, BATCH)
+    config = train_config(schedule)
     peak = peak_flops(torch.float32)
-    figures: dict = {"peak_gflops": peak / 1e9, "threads": torch.get_num_threads()}
-    stages = {stage.name: stage for stage in train_config(schedule).stages}
+    figures: dict = {"peak_gflops": peak / 1e9, "threads": torch.get_num_threads(), "batch": config.batch_size}
+    stages = {stage.name: stage for stage in config.stages}
     for name in models:
+        batch_size = config.batch_size if name == "small" else PAPER_BATCH
+        batch = fake_batch(body, batch_size)
         model = build_model("livehps++", model_config(name), body=body)
         stride = train_config(name).vertex_stride
         rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {}}
@@ -88,13 +130,13 @@ def measure(schedule: str, models: tuple[str, ...]) -> dict:
         for label, stage in stages.items():
             if name == "paper" and label != "finetune":
                 continue
-            seconds, flops = step_time(model, batch, stage, stride, repeats=5 if name == "small" else 1)
+            seconds, flops = step_time(model, batch, stage, stride, 5 if name == "small" else 1, windows)
             total_steps, total_seconds, total_flops = (total_steps + stage.steps, total_seconds + stage.steps * seconds,
                                                        total_flops + stage.steps * flops)  # fmt: skip
-            rows["stages"][label] = {"seconds": seconds, "windows_per_s": BATCH / seconds,
-                                     "gflop_per_window": flops / BATCH / 1e9, "gflops": flops / seconds / 1e9,
+            rows["stages"][label] = {"seconds": seconds, "windows_per_s": batch_size / seconds,
+                                     "gflop_per_window": flops / batch_size / 1e9, "gflops": flops / seconds / 1e9,
                                      "utilisation": flops / seconds / peak}  # fmt: skip
-        rows["schedule_windows_per_s"] = BATCH * total_steps / total_seconds
+        rows["schedule_windows_per_s"] = batch_size * total_steps / total_seconds
         rows["schedule_utilisation"] = total_flops / total_seconds / peak
     figures["max_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return figures
@@ -108,7 +150,8 @@ def report(figures: dict, schedule: str) -> None:
         rows = figures[name]
         print(f"{name}: {rows['parameters_m']:.1f} M parameters (guidance included), schedule {schedule}")
         for label, row in rows["stages"].items():
-            print(f"  train step, batch {BATCH}, stage {label:9s}: {row['seconds']:6.2f} s -> "
+            batch = figures["batch"] if name == "small" else PAPER_BATCH
+            print(f"  train step, batch {batch}, stage {label:9s}: {row['seconds']:6.2f} s -> "
                   f"{row['windows_per_s']:5.1f} w/s, {row['gflop_per_window']:6.2f} GFLOP/window, "
                   f"{row['gflops']:6.1f} GFLOP/s, utilisation {100 * row['utilisation']:4.1f} %")  # fmt: skip
         if name == "small":
@@ -117,18 +160,18 @@ def report(figures: dict, schedule: str) -> None:
     print(f"peak memory (max RSS): {figures['max_rss_mb']:.0f} MB")
 
 
-def run_elsewhere(src: Path | None, schedule: str, models: str) -> dict:
+def run_elsewhere(src: Path | None, schedule: str, models: str, windows: int) -> dict:
     """This bench in a fresh process, on the package under ``src`` (None: this checkout's)."""
     with tempfile.NamedTemporaryFile(suffix=".json") as out:
         env = dict(os.environ)
         if src is not None:
             env["PYTHONPATH"] = str(src)
-        subprocess.run([sys.executable, __file__, "--schedule", schedule, "--models", models, "--json", out.name],
-                       check=True, env=env, stdout=subprocess.DEVNULL)  # fmt: skip
+        subprocess.run([sys.executable, __file__, "--schedule", schedule, "--models", models, "--json", out.name,
+                        "--windows", str(windows)], check=True, env=env, stdout=subprocess.DEVNULL)  # fmt: skip
         return json.loads(Path(out.name).read_text())
 
 
-def compare(ref: str, schedule: str, models: str) -> None:
+def compare(ref: str, schedule: str, models: str, windows: int) -> None:
     """Ours and ``ref``'s bench alternated twice (A B A B); the faster of each pair's runs per stage."""
     from livehps.config import CONFIG_ROOT, named_yaml
 
@@ -141,8 +184,8 @@ def compare(ref: str, schedule: str, models: str) -> None:
         try:
             runs = {"ours": [], "ref": []}
             for _ in range(2):
-                runs["ours"].append(run_elsewhere(None, schedule, models))
-                runs["ref"].append(run_elsewhere(tree / "src", schedule, models))
+                runs["ours"].append(run_elsewhere(None, schedule, models, windows))
+                runs["ref"].append(run_elsewhere(tree / "src", schedule, models, windows))
         finally:
             subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
     print(f"\nside by side with {ref} (best of 2 alternated runs each; ratio = ours / {ref}):")
@@ -162,14 +205,15 @@ def main() -> None:
     parser.add_argument("--models", default="small,paper")
     parser.add_argument("--baseline-ref", default="", help="git ref to compare with, side by side")
     parser.add_argument("--json", default="", help="write the figures here (used by --baseline-ref)")
+    parser.add_argument("--windows", type=int, default=2324, help="training windows (decides and costs the caching)")
     args = parser.parse_args()
-    figures = measure(args.schedule, tuple(args.models.split(",")))
+    figures = measure(args.schedule, tuple(args.models.split(",")), args.windows)
     if args.json:
         Path(args.json).write_text(json.dumps(figures))
         return
     report(figures, args.schedule)
     if args.baseline_ref:
-        compare(args.baseline_ref, args.schedule, args.models)
+        compare(args.baseline_ref, args.schedule, args.models, args.windows)
 
 
 if __name__ == "__main__":

@@ -512,3 +512,113 @@ def test_training_starts_from_given_weights(tmp_path, sequences, body32):
     with pytest.raises(CheckpointError, match="kpo_window"):
         start_from(build_model("livehps++", other, body=body32), str(slim), body32, "livehps++", other)
     assert to_dict(model_cfg)["feature_dim"] == 64
+
+
+def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, sequences):
+    """A stage that trains the solver alone reads the cached solver inputs, a distillation stage the
+    cached teacher feature: the weights equal those of the uncached run (to float rounding), and a
+    run stopped inside a cached stage resumes bit-identical to the uninterrupted one."""
+    from livehps.train.data import WindowDataset
+    from livehps.train.loop import cacheable, frozen_outputs, train, train_config
+
+    data = make_split(tmp_path, sequences)
+    stages = [{"name": "solver", "steps": 6, "losses": ["smpl"], "train": ["rotation", "shape"]},
+              {"name": "tbt", "steps": 6, "losses": ["distill", "tbt"], "train": ["tracker"]}]  # fmt: skip
+
+    def config(cache: bool):
+        return train_config("small", {"batch_size": 2, "warmup_steps": 1, "checkpoint_every": 1, "validate_every": 100,
+                                      "train_data": [str(data)], "threads": 1, "stages": stages, "cache_frozen": cache,
+                                      "model_overrides": {"window": 8, "attention_dim": 16, "feature_dim": 64}})  # fmt: skip
+
+    runs = {}
+    for name, cache, stop in (("plain", False, None), ("cached", True, None), ("resumed", True, 9)):
+        torch.manual_seed(0)
+        train(config(cache), tmp_path / name, progress=False, stop_after=stop)
+        if stop:
+            train(config(cache), tmp_path / name, resume=True, progress=False)
+        runs[name] = torch.load(tmp_path / name / "checkpoint.pt", weights_only=True)["model"]
+    for key, value in runs["cached"].items():
+        assert torch.equal(value, runs["resumed"][key]), key
+    dataset = WindowDataset([str(data)], 8, stride=2)
+    batch = {key: torch.stack([dataset[i][key] for i in (4, 1)]) for key in dataset[0]}
+    # compared by what they compute: weights no loss sees (a bias before BatchNorm, an attention
+    # key bias) follow Adam's normalised rounding noise; BatchNorm in training mode cancels the former
+    outputs = {}
+    for name in ("plain", "cached"):
+        model = build_model("livehps++", model_config("small", {"window": 8, "attention_dim": 16, "feature_dim": 64}))
+        model.load_state_dict(runs[name])
+        with torch.no_grad():
+            if name == "plain":
+                inputs = model.eval().solver_inputs(batch["points"], batch["loc"])
+            outputs[name] = model.eval()(batch["points"], batch["loc"], solver_inputs=inputs)["smpl_joints"]
+            outputs[name + " tracker"] = model.train()(batch["points"], batch["loc"], until="tbt")["joints_tbt"]
+    assert torch.allclose(outputs["plain"], outputs["cached"], atol=1e-5)
+    assert torch.allclose(outputs["plain tracker"], outputs["cached tracker"], atol=1e-4)
+
+    kinds = [cacheable(model, Stage(**stage)) for stage in stages]
+    assert kinds == [{"solver_inputs"}, {"teacher"}]
+    set_trainable(model, ["rotation", "shape"])
+    cache = frozen_outputs(model, dataset, {"teacher", "solver_inputs"}, chunk=3)
+    with torch.no_grad():
+        full = model(batch["points"], batch["loc"])
+        cached = model(batch["points"], batch["loc"], solver_inputs={k: v[[4, 1]] for k, v in cache["solver_inputs"].items()})
+        teacher = model.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
+    assert len(cache["solver_inputs"]["feature"]) == len(dataset)
+    assert torch.allclose(cache["teacher"]["feature"][[4, 1]], teacher, atol=1e-5)
+    for key in ("smpl_joints", "rot6d", "betas", "vertices", "joints_kpo"):
+        assert torch.allclose(cached[key], full[key], atol=1e-5), key
+
+
+def test_fast_attention_matches_pytorch_attention():
+    """``FastAttention`` gives PyTorch's ``nn.MultiheadAttention`` outputs and gradients (cross- and
+    self-attention) and falls back to it where a mask is given."""
+    from livehps.models.layers import FastAttention, fast_attention
+
+    torch.manual_seed(0)
+    reference = torch.nn.MultiheadAttention(16, 4, batch_first=True)
+    fast = fast_attention(torch.nn.Sequential(torch.nn.MultiheadAttention(16, 4, batch_first=True)))[0]
+    assert type(fast) is FastAttention
+    fast.load_state_dict(reference.state_dict())
+    query, keys = torch.randn(3, 5, 16, requires_grad=True), torch.randn(3, 7, 16, requires_grad=True)
+    for q, k in ((query, keys), (query, query)):
+        outputs = []
+        for module in (reference, fast):
+            module.zero_grad()
+            out = module(q, k, k, need_weights=False)[0]
+            (out * torch.arange(16.0)).sum().backward()
+            outputs.append((out.detach(), module.in_proj_weight.grad.clone()))
+        assert torch.allclose(outputs[0][0], outputs[1][0], atol=1e-6)
+        assert torch.allclose(outputs[0][1], outputs[1][1], atol=1e-5)
+    mask = torch.zeros(3, 7, dtype=torch.bool)
+    mask[:, 5:] = True
+    masked = fast(query, keys, keys, key_padding_mask=mask, need_weights=False)[0]
+    assert torch.allclose(masked, reference(query, keys, keys, key_padding_mask=mask, need_weights=False)[0], atol=1e-6)
+    assert not torch.allclose(masked, fast(query, keys, keys, need_weights=False)[0], atol=1e-3)
+
+
+FAULTS = """
+import resource, sys, torch
+from livehps.models.layers import PointNet
+from livehps.runtime import keep_freed_memory
+torch.set_num_threads(1)
+if sys.argv[1] == "keep":
+    assert keep_freed_memory()
+net, points = PointNet((32, 64), 128), torch.randn(256, 256, 3)
+faults = []
+for _ in range(8):
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    features, pooled = net(points)
+    (features.sum() + pooled.sum()).backward()
+    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+print(sum(faults[2:]))
+"""
+
+
+def test_freed_memory_stays_in_the_heap():
+    """With ``keep_freed_memory`` (glibc) a training step's activations reuse the heap instead of
+    fresh page-faulted mappings: steps 3-8 of a PointNet forward and backward fault far less."""
+    counts = {}
+    for mode in ("keep", "default"):
+        result = subprocess.run([sys.executable, "-c", FAULTS, mode], capture_output=True, text=True, check=True)
+        counts[mode] = int(result.stdout.split()[-1])
+    assert counts["keep"] < 0.25 * counts["default"], counts

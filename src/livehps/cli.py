@@ -728,6 +728,9 @@ _install_error_handler(app)
 
 
 def main() -> None:
+    from livehps.runtime import keep_freed_memory
+
+    keep_freed_memory()  # training and capture without page faults on every large tensor (runtime.py)
     app()
 
 

@@ -9,7 +9,7 @@ from torch import nn
 
 from livehps.body.skeleton import N_JOINTS
 from livehps.models.config import ModelConfig
-from livehps.models.layers import PointNet, mlp, sinusoidal_encoding
+from livehps.models.layers import PointNet, fast_attention, mlp, sinusoidal_encoding
 
 
 class BodyTracker(nn.Module):
@@ -61,6 +61,7 @@ class TranslationAttention(nn.Module):
                                                   batch_first=True)  # fmt: skip
         self.per_joint = mlp([d, d // 2, d // 4], final_activation=True)
         self.head = mlp([N_JOINTS * (d // 4), 4 * d, 2 * d, 3])
+        fast_attention(self)
 
     def forward(self, joints: torch.Tensor, points: torch.Tensor, feature: torch.Tensor) -> torch.Tensor:
         """joints (B, L, 24, 3) and points (B, L, P, 3) in the frame's normalised coordinates,
@@ -98,6 +99,7 @@ class SolverBlock(nn.Module):
         )
         self.head = mlp([s, s // 2, s // 4, out_dim])
         nn.init.normal_(self.joint_embedding, std=0.02)
+        fast_attention(self)
 
     def forward(self, joints: torch.Tensor, feature: torch.Tensor) -> torch.Tensor:
         """joints (B, L, 24, 3) root-relative, feature (B, L, F) -> (B, L, 24, out) or pooled (B, out)."""

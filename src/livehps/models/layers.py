@@ -123,3 +123,41 @@ class PointNet(nn.Module):
             if index == 0 and self.feature_transform is not None:
                 x = torch.bmm(x, self.feature_transform(x))
         return x, max_pool(apply_pointwise(self.global_layer, x))
+
+
+class FastAttention(nn.MultiheadAttention):
+    """``nn.MultiheadAttention`` (batch_first, the same parameters, initialisation and numbers)
+    with a forward that projects in the (N, L, E) layout and calls ``scaled_dot_product_attention``
+    on views: PyTorch's own forward transposes to (L, N, E) and copies each projection, which made
+    the NVP's cross-attention over 256 points 1.8x slower on CPU in training (``bench/train.py``).
+    Masks and attention weights go to PyTorch's forward."""
+
+    def forward(self, query, key, value, key_padding_mask=None, need_weights=False, attn_mask=None,
+                average_attn_weights=True, is_causal=False):  # fmt: skip
+        if need_weights or key_padding_mask is not None or attn_mask is not None or not self.batch_first \
+                or not self._qkv_same_embed_dim or self.bias_k is not None or key is not value:  # fmt: skip
+            return super().forward(query, key, value, key_padding_mask, need_weights, attn_mask,
+                                   average_attn_weights, is_causal)  # fmt: skip
+        embed, heads = self.embed_dim, self.num_heads
+        weight, bias = self.in_proj_weight, self.in_proj_bias
+        batch, n_query, n_key = query.shape[0], query.shape[1], key.shape[1]
+        if query is key:  # self-attention: one packed projection
+            qkv = F.linear(query, weight, bias).view(batch, n_query, 3, heads, -1).permute(2, 0, 3, 1, 4)
+            q, k, v = qkv[0], qkv[1], qkv[2]
+        else:
+            q_bias, kv_bias = (None, None) if bias is None else (bias[:embed], bias[embed:])
+            q = F.linear(query, weight[:embed], q_bias).view(batch, n_query, heads, -1).transpose(1, 2)
+            kv = F.linear(key, weight[embed:], kv_bias).view(batch, n_key, 2, heads, -1).permute(2, 0, 3, 1, 4)
+            k, v = kv[0], kv[1]
+        attended = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0,
+                                                  is_causal=is_causal)  # fmt: skip
+        return self.out_proj(attended.transpose(1, 2).reshape(batch, n_query, embed)), None
+
+
+def fast_attention(module: nn.Module) -> nn.Module:
+    """Every ``nn.MultiheadAttention`` inside ``module`` becomes a ``FastAttention`` in place (the
+    same object, parameters and state-dict keys); returns ``module``."""
+    for child in module.modules():
+        if type(child) is nn.MultiheadAttention:
+            child.__class__ = FastAttention
+    return module

@@ -19,7 +19,7 @@ from livehps.models import frames
 from livehps.models.blocks import BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead, ModelOutput
-from livehps.models.layers import mlp, sinusoidal_encoding
+from livehps.models.layers import fast_attention, mlp, sinusoidal_encoding
 from livehps.models.registry import register
 from livehps.preprocess import trajectory as trajectory_of
 from livehps.preprocess import translation_offset
@@ -41,6 +41,7 @@ class VelocityPredictor(nn.Module):
         )
         self.head = mlp([d, d, 3])
         nn.init.normal_(self.token, std=0.02)
+        fast_attention(self)
 
     def forward(self, positions: torch.Tensor, feature: torch.Tensor, points: torch.Tensor,
                 point_features: torch.Tensor) -> torch.Tensor:  # fmt: skip
@@ -127,6 +128,7 @@ class LiveHPSPlusPlus(BodyModelHead):
 
     partial_forward = True  # forward(..., until=...) (see forward)
     trainable = ("guidance", "tracker", "velocity", "optimizer", "translation", "rotation", "shape")
+    solver_modules = ("rotation", "shape")  # they read only ``solver_inputs`` (a stage may cache those)
 
     def __init__(self, config: ModelConfig, body: BodyModel | None = None):
         super().__init__()
@@ -185,14 +187,30 @@ class LiveHPSPlusPlus(BodyModelHead):
         return guided
 
     def forward(
-        self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None, until: str = "smpl"
-    ) -> ModelOutput:
+        self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None, until: str = "smpl",
+        solver_inputs: dict[str, torch.Tensor] | None = None,
+    ) -> ModelOutput:  # fmt: skip
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres);
         ``vertex_ids`` limits the output vertices to a subset (a cheaper vertex loss); ``until``
-        (``tbt``, ``kpo``, ``smpl``) stops after that module: a training stage runs what its losses need."""
-        points, loc, to_world = self.to_model_frame(points, loc)
-        out = self.forward_in_frame(points, loc, vertex_ids, until)
+        (``tbt``, ``kpo``, ``smpl``) stops after that module: a training stage runs what its losses need.
+        ``solver_inputs``: this batch's ``solver_inputs(points, loc)`` computed before (a stage
+        that trains the solver alone caches them): only the solver and the body model run."""
+        if solver_inputs is not None:
+            out = {key: value for key, value in solver_inputs.items() if key != "to_world"}
+            out.update(self.solve(out["joints_kpo"], out["translation_kpo"], out["feature"], vertex_ids))
+            to_world = solver_inputs.get("to_world")
+        else:
+            points, loc, to_world = self.to_model_frame(points, loc)
+            out = self.forward_in_frame(points, loc, vertex_ids, until)
         return out if to_world is None else frames.outputs_to_world(out, to_world)
+
+    def solver_inputs(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
+        """What the SMPL solver reads, in the model's frame: ``feature`` (B, L, F), ``joints_kpo``
+        (B, L, 24, 3), ``translation_kpo`` (B, L, 3), and ``to_world`` (B, 3, 3) for the sensor frame."""
+        points, loc, to_world = self.to_model_frame(points, loc)
+        out = self.forward_in_frame(points, loc, None, "kpo")
+        inputs = {key: out[key] for key in ("feature", "joints_kpo", "translation_kpo")}
+        return inputs if to_world is None else inputs | {"to_world": to_world}
 
     def forward_in_frame(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None,
                          until: str) -> dict[str, torch.Tensor]:  # fmt: skip

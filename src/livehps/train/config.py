@@ -54,6 +54,9 @@ class TrainConfig:
     grad_clip: float = 1.0
     bf16: bool = False  # autocast matmuls to bfloat16 (CPU and GPU)
     vertex_stride: int = 1  # vertex loss on every k-th vertex (1 = all, the paper; >1 a cheaper CPU estimate)
+    # frozen modules' outputs (the teacher's feature, the solver's inputs) computed once per stage
+    # for every training window instead of at every step (train/loop.frozen_outputs)
+    cache_frozen: bool = True
     checkpoint_every: int = 200
     keep_every: int = 0  # also keep a weights-only copy checkpoint-<step>.pt every N steps (0: none)
     validate_every: int = 200

@@ -35,6 +35,7 @@ from livehps.models.checkpoint import (  # noqa: F401  (re-exported: the trainer
     write_atomic,
 )
 from livehps.models.config import ModelConfig
+from livehps.runtime import keep_freed_memory
 from livehps.train.config import Stage, TrainConfig
 from livehps.train.data import WindowDataset
 from livehps.train.flops import Throughput, count_flops, peak_flops
@@ -96,12 +97,48 @@ def set_trainable(model: nn.Module, modules: list[str]) -> list[nn.Parameter]:
     return parameters
 
 
+def collate(dataset: WindowDataset, indices: list[int]) -> dict[str, torch.Tensor]:
+    """The windows ``indices`` stacked, with their dataset ``index`` (B,)."""
+    items = [dataset[i] for i in indices]
+    return {key: torch.stack([item[key] for item in items]) for key in items[0]} | {"index": torch.tensor(indices)}
+
+
 def sample_batch(dataset: WindowDataset, config: TrainConfig, step: int, rank: int) -> dict[str, torch.Tensor]:
     # a pure function of (seed, step, rank): resumed and distributed runs draw the same windows
     generator = torch.Generator().manual_seed((config.seed * 1_000_003 + step) * 1_009 + rank)
-    indices = torch.randint(len(dataset), (config.batch_size,), generator=generator).tolist()
-    items = [dataset[i] for i in indices]
-    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+    return collate(dataset, torch.randint(len(dataset), (config.batch_size,), generator=generator).tolist())
+
+
+def cacheable(model: nn.Module, stage: Stage) -> set[str]:
+    """Outputs of frozen modules that ``stage`` reads and may take from a cache: ``teacher`` (the
+    guidance network's feature for the distillation, when the guidance is frozen) and
+    ``solver_inputs`` (everything before the SMPL solver, when the stage trains the solver alone)."""
+    core = unwrap(model)
+    kinds = set()
+    if "distill" in stage.losses and getattr(core, "guidance", None) is not None and "guidance" not in stage.train:
+        kinds.add("teacher")
+    solver = getattr(core, "solver_modules", ())
+    if solver and set(stage.losses) <= {"smpl"} and set(stage.train) <= set(solver):
+        kinds.add("solver_inputs")
+    return kinds
+
+
+@torch.no_grad()
+def frozen_outputs(model: nn.Module, dataset: WindowDataset, kinds: set[str], chunk: int = 64) -> dict[str, dict]:
+    """``kinds`` (``cacheable``) for every window of ``dataset``, in index order and fixed chunks, so a
+    resumed run caches the same numbers: {kind: {key: (N, ...) tensor}}. The modules are frozen and
+    in eval mode (``set_trainable``), so a window's outputs do not depend on its batch."""
+    core = unwrap(model)
+    parts: dict[str, list[dict[str, torch.Tensor]]] = {kind: [] for kind in kinds}
+    for start in range(0, len(dataset), chunk):
+        batch = collate(dataset, list(range(start, min(start + chunk, len(dataset)))))
+        if "teacher" in kinds:
+            guided = core.guide(batch["human_points"], batch["human_loc"], batch["translation"])
+            parts["teacher"].append({"feature": guided["feature"]})
+        if "solver_inputs" in kinds:
+            parts["solver_inputs"].append(core.solver_inputs(batch["points"], batch["loc"]))
+    return {kind: {key: torch.cat([part[key] for part in chunks]) for key in chunks[0]}
+            for kind, chunks in parts.items()}  # fmt: skip
 
 
 def gt_vertices(
@@ -122,10 +159,13 @@ def extra_inputs(model: nn.Module, batch: dict[str, torch.Tensor]) -> dict[str, 
 
 
 def step_losses(
-    model: nn.Module, batch: dict[str, torch.Tensor], stage: Stage, weights: LossWeights, vertex_stride: int = 1
-) -> dict[str, torch.Tensor]:
+    model: nn.Module, batch: dict[str, torch.Tensor], stage: Stage, weights: LossWeights, vertex_stride: int = 1,
+    cache: dict[str, dict[str, torch.Tensor]] | None = None,
+) -> dict[str, torch.Tensor]:  # fmt: skip
     """All loss terms of one stage for one batch (the forward passes it needs, no more); the vertex
-    loss uses every ``vertex_stride``-th vertex."""
+    loss uses every ``vertex_stride``-th vertex; ``cache``: ``frozen_outputs`` of the stage's
+    dataset, read at the batch's ``index`` instead of running those modules."""
+    cache = cache or {}
     core = unwrap(model)
     vertex_ids = None
     if vertex_stride > 1:
@@ -136,12 +176,16 @@ def step_losses(
         losses.update(guidance_loss(core.guide(batch["human_points"], batch["human_loc"], batch["translation"]), batch))
     if terms - {"guidance"}:
         teacher = None
-        if "distill" in terms and core.guidance is not None:
+        if "teacher" in cache:
+            teacher = cache["teacher"]["feature"][batch["index"]]
+        elif "distill" in terms and core.guidance is not None:
             with torch.no_grad():
                 teacher = core.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
         inputs = extra_inputs(core, batch)
         if core.partial_forward:  # no module past the last one a loss reads
             inputs["until"] = "smpl" if "smpl" in terms else "kpo" if terms & {"nvp", "kpo"} else "tbt"
+        if "solver_inputs" in cache:
+            inputs["solver_inputs"] = {key: value[batch["index"]] for key, value in cache["solver_inputs"].items()}
         out = model(batch["points"], batch["loc"], vertex_ids, **inputs)
         vertices = gt_vertices(core.body, batch, vertex_ids) if "smpl" in terms else None
         losses.update(network_losses(out, batch, vertices, weights, terms, teacher))
@@ -243,6 +287,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
 
+    keep_freed_memory()  # no page faults on every step's activations (runtime.py)
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     if world_size > 1 and not torch.distributed.is_initialized():
@@ -278,13 +323,17 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     total = sum(stage.steps for stage in config.stages)
     last: dict[str, float] = {}
     bar = tqdm(total=total, initial=step, desc="train", disable=not progress or rank != 0)
-    current_stage, optimizer = -1, None
+    current_stage, optimizer, cache = -1, None, {}
     while step < total:
         index, local_step = stage_at(config.stages, step)
         stage = config.stages[index]
         if index != current_stage:  # a new optimiser per stage, over that stage's modules
             parameters = set_trainable(model, stage.train)
             optimizer = torch.optim.AdamW(parameters, lr=stage.lr, weight_decay=config.weight_decay)
+            cache, started = {}, time.perf_counter()
+            if config.cache_frozen and stage.steps * config.batch_size >= len(dataset):  # pays: fewer windows run
+                cache = frozen_outputs(wrapped, dataset, cacheable(wrapped, stage))
+            throughput.record(stage.name, 0, time.perf_counter() - started)  # the stage's speed counts the caching
             if optimizer_state is not None:
                 optimizer.load_state_dict(optimizer_state)
                 optimizer_state = None
@@ -294,10 +343,10 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         started = time.perf_counter()
         batch = sample_batch(dataset, config, step, rank)
 
-        def forward_backward(batch=batch, stage=stage, optimizer=optimizer) -> tuple[dict, torch.Tensor]:
+        def forward_backward(batch=batch, stage=stage, optimizer=optimizer, cache=cache) -> tuple[dict, torch.Tensor]:
             device = "cuda" if torch.cuda.is_available() else "cpu"
             with torch.autocast(device, dtype=torch.bfloat16, enabled=config.bf16):
-                losses = step_losses(wrapped, batch, stage, weights, config.vertex_stride)
+                losses = step_losses(wrapped, batch, stage, weights, config.vertex_stride, cache)
             loss = sum(losses.values())
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
