@@ -26,7 +26,7 @@ from livehps.motion.bvh import detect_mapping, import_bvh, load_mapping, parse_b
 from livehps.motion.clip import save_clip
 from livehps.motion.limits import violations
 from livehps.motion.quality import measure
-from livehps.motion.retarget import MAIN_CHILD, driven_joints, foot_contacts, sole_heights
+from livehps.motion.retarget import MAIN_CHILD, calibrate_feet, driven_joints, foot_contacts, sole_heights
 
 LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), free for research and commercial use, "
            "not to be resold; created with funding from NSF EIA-0196217")  # fmt: skip
@@ -40,7 +40,9 @@ def bone_errors(path: Path, clip, body: BodyModel, mapping: dict[int, str], step
     positions = source.positions()[::step][: clip.n_frames]
     joints = posed(body, clip.poses, np.zeros((clip.n_frames, 10)), clip.trans)["joints"]
     angles = []
-    bones = [(0, 12)] + [(j, c) for j, c in MAIN_CHILD.items() if j not in (0, 3, 6, 9)]  # the spine as one segment
+    # the spine as one segment; the feet are calibrated to SMPL's neutral foot (retarget.calibrate_feet),
+    # not copied: a rig's toe joint sits anywhere on its foot (their calibration is reported apart)
+    bones = [(0, 12)] + [(j, c) for j, c in MAIN_CHILD.items() if j not in (0, 3, 6, 9, 7, 8)]
     for joint, child in bones:
         if joint not in driven or child not in driven:  # e.g. collars sitting on the chest: no bone
             continue
@@ -79,6 +81,10 @@ def main() -> None:
         clip.licence, clip.source = LICENCE, f"CMU {path.stem} ({described.get(f'{path.parent.name}/{path.name}', '')})"
         save_clip(clip, args.out / f"{path.stem}.npz")
         errors = bone_errors(path, clip, body, mapping, step)
+        source, index = source_motion(path)
+        positions = source.positions()
+        points = {j: positions[:, index[mapping[j]]] for j in driven_joints(source, mapping)}
+        _, corrections = calibrate_feet(points, body.J_template.double().numpy(), source.fps)
         outside = violations(clip.poses)
         for joint in range(1, 24):
             per_joint[(rig, JOINT_NAMES[joint])].append(outside[:, joint])
@@ -89,6 +95,7 @@ def main() -> None:
         rows.append({"clip": path.stem, "rig": rig, "frames": clip.n_frames,
                      "bone_median_deg": float(np.median(errors)), "bone_p99_deg": float(np.percentile(errors, 99)),
                      "limit_violations": float(outside.mean()), "foot_skating": quality.foot_skating,
+                     "foot_calibration_deg": float(np.mean([abs(v) for v in corrections.values()] or [0.0])),
                      "contact_sole_p95_mm": 1000 * float(np.percentile(at_contact, 95)),
                      "contact_within_3cm": float((at_contact <= 0.03).mean()),
                      "lowest_grounding_float_mm": 1000 * float(np.median(soles[contact]) - lowest.min())
@@ -98,9 +105,9 @@ def main() -> None:
               f"{row['bone_p99_deg']:.2f} deg  outside limits {100 * row['limit_violations']:.1f} %  feet at contact "
               f"p95 {row['contact_sole_p95_mm']:.0f} mm (lowest vertex: +{row['lowest_grounding_float_mm']:.0f})",
               flush=True)  # fmt: skip
-    print("\n| rig | clips | frames (10 Hz) | bone angle median / p99 (deg) | joint-frames outside limits "
-          "| worst joints |")  # fmt: skip
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("\n| rig | clips | frames (10 Hz) | bone angle median / p99 (deg, feet apart) | foot calibration (deg, "
+          "median) | joint-frames outside limits | worst joints |")  # fmt: skip
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for rig in sorted({row["rig"] for row in rows}):
         mine = [row for row in rows if row["rig"] == rig]
         frames = sum(row["frames"] for row in mine)
@@ -110,8 +117,15 @@ def main() -> None:
         median = np.average([r["bone_median_deg"] for r in mine], weights=weights)
         print(f"| {rig} | {len(mine)} | {frames:,} | {median:.2f}"
               f" / {max(r['bone_p99_deg'] for r in mine):.2f} | "
+              f"{np.median([r['foot_calibration_deg'] for r in mine]):.1f} | "
               f"{100 * np.average([r['limit_violations'] for r in mine], weights=weights):.1f} % | "
               + ", ".join(f"{name} {100 * share:.0f} %" for share, name in worst) + " |")  # fmt: skip
+    subjects = defaultdict(list)
+    for row in rows:
+        subjects[row["clip"].split("_")[0]].append(row)
+    print("joint-frames outside the limits per subject: " + ", ".join(
+        f"{subject} {100 * np.average([r['limit_violations'] for r in mine], weights=[r['frames'] for r in mine]):.1f} %"  # noqa: E501
+        for subject, mine in sorted(subjects.items())))  # fmt: skip
     contact = np.array([row["contact_within_3cm"] for row in rows])
     floats = np.array([row["lowest_grounding_float_mm"] for row in rows])
     print(f"\nfeet at contact within 3 cm of the floor: {100 * contact.mean():.1f} % of contact foot-frames on "

@@ -9,7 +9,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1] / "src" / "livehps"
 # low to high: a package may import its own modules and any package of a lower layer
 LAYERS = [
-    {"config", "rotations", "files", "preprocess", "runtime", "__init__"},  # shared helpers (and the version), below everything
+    {
+        "config",
+        "rotations",
+        "files",
+        "preprocess",
+        "runtime",
+        "__init__",
+    },  # shared helpers (and the version), below everything
     {"body"},
     {"motion"},
     {"lidar"},

@@ -526,9 +526,10 @@ def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, seque
               {"name": "tbt", "steps": 6, "losses": ["distill", "tbt"], "train": ["tracker"]}]  # fmt: skip
 
     def config(cache: bool):
-        return train_config("small", {"batch_size": 2, "warmup_steps": 1, "checkpoint_every": 1, "validate_every": 100,
-                                      "train_data": [str(data)], "threads": 1, "stages": stages, "cache_frozen": cache,
-                                      "model_overrides": {"window": 8, "attention_dim": 16, "feature_dim": 64}})  # fmt: skip
+        overrides = {"batch_size": 2, "warmup_steps": 1, "checkpoint_every": 1, "validate_every": 100,
+                     "train_data": [str(data)], "threads": 1, "stages": stages, "cache_frozen": cache,
+                     "model_overrides": {"window": 8, "attention_dim": 16, "feature_dim": 64}}  # fmt: skip
+        return train_config("small", overrides)
 
     runs = {}
     for name, cache, stop in (("plain", False, None), ("cached", True, None), ("resumed", True, 9)):
@@ -561,7 +562,9 @@ def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, seque
     cache = frozen_outputs(model, dataset, {"teacher", "solver_inputs"}, chunk=3)
     with torch.no_grad():
         full = model(batch["points"], batch["loc"])
-        cached = model(batch["points"], batch["loc"], solver_inputs={k: v[[4, 1]] for k, v in cache["solver_inputs"].items()})
+        cached = model(
+            batch["points"], batch["loc"], solver_inputs={k: v[[4, 1]] for k, v in cache["solver_inputs"].items()}
+        )
         teacher = model.guide(batch["human_points"], batch["human_loc"], batch["translation"])["feature"]
     assert len(cache["solver_inputs"]["feature"]) == len(dataset)
     assert torch.allclose(cache["teacher"]["feature"][[4, 1]], teacher, atol=1e-5)

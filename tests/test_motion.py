@@ -17,16 +17,18 @@ def body32() -> BodyModel:
     return BodyModel()
 
 
-def bone_angle_error_deg(clip: MotionClip, body: BodyModel, source: SourceMotion, mapping: dict) -> float:
+def bone_angle_error_deg(clip: MotionClip, body: BodyModel, source: SourceMotion, mapping: dict,
+                         feet: bool = True) -> float:  # fmt: skip
     """Mean angle between retargeted SMPL bones and the source bones they map to (the limbs bone
-    by bone, the spine from pelvis to neck: its vertebrae follow SMPL's own curvature)."""
+    by bone, the spine from pelvis to neck: its vertebrae follow SMPL's own curvature); without
+    ``feet`` the ankle -> toe bones are left out (BVH imports calibrate them: ``calibrate_feet``)."""
     joints = global_joints(clip, body)
     positions = source.positions()
     index = {n: i for i, n in enumerate(source.names)}
     errors = []
     bones = [(0, 12)] + [(j, c) for j, c in MAIN_CHILD.items() if j not in (0, 3, 6, 9)]  # the spine as one segment
     for joint, child in bones:
-        if joint in mapping and child in mapping:
+        if joint in mapping and child in mapping and (feet or joint not in (7, 8)):
             ours = joints[:, child] - joints[:, joint]
             theirs = positions[:, index[mapping[child]]] - positions[:, index[mapping[joint]]]
             cos = (ours * theirs).sum(-1) / np.linalg.norm(ours, axis=-1) / np.linalg.norm(theirs, axis=-1)
@@ -385,8 +387,11 @@ def test_real_cmu_clips_of_every_rig_import(body32, clip_name, rig):
     source.rotations, source.root_positions = source.rotations[::step], source.root_positions[::step]
     mapping = {j: n for j, n in load_mapping(rig).items() if n in names}
     mapping = {j: n for j, n in mapping.items() if j in driven_joints(source, mapping)}
-    assert bone_angle_error_deg(clip, body32, source, mapping) <= 5.0
+    assert bone_angle_error_deg(clip, body32, source, mapping, feet=False) <= 5.0
     assert violations(clip.poses).mean() < 0.05
+    # the feet are calibrated to SMPL's neutral foot: the ankles' flexion is neutral on the median frame
+    flexion = Rotation.from_rotvec(clip.poses[:, [7, 8]].reshape(-1, 3)).as_euler("XYZ", degrees=True)[:, 0]
+    assert abs(np.median(flexion)) < 10.0
     assert not (CMU / "01").exists()  # subject 01 is reserved for evaluation
 
 
@@ -438,3 +443,79 @@ def test_contact_grounding_keeps_the_feet_on_the_floor_despite_a_low_frame(body3
             assert np.median(heights) > 0.12
         else:
             assert np.percentile(np.abs(heights), 95) < 0.03, np.percentile(np.abs(heights), 95)
+
+
+def test_foot_calibration_turns_a_rigs_foot_to_smpls_neutral_angle(body32):
+    """A rig whose toe joint sits level with the ankle (as the iClone and 3dsMax CMU rigs): the
+    standing foot's angle to the shin becomes SMPL's rest angle; a foot built at SMPL's own angle
+    is left as it is."""
+    from livehps.motion.retarget import _angle_deg, calibrate_feet
+
+    rest = body32.J_template.double().numpy() @ np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]]).T  # Y up -> Z up
+    smpl_angle = _angle_deg(rest[4] - rest[7], rest[10] - rest[7])
+    n_frames = 40
+    points = {j: np.repeat(rest[j][None], n_frames, 0) for j in range(24)}
+    level = points[7] + np.array([0.0, -0.12, 0.0])  # the toe straight ahead of the ankle, at its height
+    points_level = points | {10: level, 11: points[8] + np.array([0.0, -0.12, 0.0])}
+    calibrated, corrections = calibrate_feet(points_level, body32.J_template.double().numpy(), fps=10.0)
+    level_angle = _angle_deg(points_level[4] - points_level[7], level - points_level[7])[0]
+    assert 85.0 < level_angle < 100.0 < smpl_angle - 10.0
+    assert _angle_deg(calibrated[4] - calibrated[7], calibrated[10] - calibrated[7]) == pytest.approx(
+        smpl_angle, abs=0.1
+    )
+    assert corrections[7] == pytest.approx(smpl_angle - level_angle, abs=0.01)
+    unchanged, corrections = calibrate_feet(points, body32.J_template.double().numpy(), fps=10.0)
+    assert np.allclose(unchanged[10], points[10], atol=1e-6) and abs(corrections[7]) < 0.01
+
+
+def test_everyday_motion_is_varied_balanced_and_within_limits(body32):
+    """Generated everyday clips: deterministic from the seed, ~30 s at 10 Hz, within the joint
+    limits, on the floor (no vertex below it, a foot on it except in a jump or a run's flight),
+    feet skating no more than the DeepMimic clips do, and the activities there: low (crouch,
+    squat, kneel, sit), hands above the head, travelling and standing still."""
+    from livehps.motion import deepmimic
+    from livehps.motion.everyday import everyday_clip
+    from livehps.motion.retarget import lowest_vertex_height
+
+    clips = [everyday_clip(seed, body32) for seed in range(3)]
+    again = everyday_clip(1, body32)
+    assert np.array_equal(again.poses, clips[1].poses) and np.array_equal(again.trans, clips[1].trans)
+    assert not np.allclose(clips[0].poses[:50], clips[1].poses[:50])
+    pelvis, hands_over_head, speeds, skating = [], [], [], []
+    for clip in clips:
+        assert clip.fps == 10.0 and 30.0 <= clip.duration <= 45.0 and clip.name.startswith("everyday_")
+        assert violations(clip.poses).mean() < 0.01
+        lowest = lowest_vertex_height(clip, body32)
+        assert lowest.min() > -0.02 and np.mean(lowest < 0.03) > 0.85
+        joints = global_joints(clip, body32)
+        pelvis.append(joints[:, 0, 2].min())
+        hands_over_head.append(np.mean(joints[:, [20, 21], 2].max(1) > joints[:, 15, 2]))
+        speeds.append(np.linalg.norm(np.diff(joints[:, 0, :2], axis=0), axis=1) * clip.fps)
+        skating.append(measure(clip, body32).foot_skating)
+    assert min(pelvis) < 0.65  # someone crouched, knelt or sat (standing pelvis ~0.9 m)
+    assert max(hands_over_head) > 0.01
+    speeds = np.concatenate(speeds)
+    assert np.mean(speeds < 0.2) > 0.2 and np.mean(speeds > 1.0) > 0.2  # standing and walking both
+    reference = [measure(deepmimic.import_deepmimic(p, body32), body32).foot_skating for p in deepmimic.clip_paths()]
+    assert np.mean(skating) <= np.median(reference)
+
+
+def test_everyday_clips_train_only_and_leave_the_library_split(body32, tmp_path, monkeypatch):
+    """Generated clips are cached, always train, and adding them changes no library clip's split."""
+    from livehps.motion.catalogue import everyday_clips
+    from livehps.scene.config import SynthConfig
+    from livehps.synth.run import assign_splits
+
+    monkeypatch.setenv("LIVEHPS_CACHE", str(tmp_path))
+    generated = everyday_clips(3, body32)
+    assert len(list((tmp_path / "clips" / "everyday").glob("*.npz"))) == 3
+    assert np.array_equal(everyday_clips(3, body32)[2].poses, generated[2].poses)
+    library = [locomotion(seed, body32, seconds=2) for seed in range(12)]
+    for clip, seed in zip(library, range(12), strict=True):
+        clip.name = f"procedural_walk_{seed}"
+    config = SynthConfig()
+    before = assign_splits(library, config.split_ratio, 0, config=config)
+    after = assign_splits(library + generated, config.split_ratio, 0, config=config)
+    assert {c.name for c in after["train"]} == {c.name for c in before["train"]} | {c.name for c in generated}
+    for split in ("val", "test"):
+        assert [c.name for c in after[split]] == [c.name for c in before[split]]

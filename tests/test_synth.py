@@ -266,3 +266,42 @@ def test_library_split_stays_when_user_clips_join_and_train_only_groups_train(tm
     for k in range(6):  # the two partners of one trial share a split
         homes = {s for s, clips in joined.items() for c in clips if c.name in (f"u_pa_{k}", f"u_pb_{k}")}
         assert len(homes) == 1
+
+
+# `livehps synth` with every package of the dev extra unimportable: the README's `make demo` set-up
+README_ONLY = """
+import sys
+for name in [name for name in sys.modules if name.split(".")[0] in DEV]:
+    del sys.modules[name]
+for name in DEV:  # None in sys.modules: `import` fails, `importlib.util.find_spec` says absent
+    sys.modules[name] = None
+from livehps.cli import main
+sys.argv = ["livehps", *sys.argv[1:]]
+main()
+""".replace("DEV", repr({"pytest", "_pytest", "ruff", "pygltflib", "hypothesis"}))
+
+
+def test_readme_set_up_synthesises_the_same_clips_and_manifest_as_the_dev_environment(tmp_path):
+    """`livehps synth --config noisemotion` without the dev extra (README set-up) writes the same
+    manifest (clips per split, each clip's digest) and the same sequences as in the dev environment."""
+    import json
+
+    import h5py
+
+    arguments = ["synth", "--config", "noisemotion", "--sequences", "train=1,val=1,test=1,ood=1"]
+    for name, prefix in (
+        ("dev", [sys.executable, "-m", "livehps.cli"]),
+        ("readme", [sys.executable, "-c", README_ONLY]),
+    ):
+        result = subprocess.run([*prefix, *arguments, "--out", str(tmp_path / name)], capture_output=True, text=True)
+        assert result.returncode == 0, result.stderr[-2000:]
+    manifests = {name: json.loads((tmp_path / name / "manifest.json").read_text()) for name in ("dev", "readme")}
+    assert manifests["dev"] == manifests["readme"]
+    assert any(name.startswith("deepmimic_") for name in manifests["dev"]["clips"]["train"])  # pybullet's clips
+    for split in ("train", "test"):
+        with (
+            h5py.File(tmp_path / "dev" / f"{split}.h5") as dev,
+            h5py.File(tmp_path / "readme" / f"{split}.h5") as readme,
+        ):
+            for key in ("poses", "trans", "points"):
+                assert np.array_equal(dev[key][:], readme[key][:]), (split, key)

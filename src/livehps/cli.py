@@ -135,21 +135,24 @@ def motion_import(
 def motion_build(
     out: Annotated[Path, typer.Option(help="Output folder for clips and index.json.")],
     fps: Annotated[float, typer.Option(help="Target frame rate (Hz).")] = 10.0,
-    procedural: Annotated[int, typer.Option(help="Number of procedural clips.")] = 12,
+    procedural: Annotated[int, typer.Option(help="Number of procedural clips (the synthesis configs': 24).")] = 24,
+    everyday: Annotated[int, typer.Option(help="Generated everyday-activity clips, ~30 s each (720: 6 h).")] = 0,
     seed: int = 0,
     clips: Annotated[
         list[str] | None, typer.Option(help="Your own motion files or folders (BVH, AMASS .npz), repeatable.")
     ] = None,
     body_model: BodyModelOption = None,
 ) -> None:
-    """Import every shipped clip, a seeded procedural set and your own clips; print totals by source."""
+    """Import every shipped clip, a seeded procedural set, generated everyday activity and your own
+    clips; print totals by source."""
     from livehps.motion.catalogue import build_catalogue
 
     totals = build_catalogue(out, _load_body(body_model), fps=fps, n_procedural=procedural, seed=seed,
-                             clips=list(clips or []))  # fmt: skip
-    typer.echo(f"{totals['clips']} clips, {totals['minutes']} minutes at {fps:g} Hz in {out}")
+                             clips=list(clips or []), n_everyday=everyday)  # fmt: skip
+    typer.echo(f"{totals['clips']} clips, {totals['frames']:,} frames ({totals['minutes']} minutes) at {fps:g} Hz "
+               f"in {out}")  # fmt: skip
     for source, figures in totals["by_source"].items():
-        typer.echo(f"  {source}: {figures['clips']} clips, {figures['minutes']:.2f} min")
+        typer.echo(f"  {source}: {figures['clips']} clips, {figures['frames']:,} frames, {figures['minutes']:.2f} min")
 
 
 @motion_app.command("coverage")
@@ -161,6 +164,7 @@ def motion_coverage(
         list[str] | None, typer.Option(help="Motion files or folders added to the shipped library (repeatable).")
     ] = None,
     procedural: Annotated[int, typer.Option(help="Procedural clips in the library (the synthesis configs: 24).")] = 24,
+    everyday: Annotated[int, typer.Option(help="Generated everyday-activity clips in the library (720: 6 h).")] = 0,
     leave_one_out: Annotated[
         str,
         typer.Option(
@@ -180,7 +184,7 @@ def motion_coverage(
     from livehps.synth.run import clip_group
 
     body = _load_body(body_model)
-    shipped = library_clips(body, procedural, 0, clips=list(library or []))
+    shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday)
     results = []
     if clips:
         results += coverage.coverage(shipped, user_clips(list(clips), body, with_mirrors=False), body, fps)

@@ -15,7 +15,8 @@ from livehps.motion.clip import MotionClip, MotionFileError, load_clip, save_cli
 from livehps.motion.ops import mirror, resample
 
 MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
-IMPORT_VERSION = "2"  # in the cache key: bump when an importer's output changes (2: BVH grounded on foot contacts)
+# in the cache key: bump when an importer's output changes (2: BVH grounded on foot contacts, 3: feet calibrated)
+IMPORT_VERSION = "3"
 
 
 def clip_cache() -> Path:
@@ -102,12 +103,40 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
     return clips
 
 
+EVERYDAY_VERSION = "1"  # bump when motion/everyday.py changes what a seed generates
+
+
+def everyday_clips(count: int, body: BodyModel, seed: int = 0) -> list[MotionClip]:
+    """``count`` generated everyday-activity clips (``motion/everyday.py``, ~30 s each at 10 Hz;
+    seeds ``seed * 100_000 + index``), cached under ``clip_cache() / "everyday"`` (a clip takes
+    ~1 s to make) by body, generator version and seed."""
+    from livehps.motion.everyday import everyday_clip
+
+    folder = clip_cache() / "everyday"
+    clips = []
+    for index in range(count):
+        clip_seed = seed * 100_000 + index
+        path = folder / f"{body.digest}-v{EVERYDAY_VERSION}-{clip_seed}.npz"
+        if path.exists():
+            clip = load_clip(path)
+        else:
+            clip = everyday_clip(clip_seed, body)
+            folder.mkdir(parents=True, exist_ok=True)
+            temporary = path.with_suffix(f".{os.getpid()}.npz")
+            save_clip(clip, temporary)
+            temporary.replace(path)  # atomic: parallel synthesis workers may write the same clip
+        clips.append(clip)
+    return clips
+
+
 def library_clips(
-    body: BodyModel, n_procedural: int = 12, seed: int = 0, with_mirrors: bool = True, clips: list[str] = ()
-) -> list[MotionClip]:
+    body: BodyModel, n_procedural: int = 12, seed: int = 0, with_mirrors: bool = True, clips: list[str] = (),
+    n_everyday: int = 0,
+) -> list[MotionClip]:  # fmt: skip
     """Every shipped real clip (and its mirror) plus ``n_procedural`` seeded procedural clips
-    (walk, run and random joint motion in turn), at their native rates, plus the motion files and
-    folders ``clips`` names (``user_clips``)."""
+    (walk, run and random joint motion in turn), at their native rates, ``n_everyday`` generated
+    everyday-activity clips (``everyday_clips``), plus the motion files and folders ``clips``
+    names (``user_clips``)."""
     library: list[MotionClip] = []
     if not deepmimic.pybullet_available():  # a source that silently vanished would change every split
         raise RuntimeError("the DeepMimic clips come from the pybullet package, which is not installed "
@@ -123,13 +152,14 @@ def library_clips(
             library.append(procedural.locomotion(clip_seed, body, gait="run"))
         else:
             library.append(procedural.random_joint_motion(clip_seed, body))
+    library += everyday_clips(n_everyday, body, seed)
     return library + user_clips(list(clips), body, with_mirrors=with_mirrors)
 
 
-def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 12, seed: int = 0,
-                    with_mirrors: bool = True, clips: list[str] = ()) -> dict:  # fmt: skip
+def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 24, seed: int = 0,
+                    with_mirrors: bool = True, clips: list[str] = (), n_everyday: int = 0) -> dict:  # fmt: skip
     """Write clips (resampled to ``fps``) and ``index.json`` under ``out``; returns the totals."""
-    clips = library_clips(body, n_procedural, seed, with_mirrors, clips)
+    clips = library_clips(body, n_procedural, seed, with_mirrors, clips, n_everyday)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
     for clip in clips:
@@ -140,10 +170,12 @@ def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural:
     totals: dict = {
         "clips": len(entries),
         "minutes": round(sum(e["seconds"] for e in entries) / 60, 2),
+        "frames": sum(e["frames"] for e in entries),
         "by_source": {},
     }
     for entry in entries:
-        source = totals["by_source"].setdefault(entry["source"], {"clips": 0, "minutes": 0.0})
+        source = totals["by_source"].setdefault(entry["source"], {"clips": 0, "minutes": 0.0, "frames": 0})
+        source["frames"] += entry["frames"]
         source["clips"] += 1
         source["minutes"] = round(source["minutes"] + entry["seconds"] / 60, 3)
     (out / "index.json").write_text(json.dumps({"fps": fps, "totals": totals, "clips": entries}, indent=1))

@@ -16,7 +16,7 @@ from livehps.body.skeleton import JOINT_NAMES, MIRROR
 
 _LEFT_AND_CENTRE = {
     "left_hip": ((-130, 40), (-50, 50), (-30, 75)),
-    "left_knee": ((0, 155), (-25, 25), (-25, 25)),
+    "left_knee": ((-10, 155), (-25, 25), (-25, 25)),  # hyperextension to 10 degrees is normal
     "left_ankle": ((-45, 45), (-35, 35), (-35, 35)),
     "left_foot": ((-35, 45), (-20, 20), (-20, 20)),
     "spine1": ((-35, 50), (-35, 35), (-30, 30)),

@@ -44,6 +44,7 @@ def random_joint_motion(seed: int, body: BodyModel, seconds: float = 8.0, fps: f
     n_frames = int(seconds * fps)
     limits = LIMITS_DEG.copy()
     limits[:, 1] = limits[:, 1].clip(-GENERATION_MIDDLE_AXIS_DEG, GENERATION_MIDDLE_AXIS_DEG)
+    limits[[4, 5], 0, 0] = 0.0  # the table allows 10 degrees of knee hyperextension; generated knees keep straight
     low, high = limits[..., 0], limits[..., 1]
     noise = _smooth_noise(rng, n_frames, 24 * 3, smoothness_s * fps).reshape(n_frames, 24, 3)
     # centre each range on the rest pose where it contains it, squash into [low, high]

@@ -220,6 +220,47 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
     return local
 
 
+FEET = ((4, 7, 10), (5, 8, 11))  # (knee, ankle, toes) of the left and the right leg
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    cos = (a * b).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def calibrate_feet(
+    points: dict[int, np.ndarray], smpl_rest: np.ndarray, fps: float, max_speed: float = 0.3, height: float = 0.05
+) -> tuple[dict[int, np.ndarray], dict[int, float]]:
+    """Source toe positions turned so that the foot's neutral pitch matches SMPL's.
+
+    Rigs put their toe joint anywhere on the foot (the iClone and cgspeed 3dsMax CMU rigs: about
+    level with the ankle; SMPL: at the ball of the foot, below it), so copying the ankle -> toe
+    direction gives a constant plantar- or dorsiflexion (24-28 degrees on those rigs, past the
+    ankle's limits on up to a third of the frames). Per foot, the neutral angle between shin and
+    foot is the median over the frames where the foot stands (ankle slower than ``max_speed`` m/s
+    horizontally, toe within ``height`` m of its 5th-percentile height; all frames if under 10 %
+    qualify); every frame's toe is turned about the ankle, in the shin-foot plane, by SMPL's rest
+    angle minus that (a calibration, as IK rigs take one; the foot's twist is left as captured).
+    Returns the points and the correction per ankle (degrees)."""
+    corrected, corrections = dict(points), {}
+    for knee, ankle, toe in FEET:
+        if not {knee, ankle, toe} <= set(points):
+            continue
+        shin, foot = points[knee] - points[ankle], points[toe] - points[ankle]
+        speed = np.zeros(len(foot))
+        speed[1:] = np.linalg.norm(np.diff(points[ankle][:, :2], axis=0), axis=-1) * fps
+        toe_height = points[toe][:, 2]
+        standing = (speed < max_speed) & (toe_height < np.percentile(toe_height, 5) + height)
+        angles = _angle_deg(shin, foot)
+        neutral = float(np.median(angles[standing] if standing.mean() >= 0.1 else angles))
+        delta = float(_angle_deg(smpl_rest[knee] - smpl_rest[ankle], smpl_rest[toe] - smpl_rest[ankle])) - neutral
+        axis = np.cross(shin, foot)  # turning the foot about shin x foot opens the angle
+        axis /= np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
+        corrected[toe] = points[ankle] + Rotation.from_rotvec(axis * np.radians(delta)).apply(foot)
+        corrections[ankle] = delta
+    return corrected, corrections
+
+
 def driven_joints(source: SourceMotion, mapping: dict[int, str]) -> list[int]:
     """The mapped SMPL joints that drive the position solver: a joint on top of its mapped parent
     (CMU's lowerback on the hips, cgspeed's collars on the chest) or a spine joint on the neck
@@ -240,20 +281,24 @@ def driven_joints(source: SourceMotion, mapping: dict[int, str]) -> list[int]:
 
 
 def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, name: str, source_label: str,
-             licence: str, method: str = "rotations", grounding: str = "lowest") -> MotionClip:  # fmt: skip
+             licence: str, method: str = "rotations", grounding: str = "lowest",
+             calibrate: bool = True) -> MotionClip:  # fmt: skip
     """Source motion -> SMPL clip on ``body`` (betas 0), grounded (``ground``: ``lowest`` vertex
     at z = 0, or the feet's ``contacts`` on it).
 
     ``method``: ``rotations`` composes the source's joint rotations with rest offsets (exact for
     rigs whose rest pose is near a T-pose: DeepMimic, cgspeed); ``positions`` solves every joint
     from the source's joint positions with anatomical twists (``local_rotations_from_positions``:
-    for rigs whose rest pose has every limb along one axis, where inherited twists are arbitrary)."""
+    for rigs whose rest pose has every limb along one axis, where inherited twists are arbitrary;
+    with ``calibrate`` the feet are turned to SMPL's neutral foot angle first, ``calibrate_feet``)."""
     index = {n: i for i, n in enumerate(source.names)}
     smpl_rest = body.J_template.detach().double().numpy()
     if method == "positions":
         positions = source.positions()
         points = {joint: positions[:, index[name]] for joint, name in mapping.items()}
         points = {joint: points[joint] for joint in driven_joints(source, mapping)}
+        if calibrate:
+            points, _ = calibrate_feet(points, smpl_rest, source.fps)
         local = local_rotations_from_positions(points, smpl_rest)
         n_frames = len(local)
         poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)

@@ -48,6 +48,9 @@ class SynthConfig:
     # default's data) or the feet's "contacts" (a crouch or a glitch below the feet floats nothing)
     grounding: str = "lowest"
     procedural_clips: int = 24
+    # generated everyday-activity clips (motion/everyday.py, ~30 s each; 720 = 6 h), train only:
+    # synthetic coverage, as the random-joint clips; 0 in the shipped configs (the shipped model's data)
+    everyday_clips: int = 0
     # clip groups unlike any everyday motion: the ood split (reported apart, never trained on)
     ood_clips: list[str] = field(default_factory=lambda: [
         "deepmimic_backflip", "deepmimic_cartwheel", "deepmimic_crawl", "deepmimic_roll",

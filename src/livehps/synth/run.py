@@ -48,7 +48,8 @@ def config_of(out: Path) -> SynthConfig:
 def motion_library(config: SynthConfig, body: BodyModel) -> list[MotionClip]:
     """Every shipped real clip (and its mirror), ``procedural_clips`` seeded procedural ones, and
     the user's motion files (``clips`` and ``clips_test``)."""
-    return library_clips(body, config.procedural_clips, config.split_seed, clips=config.clips + config.clips_test)
+    return library_clips(body, config.procedural_clips, config.split_seed, clips=config.clips + config.clips_test,
+                         n_everyday=config.everyday_clips)  # fmt: skip
 
 
 def clip_group(name: str, same_split: list[str] | tuple[str, ...] = ()) -> str:
@@ -78,7 +79,8 @@ def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int, 
     split. The library's groups and the user's (``config.clips``) are each shuffled (seeded) and cut
     by ``ratios``, apart, so that adding user clips leaves the library's split as it was (a model
     trained before on the library never meets one of its training clips in a test). Groups
-    matching ``config.train_only_clips`` that fall in val or test train instead."""
+    matching ``config.train_only_clips`` that fall in val or test train instead; generated
+    everyday clips (``everyday_*``) always train."""
     from fnmatch import fnmatch
 
     same = config.same_split if config else ()
@@ -90,8 +92,9 @@ def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int, 
 
     fixed_test = groups_of(config.clips_test) if config else set()
     user = groups_of(config.clips) - fixed_test - ood_groups if config else set()
-    library = every - ood_groups - fixed_test - user
-    chosen = {"train": set(), "val": set(), "test": set(fixed_test), "ood": ood_groups}
+    generated = {g for g in every if fnmatch(g, "everyday_*")}  # train only, and apart: the library's cut stays
+    library = every - ood_groups - fixed_test - user - generated
+    chosen = {"train": generated, "val": set(), "test": set(fixed_test), "ood": ood_groups}
     for pool in (library, user):
         if pool:
             for split, groups in _cut(sorted(pool), ratios, seed, with_test=not fixed_test).items():
