@@ -470,7 +470,7 @@ def test_foot_calibration_turns_a_rigs_foot_to_smpls_neutral_angle(body32):
 
 def test_everyday_motion_is_varied_balanced_and_within_limits(body32):
     """Generated everyday clips: deterministic from the seed, ~30 s at 10 Hz, within the joint
-    limits, on the floor (no vertex below it, a foot on it except in a jump or a run's flight),
+    limits, on the floor (no vertex below it, a foot on it but for jumps),
     feet skating no more than the DeepMimic clips do, and the activities there: low (crouch,
     squat, kneel, sit), hands above the head, travelling and standing still."""
     from livehps.motion import deepmimic

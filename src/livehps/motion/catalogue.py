@@ -103,7 +103,7 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
     return clips
 
 
-EVERYDAY_VERSION = "1"  # bump when motion/everyday.py changes what a seed generates
+EVERYDAY_VERSION = "3"  # bump when motion/everyday.py changes what a seed generates
 
 
 def everyday_clips(count: int, body: BodyModel, seed: int = 0) -> list[MotionClip]:

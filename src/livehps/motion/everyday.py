@@ -3,8 +3,9 @@
 One clip (``everyday_clip``, ~30 s at 10 Hz) chains segments with ``ops.blend``:
 
 - **locomotion**: walk or run (``procedural.locomotion``: curved paths, speed changes, planted
-  stance feet, a flight phase when running), with a gesture layered over the upper body on some
-  segments (wave, point, phone to the ear, carry with both arms, look around);
+  stance feet), each segment in its own upper-body style (torso lean, arm carriage), with a
+  gesture layered over the upper body on some segments (wave, point, phone to the ear, carry with
+  both arms, look around);
 - **actions** on the spot: a random script of key poses (stand, crouch, squat, kneel, sit, lunge,
   bend to pick up, reach up / forward, wave, point, look around, kick, jump), each drawn with
   random depth and angles within the joint limits, eased from one to the next and held with a
@@ -182,8 +183,12 @@ def _sway(rng: np.random.Generator, n_frames: int, degrees: float = 3.0) -> np.n
 
 
 def _add_euler(poses: np.ndarray, euler_deg: np.ndarray) -> np.ndarray:
-    base = Rotation.from_rotvec(poses.reshape(-1, 3)).as_euler("XYZ", degrees=True)
-    return Rotation.from_euler("XYZ", base + euler_deg.reshape(-1, 3), degrees=True).as_rotvec().reshape(poses.shape)
+    """Axis-angle ``poses`` with XYZ Euler offsets (degrees) added; the middle angle kept inside
+    +-85 degrees (``procedural.GENERATION_MIDDLE_AXIS_DEG``: no Euler ambiguity at the limits)."""
+    angles = Rotation.from_rotvec(poses.reshape(-1, 3)).as_euler("XYZ", degrees=True) + euler_deg.reshape(-1, 3)
+    middle = procedural.GENERATION_MIDDLE_AXIS_DEG
+    angles[:, 1] = angles[:, 1].clip(-middle, middle)
+    return Rotation.from_euler("XYZ", angles, degrees=True).as_rotvec().reshape(poses.shape)
 
 
 def place_on_floor(poses: np.ndarray, body: BodyModel, flight: np.ndarray | None = None) -> np.ndarray:
@@ -283,6 +288,24 @@ def layer_gesture(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
     return MotionClip(poses, clip.trans, clip.fps, name=clip.name, source=clip.source, licence=clip.licence)
 
 
+def restyle(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
+    """``clip`` (locomotion) with a random style over its upper body, constant over the segment:
+    torso lean, arm carriage (elbow bend, arms out or in, forward or back), head pitch; the legs
+    and so the planted feet stay as they are."""
+    offsets = np.zeros((24, 3))
+    offsets[JOINT["spine1"], 0] = rng.uniform(-5, 15)
+    offsets[JOINT["spine2"], 0] = rng.uniform(-5, 10)
+    offsets[JOINT["neck"], 0] = rng.uniform(-10, 10)
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        offsets[JOINT[f"{side}_elbow"], 1] = -sign * rng.uniform(0, 70)
+        offsets[JOINT[f"{side}_shoulder"], 1] = sign * rng.uniform(-15, 15)
+        offsets[JOINT[f"{side}_shoulder"], 2] = sign * rng.uniform(-10, 20)
+    poses = clip.poses.copy()
+    poses[:, 1:] = _add_euler(poses[:, 1:], np.broadcast_to(offsets[1:], poses[:, 1:].shape))
+    poses[:, 1:] = clamp_to_limits(poses)[:, 1:]
+    return MotionClip(poses, clip.trans, clip.fps, name=clip.name, source=clip.source, licence=clip.licence)
+
+
 def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0) -> MotionClip:
     """One clip of at least ``seconds`` of everyday activity (10 Hz), deterministic from ``seed``."""
     rng = np.random.default_rng(seed)
@@ -292,6 +315,7 @@ def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0) -> MotionCl
             gait = "walk" if rng.random() < 0.7 else "run"
             segment = procedural.locomotion(int(rng.integers(2**31)), body, seconds=float(rng.uniform(3, 8)), fps=FPS,
                                             gait=gait)  # fmt: skip
+            segment = restyle(rng, segment)
             if rng.random() < 0.5:
                 segment = layer_gesture(rng, segment)
         else:
