@@ -132,7 +132,7 @@ class FastAttention(nn.MultiheadAttention):
     the NVP's cross-attention over 256 points 1.8x slower on CPU in training (``bench/train.py``).
     Masks and attention weights go to PyTorch's forward."""
 
-    def forward(self, query, key, value, key_padding_mask=None, need_weights=False, attn_mask=None,
+    def forward(self, query, key, value, key_padding_mask=None, need_weights=True, attn_mask=None,
                 average_attn_weights=True, is_causal=False):  # fmt: skip
         if need_weights or key_padding_mask is not None or attn_mask is not None or not self.batch_first \
                 or not self._qkv_same_embed_dim or self.bias_k is not None or key is not value:  # fmt: skip

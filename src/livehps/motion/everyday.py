@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from livehps.body import JOINT_NAMES, BodyModel
+from livehps.body import JOINT_NAMES, BodyModel, posed
 from livehps.motion import procedural
 from livehps.motion.clip import MotionClip
 from livehps.motion.limits import clamp_to_limits
@@ -197,8 +197,6 @@ def place_on_floor(poses: np.ndarray, body: BodyModel, flight: np.ndarray | None
     n_frames = len(poses)
     clip = MotionClip(poses, np.zeros((n_frames, 3)), FPS, name="placing")
     lowest = lowest_vertex_height(clip, body)
-    from livehps.body import posed
-
     joints = posed(body, poses, np.zeros((n_frames, body.n_betas)), np.zeros((n_frames, 3)))["joints"]
     ankles = joints[:, [JOINT["left_ankle"], JOINT["right_ankle"]]]
     trans = np.zeros((n_frames, 3))
