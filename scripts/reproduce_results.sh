@@ -51,3 +51,9 @@ $L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
 .venv/bin/python bench/crop_memory.py --frames 240,480
 .venv/bin/python bench/stream_soak.py --minutes 10
 .venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu"  # subject 01 is never read
+# 7. issue 15/16 figures of the latest session (docs/model.md "Training speed", docs/motion.md):
+.venv/bin/python bench/train.py --models small,paper --baseline-ref 9e4dce9
+$L train --config default-scratch --out "$D/runs/livehps_pp_scratch_cmu" --data "$TRAIN" --val "$VAL"  # ~1 h here
+$L motion build --everyday 720 --out "$D/library6h"  # 245,047 frames at 10 Hz, ~4 min
+$L motion coverage --leave-one-out 'deepmimic_*' --everyday 720
+.venv/bin/python scripts/everyday_sheet.py --out docs/results/everyday_sheet.png
