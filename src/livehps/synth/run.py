@@ -46,8 +46,8 @@ def config_of(out: Path) -> SynthConfig:
 
 
 def motion_library(config: SynthConfig, body: BodyModel) -> list[MotionClip]:
-    """Every shipped real clip (and its mirror), ``procedural_clips`` seeded procedural ones, and
-    the user's motion files (``clips`` and ``clips_test``)."""
+    """Every shipped real clip (and its mirror), ``procedural_clips`` seeded procedural ones,
+    ``everyday_clips`` generated ones, and the user's motion files (``clips`` and ``clips_test``)."""
     return library_clips(body, config.procedural_clips, config.split_seed, clips=config.clips + config.clips_test,
                          n_everyday=config.everyday_clips)  # fmt: skip
 
