@@ -32,10 +32,9 @@ LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), free fo
            "not to be resold; created with funding from NSF EIA-0196217")  # fmt: skip
 
 
-def bone_errors(path: Path, clip, body: BodyModel, mapping: dict[int, str], step: int) -> np.ndarray:
+def bone_errors(source, index: dict[str, int], clip, body: BodyModel, mapping: dict[int, str], step: int) -> np.ndarray:
     """(T, B) angle (deg) between each mapped source bone and the imported clip's SMPL bone: the
     limbs bone by bone, the spine from pelvis to neck (its vertebrae follow SMPL's curvature)."""
-    source, index = source_motion(path)
     driven = set(driven_joints(source, mapping))
     positions = source.positions()[::step][: clip.n_frames]
     joints = posed(body, clip.poses, np.zeros((clip.n_frames, 10)), clip.trans)["joints"]
@@ -80,8 +79,8 @@ def main() -> None:
         clip = import_bvh(path, body, rig, fps=args.fps)
         clip.licence, clip.source = LICENCE, f"CMU {path.stem} ({described.get(f'{path.parent.name}/{path.name}', '')})"
         save_clip(clip, args.out / f"{path.stem}.npz")
-        errors = bone_errors(path, clip, body, mapping, step)
         source, index = source_motion(path)
+        errors = bone_errors(source, index, clip, body, mapping, step)
         positions = source.positions()
         points = {j: positions[:, index[mapping[j]]] for j in driven_joints(source, mapping)}
         _, corrections = calibrate_feet(points, body.J_template.double().numpy(), source.fps)

@@ -28,9 +28,6 @@ def keep_freed_memory() -> bool:
     except (OSError, AttributeError):
         return False
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
-    threshold_set = False
-    for threshold in (1 << 30, 32 << 20):  # 1 GiB; a C library that refuses it gets glibc's old cap
-        if mallopt(M_MMAP_THRESHOLD, threshold) == 1:
-            threshold_set = True
-            break
+    # 1 GiB; a C library that refuses it gets glibc's older cap (32 MiB)
+    threshold_set = mallopt(M_MMAP_THRESHOLD, 1 << 30) == 1 or mallopt(M_MMAP_THRESHOLD, 32 << 20) == 1
     return threshold_set and mallopt(M_TRIM_THRESHOLD, (1 << 31) - 1) == 1

@@ -7,6 +7,7 @@ import functools
 import hashlib
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from livehps.body import BodyModel
@@ -76,6 +77,18 @@ def _digest(path: str, size: int, mtime_ns: int) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def cached_clip(path: Path, make: Callable[[], MotionClip]) -> MotionClip:
+    """The clip stored at ``path``, or ``make()``'s, written there first (atomically: parallel
+    synthesis workers may make the same clip)."""
+    if path.exists():
+        return load_clip(path)
+    clip = make()
+    temporary = path.with_suffix(f".{os.getpid()}.npz")
+    save_clip(clip, temporary)
+    temporary.replace(path)
+    return clip
+
+
 def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirrors: bool = True,
                cache: Path | None = None) -> list[MotionClip]:  # fmt: skip
     """Every motion file that ``specs`` name (``motion_files``), imported onto ``body`` (BVH
@@ -92,12 +105,7 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
     clips: list[MotionClip] = []
     for path, name in files:
         key = hashlib.sha256(f"{file_digest(path)}|{body.digest}|{fps}|{IMPORT_VERSION}".encode()).hexdigest()[:20]
-        cached = cache / f"{key}.npz"
-        if cached.exists():
-            clip = load_clip(cached)
-        else:
-            clip = import_motion(path, body, fps=fps)
-            save_clip(clip, cached)
+        clip = cached_clip(cache / f"{key}.npz", lambda path=path: import_motion(path, body, fps=fps))
         clip.name = name
         clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
     return clips
@@ -113,20 +121,9 @@ def everyday_clips(count: int, body: BodyModel, seed: int = 0) -> list[MotionCli
     from livehps.motion.everyday import everyday_clip
 
     folder = clip_cache() / "everyday"
-    clips = []
-    for index in range(count):
-        clip_seed = seed * 100_000 + index
-        path = folder / f"{body.digest}-v{EVERYDAY_VERSION}-{clip_seed}.npz"
-        if path.exists():
-            clip = load_clip(path)
-        else:
-            clip = everyday_clip(clip_seed, body)
-            folder.mkdir(parents=True, exist_ok=True)
-            temporary = path.with_suffix(f".{os.getpid()}.npz")
-            save_clip(clip, temporary)
-            temporary.replace(path)  # atomic: parallel synthesis workers may write the same clip
-        clips.append(clip)
-    return clips
+    seeds = [seed * 100_000 + index for index in range(count)]
+    return [cached_clip(folder / f"{body.digest}-v{EVERYDAY_VERSION}-{s}.npz", lambda s=s: everyday_clip(s, body))
+            for s in seeds]  # fmt: skip
 
 
 def library_clips(

@@ -21,20 +21,21 @@ into ``limits.LIMITS_DEG``. Not generated: side and backward steps, steps up, si
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from livehps.body import JOINT_NAMES, BodyModel, posed
+from livehps.body import JOINT_NAMES, BodyModel
 from livehps.motion import procedural
 from livehps.motion.clip import MotionClip
 from livehps.motion.limits import clamp_to_limits
 from livehps.motion.ops import _slerp, blend
-from livehps.motion.retarget import lowest_vertex_height
+from livehps.motion.retarget import posed_heights
 
 FPS = 10.0  # the LiDAR rate: the library is used at 10 Hz (a clip costs ~3x more at 30 Hz)
 LICENCE = procedural.LICENCE
 JOINT = {name: index for index, name in enumerate(JOINT_NAMES)}
-ARMS_DOWN = {"shoulder": (0, 0, -72), "elbow": (0, -12, 0)}
 UPPER = [JOINT[n] for n in JOINT_NAMES if n.split("_")[-1] in ("collar", "shoulder", "elbow", "wrist", "hand")]
 
 
@@ -195,9 +196,8 @@ def place_on_floor(poses: np.ndarray, body: BodyModel, flight: np.ndarray | None
     """(T, 3) SMPL trans for upright ``poses`` (root included): the lowest vertex on z = 0 (plus
     ``flight`` (T,) metres: a jump), and the lower ankle kept where it was planted."""
     n_frames = len(poses)
-    clip = MotionClip(poses, np.zeros((n_frames, 3)), FPS, name="placing")
-    lowest = lowest_vertex_height(clip, body)
-    joints = posed(body, poses, np.zeros((n_frames, body.n_betas)), np.zeros((n_frames, 3)))["joints"]
+    heights, joints = posed_heights(MotionClip(poses, np.zeros((n_frames, 3)), FPS, name="placing"), body)
+    lowest = heights.min(1)
     ankles = joints[:, [JOINT["left_ankle"], JOINT["right_ankle"]]]
     trans = np.zeros((n_frames, 3))
     trans[:, 2] = -lowest + (0.0 if flight is None else flight)
@@ -283,7 +283,7 @@ def layer_gesture(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
     poses[:, joints] = Rotation.from_quat(_slerp(quat, goal, weight[:, None, None]).reshape(-1, 4)).as_rotvec().reshape(
         n_frames, len(joints), 3)  # fmt: skip
     poses[:, 1:] = clamp_to_limits(poses)[:, 1:]
-    return MotionClip(poses, clip.trans, clip.fps, name=clip.name, source=clip.source, licence=clip.licence)
+    return replace(clip, poses=poses)
 
 
 def restyle(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
@@ -301,7 +301,7 @@ def restyle(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
     poses = clip.poses.copy()
     poses[:, 1:] = _add_euler(poses[:, 1:], np.broadcast_to(offsets[1:], poses[:, 1:].shape))
     poses[:, 1:] = clamp_to_limits(poses)[:, 1:]
-    return MotionClip(poses, clip.trans, clip.fps, name=clip.name, source=clip.source, licence=clip.licence)
+    return replace(clip, poses=poses)
 
 
 def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0) -> MotionClip:
@@ -319,4 +319,4 @@ def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0) -> MotionCl
         else:
             segment = action_segment(rng, body, float(rng.uniform(4, 10)))
         clip = segment if clip is None else blend(clip, segment, body, frames=max(2, int(0.5 * FPS)))
-    return MotionClip(clip.poses, clip.trans, FPS, name=f"everyday_{seed}", source="procedural", licence=LICENCE)
+    return replace(clip, name=f"everyday_{seed}", source="procedural", licence=LICENCE)

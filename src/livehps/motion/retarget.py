@@ -220,9 +220,6 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
     return local
 
 
-FEET = ((4, 7, 10), (5, 8, 11))  # (knee, ankle, toes) of the left and the right leg
-
-
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     cos = (a * b).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
@@ -243,7 +240,8 @@ def calibrate_feet(
     angle minus that (a calibration, as IK rigs take one; the foot's twist is left as captured).
     Returns the points and the correction per ankle (degrees)."""
     corrected, corrections = dict(points), {}
-    for knee, ankle, toe in FEET:
+    for ankle, toe in FOOT_JOINTS:
+        knee = PARENTS[ankle]
         if not {knee, ankle, toe} <= set(points):
             continue
         shin, foot = points[knee] - points[ankle], points[toe] - points[ankle]
@@ -384,11 +382,9 @@ def ankle_speed(joints: np.ndarray, fps: float) -> np.ndarray:
     return np.linalg.norm(np.gradient(joints[:, [7, 8], :2], axis=0), axis=-1) * fps
 
 
-def sole_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per frame: (T, 2) height of each foot's lowest vertex (left, right; ``foot_vertices``),
-    (T, 2) horizontal speed of each ankle (m/s), (T,) lowest vertex height."""
-    feet = foot_vertices(body)
-    soles, joints, lowest = [], [], []
+def posed_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """The clip posed ``batch`` frames at a time: (T, V) vertex heights (z) and (T, 24, 3) joints, metres."""
+    heights, joints = [], []
     betas = torch.as_tensor(clip.betas[None], dtype=body.v_template.dtype)
     with torch.no_grad():
         for start in range(0, clip.n_frames, batch):
@@ -396,11 +392,17 @@ def sole_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[n
             out = body(torch.as_tensor(clip.poses[start:stop], dtype=body.v_template.dtype),
                        betas.expand(stop - start, -1),
                        torch.as_tensor(clip.trans[start:stop], dtype=body.v_template.dtype))  # fmt: skip
-            z = out.vertices[..., 2].double().numpy()
-            soles.append(np.stack([z[:, foot].min(1) for foot in feet], 1))
+            heights.append(out.vertices[..., 2].double().numpy())
             joints.append(out.joints.double().numpy())
-            lowest.append(z.min(1))
-    return np.concatenate(soles), ankle_speed(np.concatenate(joints), clip.fps), np.concatenate(lowest)
+    return np.concatenate(heights), np.concatenate(joints)
+
+
+def sole_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame: (T, 2) height of each foot's lowest vertex (left, right; ``foot_vertices``),
+    (T, 2) horizontal speed of each ankle (m/s), (T,) lowest vertex height."""
+    heights, joints = posed_heights(clip, body, batch)
+    soles = np.stack([heights[:, foot].min(1) for foot in foot_vertices(body)], 1)
+    return soles, ankle_speed(joints, clip.fps), heights.min(1)
 
 
 def foot_contacts(soles: np.ndarray, speed: np.ndarray) -> np.ndarray:
