@@ -365,6 +365,73 @@ def test_bvh_with_every_limb_along_one_axis_imports_without_twist(tmp_path, body
     assert knee_twist < 25.0, knee_twist  # a hinge: bend about x, no twist about the shin
 
 
+def test_slightly_hyperextended_elbows_import_as_such_not_as_half_turn_twists(tmp_path, body32):
+    """An arm 8 degrees past straight: its elbow points forward, the opposite of a bent arm's. The
+    importer reads it as a hyperextension (as CMU's near-straight arms are), not as the shoulder
+    twisted half a turn with the elbow bent forwards (05_11's arms before IMPORT_VERSION 4)."""
+    from livehps.motion.bvh import SMPL_MAPPING
+
+    walk = locomotion(1, body32, seconds=1.0, fps=30.0)
+    walk.poses[:, 22:] = 0.0
+    walk.poses[:, 18] = [0.0, np.radians(8.0), 0.0]  # the left elbow bends with negative y
+    walk.poses[:, 19] = [0.0, -np.radians(8.0), 0.0]
+    path = tmp_path / "straight_arms.bvh"
+    write_one_axis_bvh(path, body32, walk)
+    solved = import_bvh(path, body32, "smpl")
+    for shoulder, elbow, sign in ((16, 18, 1.0), (17, 19, -1.0)):
+        relative = Rotation.from_rotvec(walk.poses[:, shoulder]).inv() * Rotation.from_rotvec(solved.poses[:, shoulder])
+        assert np.degrees(relative.magnitude()).max() < 20.0  # a straight arm's twist is a guess; not half a turn
+        bend = sign * np.degrees(Rotation.from_rotvec(solved.poses[:, elbow]).as_euler("XYZ")[:, 1])
+        assert np.all(np.abs(bend - 8.0) < 2.0), bend  # hyperextended by 8 degrees
+    assert violations(solved.poses)[:, [18, 19]].mean() == 0.0  # the limits allow 10 degrees
+
+
+def test_clamping_keeps_elbows_bent_past_a_right_angle():
+    """An elbow bent 120 degrees has only the second XYZ Euler solution inside the table: the clamp
+    keeps it as it is (it was clipped to a different rotation in scipy's solution); a knee bent
+    170 degrees clamps to the table's 155."""
+    from livehps.motion.limits import clamp_to_limits
+
+    poses = np.zeros((2, 24, 3))
+    poses[0, 18] = [0.0, -np.radians(120.0), 0.0]
+    poses[1, 4] = [np.radians(170.0), 0.0, 0.0]
+    clamped = clamp_to_limits(poses)
+    assert np.allclose(clamped[0], poses[0], atol=1e-9)
+    assert np.isclose(np.degrees(np.linalg.norm(clamped[1, 4])), 155.0) and not violations(clamped).any()
+
+
+def test_runs_fly_walks_go_backwards_and_side_steps_travel_sideways(body32):
+    """Generated locomotion styles: a run with stance_share < 0.5 leaves the floor with both feet
+    (the pelvis on a ballistic arc) while the library's walk never does; a reversed walk travels
+    backwards; a side-step script travels to the side it steps to."""
+    from livehps.motion.everyday import action_segment, backward
+
+    def feet_off(clip: MotionClip) -> np.ndarray:
+        ankles = global_joints(clip, body32)[:, [7, 8], 2]  # a planted foot's ankle sits at its lowest
+        return (ankles > np.percentile(ankles, 10, axis=0) + 0.03).all(1)
+
+    flying = locomotion(2, body32, seconds=3.0, fps=60.0, gait="run", stance_share=0.3)
+    run = locomotion(2, body32, seconds=3.0, fps=60.0, gait="run")
+    walk = locomotion(2, body32, seconds=3.0, fps=60.0, gait="walk")
+    assert 0.1 < feet_off(flying).mean() < 0.4 and feet_off(run).mean() == 0.0 and feet_off(walk).mean() == 0.0
+    assert not violations(flying.poses, margin_deg=0.01).any()  # ankles clamped onto the limit, to rounding
+
+    def along_facing(clip: MotionClip) -> np.ndarray:
+        facing = Rotation.from_rotvec(clip.poses[:, 0]).apply([0.0, 0.0, 1.0])[:, :2]
+        left = Rotation.from_rotvec(clip.poses[:, 0]).apply([1.0, 0.0, 0.0])[:, :2]
+        step = np.diff(global_joints(clip, body32)[:, 0, :2], axis=0)
+        return np.array([(step * facing[1:]).sum(), (step * left[1:]).sum()])  # metres forward, to the left
+
+    forward, _ = along_facing(walk)
+    backwards, _ = along_facing(backward(walk))
+    assert forward > 2.0 and backwards < -2.0
+    for seed in range(3):  # side steps alone: the body travels sideways, hardly forwards or backwards
+        steps = action_segment(np.random.default_rng(seed), body32, 4.0, actions={"side_steps": 1.0})
+        forward, left = along_facing(steps)
+        assert abs(left) > 0.25 and abs(forward) < 0.5 * abs(left), (forward, left)
+        assert violations(steps.poses).mean() < 0.01
+
+
 CMU = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu"
 
 

@@ -199,7 +199,8 @@ def test_two_workers_equal_one_and_stats_render_commands(tmp_path):
 def test_synth_clips_folder_of_bvh_files_writes_a_split_from_them(tmp_path, monkeypatch):
     """``livehps synth --clips-test DIR``: a folder of BVH files (written as CMU's exporters do)
     becomes the test split, recorded by name and digest in the manifest; ``--clips`` files join
-    the library and are split by clip group, never in two splits."""
+    the library and are split by clip group, never in two splits; ``--everyday N`` adds N generated
+    clips to training."""
     from test_motion import write_cmu_bvh
     from typer.testing import CliRunner
 
@@ -219,9 +220,10 @@ def test_synth_clips_folder_of_bvh_files_writes_a_split_from_them(tmp_path, monk
     config.write_text(yaml.safe_dump({**TINY, "sequences": {"train": 1, "test": 1}}))
     out = tmp_path / "out"
     result = CliRunner().invoke(app, ["synth", "--config", str(config), "--out", str(out), "--clips-test", str(held),
-                                      "--clips", str(more)])  # fmt: skip
+                                      "--clips", str(more), "--everyday", "1"])  # fmt: skip
     assert result.exit_code == 0, result.output
     manifest = __import__("json").loads((out / "manifest.json").read_text())
+    assert manifest["config"]["everyday_clips"] == 1 and "everyday_0" in manifest["clips"]["train"]
     assert manifest["clips"]["test"] == ["held_walk0", "held_walk0_mirror", "held_walk1", "held_walk1_mirror"]
     mine = {f"more_mine{k}" for k in range(3)}
     where = {split: mine & set(names) for split, names in manifest["clips"].items()}

@@ -226,6 +226,10 @@ def synth(
     clips_test: Annotated[
         list[str] | None, typer.Option(help="Motion files or folders that form the test split (and only it).")
     ] = None,
+    everyday: Annotated[
+        int | None,
+        typer.Option(help="Generated everyday-activity clips added to training (the config's everyday_clips)."),
+    ] = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Generate (or resume) the splits of a synthesis config; merge each complete split."""
@@ -239,6 +243,8 @@ def synth(
     overrides = {}
     if sequences:
         overrides["sequences"] = {k: int(v) for k, v in (item.split("=") for item in sequences.split(","))}
+    if everyday is not None:
+        overrides["everyday_clips"] = everyday
     index, count = (int(v) for v in shard.split("/"))
     cfg = load_synth_config(config, overrides)
     cfg.clips = cfg.clips + [str(Path(c).resolve()) for c in clips or []]

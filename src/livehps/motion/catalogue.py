@@ -16,8 +16,9 @@ from livehps.motion.clip import MotionClip, MotionFileError, load_clip, save_cli
 from livehps.motion.ops import mirror, resample
 
 MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
-# in the cache key: bump when an importer's output changes (2: BVH grounded on foot contacts, 3: feet calibrated)
-IMPORT_VERSION = "3"
+# in the cache key: bump when an importer's output changes (2: BVH grounded on foot contacts, 3: feet calibrated,
+# 4: near-straight knees and elbows may hyperextend instead of twisting half a turn)
+IMPORT_VERSION = "4"
 
 
 def clip_cache() -> Path:
@@ -111,7 +112,7 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
     return clips
 
 
-EVERYDAY_VERSION = "3"  # bump when motion/everyday.py changes what a seed generates
+EVERYDAY_VERSION = "4"  # bump when motion/everyday.py changes what a seed generates
 
 
 def everyday_clips(count: int, body: BodyModel, seed: int = 0) -> list[MotionClip]:

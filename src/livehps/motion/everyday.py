@@ -3,20 +3,26 @@
 One clip (``everyday_clip``, ~30 s at 10 Hz) chains segments with ``ops.blend``:
 
 - **locomotion**: walk or run (``procedural.locomotion``: curved paths, speed changes, planted
-  stance feet), each segment in its own upper-body style (torso lean, arm carriage), with a
-  gesture layered over the upper body on some segments (wave, point, phone to the ear, carry with
-  both arms, look around);
-- **actions** on the spot: a random script of key poses (stand, crouch, squat, kneel, sit, lunge,
-  bend to pick up, reach up / forward, wave, point, look around, kick, jump), each drawn with
-  random depth and angles within the joint limits, eased from one to the next and held with a
-  little sway. The pelvis is placed so that the lowest vertex stays on the floor and the standing
-  foot (the lower ankle) stays where it was planted, which also keeps the body over its support;
-  a jump leaves the floor on a ballistic arc.
+  stance feet) in a random gait style (``gait_style``: from a stiff walk to a bouncy one, from a
+  jog to a sprint with a flight phase, a bent stance knee, the knee driven forward, arms swinging
+  forward and back, the body leaning forward), a fifth of the walks backwards; each segment in
+  its own upper-body style (torso lean, arm carriage), with a gesture layered over the upper body
+  on some (wave, point, phone to the ear, carry with both arms, look around, dance arms, a
+  boxing guard);
+- **actions**: a random script of key poses (stand, crouch, squat, kneel, sit, lunge, bend to
+  pick up, reach up / forward, wave, point, look around, jump, kicks (front, side, roundhouse,
+  from a chambered knee, some spinning), boxing (a guard in a staggered stance, jabs, crosses,
+  hooks, uppercuts), balances on one leg (some turning: a pirouette), dance (free arms, torso
+  bend and twist, tendu, plie), side steps), each drawn with random depth and angles, eased from
+  one to the next and held with a little sway. The pelvis is placed so that the lowest vertex
+  stays on the floor and the standing foot (the lower ankle) stays where it was planted, which
+  also keeps the body over its support and makes side steps travel; a jump leaves the floor on a
+  ballistic arc.
 
 Key poses are written as intrinsic XYZ Euler degrees of SMPL's local joints (``limits.py``'s
 convention: left side given, the right mirrored as (x, -y, -z)); every generated pose is clamped
-into ``limits.LIMITS_DEG``. Not generated: side and backward steps, steps up, sitting on objects
-(the scene has none to sit on).
+into ``limits.GENERATION_LIMITS_DEG``. Not generated: steps up, sitting on objects (the scene has
+none to step or sit on).
 """
 
 from __future__ import annotations
@@ -141,9 +147,103 @@ def key_pose(rng: np.random.Generator, kind: str, side: str | None = None) -> di
         both("knee", (u(0, 30), 0, 0))
         both("ankle", (u(20, 35), 0, 0))
         both("shoulder", (0, -u(20, 60), u(-20, 40)))
+    elif kind in ("guard", "jab", "cross", "hook", "uppercut"):  # boxing; ``side`` is the punching arm
+        for s in ("left", "right"):  # fists up in front, from a tight guard at the chin to a loose one
+            one("shoulder", (u(-20, 50), -u(15, 70), u(-75, -40)), s)
+            one("elbow", (0, -u(60, 145), 0), s)
+        twist = (1.0 if side == "right" else -1.0) * u(10, 25)  # the punching shoulder comes forward
+        if kind in ("jab", "cross"):
+            one("shoulder", (u(-20, 20), -u(70, 85), u(-15, 10)))
+            one("elbow", (0, -u(0, 20), 0))
+        elif kind == "hook":
+            one("shoulder", (u(-30, 0), -u(40, 70), u(-10, 15)))
+            one("elbow", (0, -u(80, 110), 0))
+            twist *= 1.5
+        elif kind == "uppercut":
+            one("shoulder", (u(-10, 30), -u(30, 60), u(-60, -30)))
+            one("elbow", (0, -u(90, 130), 0))
+        if kind != "guard":
+            angles["spine2"] = (u(0, 10), twist, 0)
+            angles["spine3"] = (0, twist / 2, 0)
+    elif kind in ("front_kick", "side_kick", "roundhouse", "chamber"):  # ``side`` kicks
+        lean = (1.0 if side == "left" else -1.0) * u(5, 25)  # the torso leans away from a sideways kick
+        if kind == "front_kick":
+            one("hip", (-u(70, 110), u(-10, 10), u(0, 15)))
+            one("knee", (u(0, 25), 0, 0))
+            angles["spine1"] = (-u(5, 25), 0, 0)
+        elif kind == "side_kick":
+            one("hip", (-u(10, 50), -u(0, 30), u(45, 75)))
+            one("knee", (u(0, 30), 0, 0))
+            angles["spine1"] = (0, 0, lean)
+        elif kind == "roundhouse":
+            one("hip", (-u(30, 70), -u(10, 40), u(40, 70)))
+            one("knee", (u(10, 70), 0, 0))
+            angles["spine1"] = (u(-10, 10), u(-20, 20), lean)
+        else:
+            one("hip", (-u(70, 100), 0, u(0, 40)))
+            one("knee", (u(90, 130), 0, 0))
+        one("ankle", (u(0, 35), 0, 0))
+        one("knee", (u(5, 20), 0, 0), other)
+        both("shoulder", (u(-20, 20), -u(20, 70), u(-70, -20)))
+        both("elbow", (0, -u(30, 130), 0))
+    elif kind == "balance":  # on the ``other`` leg, ``side`` raised (retire, attitude, a knee lift)
+        one("hip", (-u(30, 95), u(-40, 20), u(0, 45)))
+        one("knee", (u(50, 130), 0, 0))
+        one("ankle", (u(0, 40), 0, 0))
+        one("knee", (u(0, 15), 0, 0), other)
+        _arms(rng, both, one)
+    elif kind == "expressive":  # a dance key: free arms, torso bend and twist, one of four leg shapes
+        anywhere = rng.random() < 0.5  # arms anywhere in the shoulder's range, or in front and to the sides
+        for s in ("left", "right"):
+            if anywhere:
+                one("shoulder", (u(-100, 100), u(-85, 65), u(-100, 95)), s)
+            else:
+                one("shoulder", (u(-40, 40), u(-85, 40), u(-80, 85)), s)
+            one("elbow", (0, -u(0, 140), 0), s)
+            one("wrist", (u(-30, 30), u(-20, 20), u(-30, 30)), s)
+        bend, twist, pitch = u(-12, 12), u(-12, 12), u(-10, 15)
+        for name in ("spine1", "spine2", "spine3"):
+            angles[name] = (pitch, twist, bend)
+        angles["neck"] = (u(-20, 20), u(-30, 30), u(-15, 15))
+        legs = rng.random()
+        if legs < 0.3:  # tendu: one leg out straight, foot pointed
+            one("hip", (u(-45, 30), 0, u(0, 35)))
+            one("ankle", (u(20, 45), 0, 0))
+            one("knee", (u(0, 15), 0, 0), other)
+        elif legs < 0.6:  # plie: both knees bent over turned-out feet
+            bent = u(20, 60)
+            both("hip", (-bent * u(0.6, 0.9), -u(0, 30), u(5, 30)))
+            both("knee", (bent, 0, 0))
+            both("ankle", (-bent * 0.3, 0, 0))
+        elif legs < 0.8:  # weight on one bent leg
+            one("knee", (u(15, 40), 0, 0), other)
+            one("hip", (-u(10, 35), 0, u(0, 15)), other)
+    elif kind in ("side_lift", "wide", "trail_lift"):  # side steps towards ``side``
+        if kind == "side_lift":
+            one("hip", (-u(0, 10), 0, u(15, 30)))
+            one("knee", (u(10, 30), 0, 0))
+        elif kind == "wide":
+            both("hip", (0, 0, u(8, 15)))
+        else:
+            one("hip", (-u(0, 10), 0, u(0, 8)), other)
+            one("knee", (u(15, 35), 0, 0), other)
     elif kind != "stand":
         raise ValueError(f"unknown key pose {kind!r}")
     return angles
+
+
+def _arms(rng: np.random.Generator, both, one) -> None:
+    """Arms for a balance: out to the sides, raised above the head or rounded in front."""
+    style = rng.random()
+    if style < 0.4:
+        both("shoulder", (0, rng.uniform(-25, 10), rng.uniform(-25, 20)))
+        both("elbow", (0, -rng.uniform(0, 40), 0))
+    elif style < 0.7:
+        both("shoulder", (0, -rng.uniform(0, 30), rng.uniform(55, 85)))
+        both("elbow", (0, -rng.uniform(0, 50), 0))
+    else:
+        both("shoulder", (0, -rng.uniform(50, 80), rng.uniform(-50, -20)))
+        both("elbow", (0, -rng.uniform(30, 70), 0))
 
 
 def pose_array(angles: dict[str, tuple[float, float, float]]) -> np.ndarray:
@@ -212,33 +312,83 @@ def place_on_floor(poses: np.ndarray, body: BodyModel, flight: np.ndarray | None
     return trans
 
 
-ACTIONS = ("crouch", "squat", "sit", "kneel", "lunge", "pick_up", "reach_up", "reach_forward", "wave", "point",
-           "look_around", "kick", "jump")  # fmt: skip
+Step = tuple[dict, float, float, float, bool]  # key pose angles, move s, hold s, spin rad, airborne
+
+ACTION_WEIGHTS = {"crouch": 1.0, "squat": 1.0, "sit": 1.0, "kneel": 1.0, "lunge": 1.0, "pick_up": 1.0,
+                  "reach_up": 1.0, "reach_forward": 1.0, "wave": 1.0, "point": 1.0, "look_around": 1.0,
+                  "kick": 2.0, "jump": 1.0, "box": 2.0, "balance": 1.5, "dance": 3.0, "side_steps": 1.5}  # fmt: skip
+ACTIONS = tuple(ACTION_WEIGHTS)
 
 
-def action_segment(rng: np.random.Generator, body: BodyModel, seconds: float) -> MotionClip:
-    """Actions on the spot for about ``seconds``: stand -> action -> stand -> ..., at a fixed heading."""
-    keys, holds, durations, flight_frames = [pose_array(key_pose(rng, "stand"))], [_n(rng, 0.2, 0.7)], [], []
+def _script(rng: np.random.Generator, action: str) -> list[Step]:
+    """The key poses of one action, from standing; the caller returns to standing after the last."""
+    u = lambda low, high: float(rng.uniform(low, high))  # noqa: E731
+    side = "left" if rng.random() < 0.5 else "right"
+    if action == "jump":
+        return [(key_pose(rng, "jump_crouch"), 0.35, 0.1, 0.0, False), (key_pose(rng, "jump_air"), 0.2, 0.0, 0.0, True),
+                (key_pose(rng, "jump_crouch"), 0.2, 0.15, 0.0, False)]  # fmt: skip
+    if action == "box":  # a guard in a staggered stance, then punches back to the guard
+        lead = "left" if rng.random() < 0.5 else "right"
+        rear, bend = ("right" if lead == "left" else "left"), u(10, 60)
+        legs = dict([_side("hip", (-u(10, 25) - bend * 0.6, 0, u(0, 30)), lead), _side("knee", (bend, 0, 0), lead),
+                     _side("hip", (u(5, 20) - bend * 0.6, 0, u(0, 30)), rear), _side("knee", (bend, 0, 0), rear),
+                     _side("ankle", (-bend * 0.4, 0, 0), lead), _side("ankle", (-bend * 0.4, 0, 0), rear)])  # fmt: skip
+        steps = [({**key_pose(rng, "guard"), **legs}, u(0.4, 0.7), u(0.2, 0.6), 0.0, False)]
+        for _ in range(int(rng.integers(2, 7))):
+            punch = ("jab", "cross", "hook", "uppercut")[int(rng.integers(4))]
+            arm = "left" if rng.random() < 0.5 else "right"
+            steps += [({**key_pose(rng, punch, arm), **legs}, u(0.15, 0.3), u(0.0, 0.1), 0.0, False),
+                      ({**key_pose(rng, "guard"), **legs}, u(0.15, 0.3), u(0.1, 0.5), 0.0, False)]  # fmt: skip
+        return steps
+    if action == "kick":
+        kind = ("kick", "front_kick", "side_kick", "roundhouse")[int(rng.integers(4))]
+        spin = u(-np.pi, np.pi) if kind == "roundhouse" and rng.random() < 0.3 else 0.0  # a spinning kick
+        return [(key_pose(rng, "chamber", side), u(0.3, 0.5), u(0.0, 0.1), spin / 2, False),
+                (key_pose(rng, kind, side), u(0.15, 0.3), u(0.1, 0.5), spin / 2, False),
+                (key_pose(rng, "chamber", side), u(0.2, 0.3), 0.0, 0.0, False)]  # fmt: skip
+    if action == "balance":  # held on one leg, half of them spinning (a pirouette)
+        spin = u(-2 * np.pi, 2 * np.pi) if rng.random() < 0.5 else 0.0
+        return [(key_pose(rng, "balance", side), u(0.4, 0.9), u(0.5, 2.0), spin, False)]
+    if action == "dance":
+        return [(key_pose(rng, "expressive"), u(0.3, 0.8), u(0.0, 0.4), u(-np.pi, np.pi) if rng.random() < 0.2 else 0.0,
+                 False) for _ in range(int(rng.integers(4, 11)))]  # fmt: skip
+    if action == "side_steps":
+        steps = []
+        for _ in range(int(rng.integers(2, 6))):
+            steps += [(key_pose(rng, kind, side), u(0.25, 0.45), u(0.0, 0.15), 0.0, False)
+                      for kind in ("side_lift", "wide", "trail_lift", "stand")]  # fmt: skip
+        return steps
+    return [(key_pose(rng, action), u(0.6, 1.2), u(0.3, 2.0), 0.0, False)]
+
+
+def action_segment(rng: np.random.Generator, body: BodyModel, seconds: float,
+                   actions: dict[str, float] | None = None) -> MotionClip:  # fmt: skip
+    """Actions for about ``seconds``: stand -> action -> stand -> ..., drawn by ``actions``'
+    weights (``ACTION_WEIGHTS``); the heading changes only where an action spins."""
+    keys, holds, durations, spins, flight_frames = [pose_array(key_pose(rng, "stand"))], [_n(rng, 0.2, 0.7)], [], [0.0], []
+    actions = actions or ACTION_WEIGHTS
+    names, weights = list(actions), np.array(list(actions.values()))
     while sum(holds) + sum(durations) < seconds * FPS:
-        action = ACTIONS[int(rng.integers(len(ACTIONS)))]
-        if action == "jump":
-            for kind, hold, move in (("jump_crouch", 0.1, 0.35), ("jump_air", 0.0, 0.2), ("jump_crouch", 0.15, 0.2)):
-                durations.append(max(1, round(move * FPS)))
-                keys.append(pose_array(key_pose(rng, kind)))
-                holds.append(round(hold * FPS))
-            air = len(keys) - 2  # key k is held from frame sum(holds[:k]) + sum(durations[:k])
-            flight_frames.append(sum(holds[:air]) + sum(durations[:air]))
-        else:
-            durations.append(_n(rng, 0.6, 1.2))
-            keys.append(pose_array(key_pose(rng, action)))
-            holds.append(_n(rng, 0.3, 2.0))
-        durations.append(_n(rng, 0.6, 1.2))
-        keys.append(pose_array(key_pose(rng, "stand")))
-        holds.append(_n(rng, 0.2, 1.0))
+        action = names[int(rng.choice(len(names), p=weights / weights.sum()))]
+        back = (key_pose(rng, "stand"), rng.uniform(0.6, 1.2), rng.uniform(0.2, 1.0), 0.0, False)
+        for angles, move, hold, spin, airborne in _script(rng, action) + [back]:
+            if airborne:  # key k is held from frame sum(holds[:k]) + sum(durations[:k]), after its move
+                flight_frames.append(sum(holds) + sum(durations) + max(1, round(move * FPS)))
+            durations.append(max(1, round(move * FPS)))
+            keys.append(pose_array(angles))
+            holds.append(round(hold * FPS))
+            spins.append(spin)
     poses = _interpolate(keys, durations, holds)
     poses = _add_euler(poses, _sway(rng, len(poses)))
     poses = clamp_to_limits(poses)
-    poses[:, 0] = procedural._upright_root(np.full(len(poses), rng.uniform(-np.pi, np.pi)))
+    turn = np.zeros(len(poses))  # yaw change per frame: a key's spin spread over its move and hold
+    frame = holds[0]
+    for k in range(1, len(keys)):
+        span = durations[k - 1] + holds[k]
+        turn[frame : frame + span] = spins[k] / max(span, 1)
+        frame += span
+    yaw = rng.uniform(-np.pi, np.pi) + np.cumsum(turn)
+    poses[:, 0] = procedural._upright_root(yaw)
     flight = np.zeros(len(poses))
     for peak in flight_frames:  # ballistic: h(t) = h_max (1 - ((t - peak) / half)^2) over the air pose's +-half frames
         half, height = max(1, round(0.2 * FPS)), rng.uniform(0.15, 0.35)
@@ -248,7 +398,7 @@ def action_segment(rng: np.random.Generator, body: BodyModel, seconds: float) ->
     return MotionClip(poses, trans, FPS, name="actions", source="procedural", licence=LICENCE)
 
 
-GESTURES = ("wave", "point", "phone", "carry", "look_around")
+GESTURES = ("wave", "point", "phone", "carry", "look_around", "expressive", "guard")
 
 
 def layer_gesture(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
@@ -263,6 +413,9 @@ def layer_gesture(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
         for s in ("left", "right"):
             angles.update(dict([_side("shoulder", (0, -rng.uniform(20, 50), rng.uniform(-70, -50)), s),
                                 _side("elbow", (0, -rng.uniform(70, 100), 0), s)]))  # fmt: skip
+    elif gesture in ("expressive", "guard"):  # both arms from a dance key or a boxing guard
+        keep = [f"{s}_{j}" for s in ("left", "right") for j in ("shoulder", "elbow", "wrist")]
+        angles = {k: v for k, v in key_pose(rng, gesture).items() if k in keep}
     else:  # one arm (or the head) from the key pose; the other arm keeps swinging
         side = "left" if rng.random() < 0.5 else "right"
         keep = ("neck", "head", "spine3") if gesture == "look_around" else (f"{side}_shoulder", f"{side}_elbow", "neck")
@@ -304,19 +457,41 @@ def restyle(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
     return replace(clip, poses=poses)
 
 
+def gait_style(rng: np.random.Generator, gait: str) -> dict[str, float]:
+    """Random ``procedural.locomotion`` style keywords (radians): walks from stiff to bouncy,
+    runs from a jog to a sprint (a flight phase, a bent stance knee, heels kicked up, the knee
+    driven forward, bent elbows swinging forward and back, the body leaning forward)."""
+    u = lambda low, high: float(rng.uniform(low, high))  # noqa: E731
+    if gait == "walk":
+        return dict(stance_knee=u(0.0, 0.25), swing_knee=u(0.8, 1.25), elbow=u(0.1, 0.6), arm_swing=u(0.0, 0.8),
+                    arm_pitch=u(0.1, 0.5), lean=u(0.0, 0.12), pelvis_pitch=u(0.0, 0.1))  # fmt: skip
+    return dict(stance_share=u(0.3, 0.45), stance_knee=u(0.25, 0.6), swing_knee=u(1.2, 2.1), knee_drive=u(0.3, 0.9),
+                elbow=u(0.9, 1.7), arm_swing=u(0.0, 0.8), arm_pitch=u(0.4, 1.0), lean=u(0.05, 0.3),
+                pelvis_pitch=u(0.05, 0.35))  # fmt: skip
+
+
+def backward(clip: MotionClip) -> MotionClip:
+    """``clip`` played in reverse: a forward walk becomes a backward one (the same path, reversed)."""
+    return replace(clip, poses=clip.poses[::-1].copy(), trans=clip.trans[::-1].copy())
+
+
 def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0) -> MotionClip:
     """One clip of at least ``seconds`` of everyday activity (10 Hz), deterministic from ``seed``."""
     rng = np.random.default_rng(seed)
     clip: MotionClip | None = None
     while clip is None or clip.duration < seconds:
-        if rng.random() < 0.55:
-            gait = "walk" if rng.random() < 0.7 else "run"
+        if rng.random() < 0.5:
+            gait = "walk" if rng.random() < 0.65 else "run"
             segment = procedural.locomotion(int(rng.integers(2**31)), body, seconds=float(rng.uniform(3, 8)), fps=FPS,
-                                            gait=gait)  # fmt: skip
+                                            gait=gait, foot_on_floor=True, **gait_style(rng, gait))  # fmt: skip
+            if gait == "walk" and rng.random() < 0.2:
+                segment = backward(segment)
             segment = restyle(rng, segment)
             if rng.random() < 0.5:
                 segment = layer_gesture(rng, segment)
         else:
             segment = action_segment(rng, body, float(rng.uniform(4, 10)))
         clip = segment if clip is None else blend(clip, segment, body, frames=max(2, int(0.5 * FPS)))
-    return replace(clip, name=f"everyday_{seed}", source="procedural", licence=LICENCE)
+    trans = clip.trans.copy()  # a cross-fade between a crouched run and a stand can dip into the floor: lift it
+    trans[:, 2] += np.maximum(-posed_heights(clip, body)[0].min(1), 0.0)
+    return replace(clip, trans=trans, name=f"everyday_{seed}", source="procedural", licence=LICENCE)

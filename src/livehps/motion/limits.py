@@ -5,6 +5,12 @@ knee flexion are about x (knee bends with positive x), the arm is raised/lowered
 swung forward (negative) / back about y, the left elbow bends with negative y. Right-side ranges
 are the mirror images ((x, y, z) -> (x, -y, -z)). Generous, documented bounds: they flag
 implausible poses, not athletic ones. The pelvis (global orientation) is unlimited.
+
+The shoulder is a ball joint, which an Euler box describes badly: an arm lowered and brought in
+front of the body (a sword held low, a dribble) leaves the box while the arm is where arms go.
+A shoulder rotation is also accepted when its swing-twist decomposition about the upper arm's
+rest axis is inside ``SHOULDER_SWING_TWIST_DEG``: the arm points anywhere but through the chest
+(swing <= 150 degrees from the T-pose) with the humerus turned by at most 100 degrees.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from livehps.body.skeleton import JOINT_NAMES, MIRROR
 _LEFT_AND_CENTRE = {
     "left_hip": ((-130, 40), (-50, 50), (-30, 75)),
     "left_knee": ((-10, 155), (-25, 25), (-25, 25)),  # hyperextension to 10 degrees is normal
-    "left_ankle": ((-45, 45), (-35, 35), (-35, 35)),
+    "left_ankle": ((-45, 65), (-50, 50), (-35, 35)),  # a dancer's pointed foot; turnout (the knee is a hinge here)
     "left_foot": ((-35, 45), (-20, 20), (-20, 20)),
     "spine1": ((-35, 50), (-35, 35), (-30, 30)),
     "spine2": ((-35, 50), (-35, 35), (-30, 30)),
@@ -26,7 +32,7 @@ _LEFT_AND_CENTRE = {
     "head": ((-40, 40), (-50, 50), (-35, 35)),
     "left_collar": ((-25, 25), (-35, 35), (-25, 35)),
     "left_shoulder": ((-100, 100), (-125, 65), (-100, 95)),
-    "left_elbow": ((-95, 95), (-155, 5), (-25, 25)),
+    "left_elbow": ((-95, 95), (-155, 10), (-25, 25)),  # hyperextension to 10 degrees, as the knee
     "left_wrist": ((-70, 70), (-45, 45), (-80, 80)),
     "left_hand": ((-25, 25), (-25, 25), (-35, 35)),
 }  # fmt: skip
@@ -46,6 +52,22 @@ def _table() -> np.ndarray:
 
 
 LIMITS_DEG = _table()  # (24, 3 axes, [low, high])
+# what generated motion is clamped into: the table, with the feet in an everyday range (no pointe, no turnout)
+GENERATION_LIMITS_DEG = LIMITS_DEG.copy()
+GENERATION_LIMITS_DEG[[JOINT_NAMES.index("left_ankle"), JOINT_NAMES.index("right_ankle")], :2] = [[-45, 45], [-35, 35]]
+SHOULDER_SWING_TWIST_DEG = (150.0, 100.0)  # max swing from the T-pose, max |twist| about the upper arm
+SHOULDER_AXES = {JOINT_NAMES.index("left_shoulder"): np.array([1.0, 0.0, 0.0]),
+                 JOINT_NAMES.index("right_shoulder"): np.array([-1.0, 0.0, 0.0])}  # fmt: skip
+
+
+def swing_twist_deg(rotvecs: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) axis-angle -> swing (angle between the rotated and the rest ``axis``) and twist
+    (about ``axis``, in (-180, 180]) of R = swing * twist, degrees."""
+    rotation = Rotation.from_rotvec(rotvecs)
+    quat = rotation.as_quat()  # x, y, z, w
+    twist = np.degrees(2 * np.arctan2(quat[:, :3] @ axis, quat[:, 3]))
+    swing = np.degrees(np.arccos(np.clip(rotation.apply(axis) @ axis, -1.0, 1.0)))
+    return swing, (twist + 180.0) % 360.0 - 180.0
 
 
 def euler_xyz(poses: np.ndarray) -> np.ndarray:
@@ -53,30 +75,44 @@ def euler_xyz(poses: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(poses.reshape(-1, 3)).as_euler("XYZ", degrees=True).reshape(poses.shape)
 
 
+def other_solution(angles: np.ndarray) -> np.ndarray:
+    """The second XYZ Euler solution ``(x + 180, 180 - y, z + 180)`` of (..., 3) degrees, wrapped
+    into [-180, 180): the same rotation (an elbow bent 110 degrees about y has only this one inside)."""
+    other = angles + np.array([180.0, 0.0, 180.0])
+    other[..., 1] = 180.0 - angles[..., 1]
+    return (other + 180.0) % 360.0 - 180.0
+
+
 def violations(poses: np.ndarray, margin_deg: float = 0.0) -> np.ndarray:
     """(T, 24) bool: the joint's local rotation leaves the table by more than ``margin_deg``.
 
     A rotation has two XYZ Euler solutions, ``(x, y, z)`` with ``|y| <= 90`` (scipy's) and
-    ``(x + 180, 180 - y, z + 180)``; it is inside when either is (an elbow bent 110 degrees about
-    y only has the second)."""
+    ``other_solution``; it is inside when either is."""
 
     def outside(angles: np.ndarray) -> np.ndarray:
         low, high = LIMITS_DEG[None, :, :, 0] - margin_deg, LIMITS_DEG[None, :, :, 1] + margin_deg
         return ((angles < low) | (angles > high)).any(-1)
 
     angles = euler_xyz(poses)
-    other = angles + np.array([180.0, 0.0, 180.0])
-    other[..., 1] = 180.0 - angles[..., 1]
-    other = (other + 180.0) % 360.0 - 180.0
-    result = outside(angles) & outside(other)
+    result = outside(angles) & outside(other_solution(angles))
+    max_swing, max_twist = SHOULDER_SWING_TWIST_DEG
+    for joint, axis in SHOULDER_AXES.items():
+        swing, twist = swing_twist_deg(poses[:, joint], axis)
+        result[:, joint] &= (swing > max_swing + margin_deg) | (np.abs(twist) > max_twist + margin_deg)
     result[:, 0] = False
     return result
 
 
 def clamp_to_limits(poses: np.ndarray) -> np.ndarray:
-    """(T, 24, 3) axis-angle with every local (non-root) rotation clipped into the table."""
+    """(T, 24, 3) axis-angle with every local (non-root) rotation clipped into
+    ``GENERATION_LIMITS_DEG``: of the two Euler solutions, the one that needs the least clipping
+    (an elbow bent past 90 degrees keeps its bend instead of being clipped in scipy's solution)."""
     angles = euler_xyz(poses)
-    clipped = np.clip(angles, LIMITS_DEG[None, :, :, 0], LIMITS_DEG[None, :, :, 1])
+    low, high = GENERATION_LIMITS_DEG[None, :, :, 0], GENERATION_LIMITS_DEG[None, :, :, 1]
+    first, second = angles, other_solution(angles)
+    first_clipped, second_clipped = np.clip(first, low, high), np.clip(second, low, high)
+    use_second = np.abs(second_clipped - second).sum(-1) < np.abs(first_clipped - first).sum(-1)
+    clipped = np.where(use_second[..., None], second_clipped, first_clipped)
     out = Rotation.from_euler("XYZ", clipped.reshape(-1, 3), degrees=True).as_rotvec().reshape(poses.shape)
     out[:, 0] = poses[:, 0]
     return out

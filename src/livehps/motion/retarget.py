@@ -127,6 +127,30 @@ def _pole(preferred: np.ndarray, fallback: np.ndarray, bone: np.ndarray, min_sha
     return weight * perpendicular(preferred) + (1 - weight) * perpendicular(fallback)
 
 
+HYPEREXTENSION_SHARE = 0.13  # sin(7.5 deg): a knee or elbow within 15 degrees of straight may bend backwards
+
+
+def _limb_pole(bend: np.ndarray, fallback: np.ndarray, bone: np.ndarray, min_share: float = 0.2) -> np.ndarray:
+    """The direction a knee or elbow points: ``bend`` (T, 3), the joint's offset from the line
+    between its neighbours, where the limb is bent (its share of the ``bone`` length >=
+    ``min_share``, ~23 degrees of bend), blended into ``fallback`` as it straightens. A limb within
+    15 degrees of straight whose bend points away from ``fallback`` is hyperextended (bent
+    backwards), not twisted by half a turn: its bend direction is flipped."""
+    unit = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
+
+    def perpendicular(v: np.ndarray) -> np.ndarray:
+        v = v - (v * unit).sum(-1, keepdims=True) * unit
+        return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+    offset = bend - (bend * unit).sum(-1, keepdims=True) * unit
+    share = np.linalg.norm(offset, axis=-1) / np.maximum(np.linalg.norm(bone, axis=-1), 1e-12)
+    towards, fallback = perpendicular(bend), perpendicular(fallback)
+    backwards = (share < HYPEREXTENSION_SHARE) & ((towards * fallback).sum(-1) < 0)
+    towards = np.where(backwards[:, None], -towards, towards)
+    weight = np.clip(share / min_share, 0.0, 1.0)[:, None]
+    return perpendicular(weight * towards + (1 - weight) * fallback)
+
+
 def _swing(rest_bone: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(T, 3, 3) minimal rotations taking the fixed ``rest_bone`` (3,) onto ``target`` (T, 3)."""
     return np.stack([_minimal_rotation(rest_bone, t) for t in target])
@@ -198,8 +222,8 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
     for hip, knee, ankle, toe in ((1, 4, 7, 10), (2, 5, 8, 11)):
         knee_points = points[knee] - 0.5 * (points[hip] + points[ankle])
         foot = points[toe] - points[ankle] if toe in have else forward
-        aligned(hip, knee, forward_rest, _pole(knee_points, _pole(foot, forward, points[knee] - points[hip]),
-                                               points[knee] - points[hip]))  # fmt: skip
+        thigh = points[knee] - points[hip]
+        aligned(hip, knee, forward_rest, _limb_pole(knee_points, _pole(foot, forward, thigh), thigh))
         swung(knee, ankle)
         if toe in have:
             aligned(ankle, toe, up_rest, points[knee] - points[ankle])
@@ -212,7 +236,8 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
         else:  # a rig without collars (or with them on the chest): the shoulder takes the whole swing
             inherit(collar)
         elbow_points = points[elbow] - 0.5 * (points[shoulder] + points[wrist])
-        aligned(shoulder, elbow, -forward_rest, _pole(elbow_points, -forward, points[elbow] - points[shoulder]))
+        upper_arm = points[elbow] - points[shoulder]  # a straight arm's elbow points back, or down where the arm does
+        aligned(shoulder, elbow, -forward_rest, _limb_pole(elbow_points, _pole(-forward, -up, upper_arm), upper_arm))
         swung(elbow, wrist)
         inherit(wrist)
     for hand in (22, 23):
