@@ -57,3 +57,20 @@ $L train --config default-scratch --out "$D/runs/livehps_pp_scratch_cmu" --data 
 $L motion build --everyday 720 --out "$D/library6h"  # 245,047 frames at 10 Hz, ~4 min
 $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720
 .venv/bin/python scripts/everyday_sheet.py --out docs/results/everyday_sheet.png
+# 8. the shipped default of this session (docs/model_card.md part 3, docs/results.md): the data with
+#    120 generated everyday clips (generator version 4, cached after the first build) and the CMU
+#    takes (import version 4), ~10 min; the default schedule continued from part 2 (the previous
+#    shipped file, git show 20e771a:src/livehps/models/weights/livehps_pp_small.pt), ~40 min; eval ~5 min.
+$L synth --config noisemotion --everyday 120 --out "$D/everyday/noisemotion" --workers 2 --sequences train=1000,val=16,test=24,ood=16 --clips "$CMU"
+$L synth --config clean --everyday 120 --out "$D/everyday/clean" --workers 2 --sequences train=320,val=8,test=16,ood=8 --clips "$CMU"
+git show 20e771a:src/livehps/models/weights/livehps_pp_small.pt > "$D/part2.pt"
+$L train --config default --init "$D/part2.pt" --out "$D/runs/livehps_pp_everyday" \
+  --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --val "$D/everyday/noisemotion/val.h5"
+.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.models.checkpoint import model_from_checkpoint, save_model; \
+m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
+  "$D/runs/livehps_pp_everyday/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt  # the shipped file now
+$L eval --checkpoint "LiveHPS++ part 3=$D/runs/livehps_pp_everyday/checkpoint.pt,LiveHPS++ part 2=$D/part2.pt" \
+  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5,$D/everyday/noisemotion/ood.h5" \
+  --trivial "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --render 0,5,9,10 --out "$D/table_everyday"
+$L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library "$CMU"  # with the CMU takes
+
