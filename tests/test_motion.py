@@ -553,7 +553,7 @@ def test_everyday_motion_is_varied_balanced_and_within_limits(body32):
         assert clip.fps == 10.0 and 30.0 <= clip.duration <= 45.0 and clip.name.startswith("everyday_")
         assert violations(clip.poses).mean() < 0.01
         lowest = lowest_vertex_height(clip, body32)
-        assert lowest.min() > -0.03 and np.mean(lowest < 0.05) > 0.97  # blends dip <= 2 cm; jumps leave the floor
+        assert lowest.min() > -0.03 and np.mean(lowest < 0.05) > 0.97  # blends are lifted onto it; jumps leave it
         joints = global_joints(clip, body32)
         pelvis.append(joints[:, 0, 2].min())
         hands_over_head.append(np.mean(joints[:, [20, 21], 2].max(1) > joints[:, 15, 2]))
