@@ -369,8 +369,6 @@ def test_slightly_hyperextended_elbows_import_as_such_not_as_half_turn_twists(tm
     """An arm 8 degrees past straight: its elbow points forward, the opposite of a bent arm's. The
     importer reads it as a hyperextension (as CMU's near-straight arms are), not as the shoulder
     twisted half a turn with the elbow bent forwards (05_11's arms before IMPORT_VERSION 4)."""
-    from livehps.motion.bvh import SMPL_MAPPING
-
     walk = locomotion(1, body32, seconds=1.0, fps=30.0)
     walk.poses[:, 22:] = 0.0
     walk.poses[:, 18] = [0.0, np.radians(8.0), 0.0]  # the left elbow bends with negative y

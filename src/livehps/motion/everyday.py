@@ -365,7 +365,8 @@ def action_segment(rng: np.random.Generator, body: BodyModel, seconds: float,
                    actions: dict[str, float] | None = None) -> MotionClip:  # fmt: skip
     """Actions for about ``seconds``: stand -> action -> stand -> ..., drawn by ``actions``'
     weights (``ACTION_WEIGHTS``); the heading changes only where an action spins."""
-    keys, holds, durations, spins, flight_frames = [pose_array(key_pose(rng, "stand"))], [_n(rng, 0.2, 0.7)], [], [0.0], []
+    keys, holds, spins = [pose_array(key_pose(rng, "stand"))], [_n(rng, 0.2, 0.7)], [0.0]
+    durations, flight_frames = [], []
     actions = actions or ACTION_WEIGHTS
     names, weights = list(actions), np.array(list(actions.values()))
     while sum(holds) + sum(durations) < seconds * FPS:

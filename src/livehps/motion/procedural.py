@@ -143,7 +143,8 @@ def locomotion(seed: int, body: BodyModel, seconds: float = 10.0, fps: float = 3
         poses[:, names[f"{side}_shoulder"], 1] = sign * arm
         if arm_pitch:  # the arm opposite the leg comes forward (negative x) as that leg swings back
             poses[:, names[f"{side}_shoulder"], 0] = arm_pitch * np.sin(phase + offset + np.pi / 2)
-        poses[:, names[f"{side}_elbow"], 1] = -sign * (elbow if elbow is not None else (0.25 if gait == "walk" else 1.3))
+        bend = elbow if elbow is not None else (0.25 if gait == "walk" else 1.3)
+        poses[:, names[f"{side}_elbow"], 1] = -sign * bend
     if not on_ground.all():
         pelvis_height = _flight_arcs(pelvis_height, on_ground, fps)
     poses[:, names["spine2"], 1] = 0.08 * np.sin(phase)
