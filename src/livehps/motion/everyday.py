@@ -317,7 +317,6 @@ Step = tuple[dict, float, float, float, bool]  # key pose angles, move s, hold s
 ACTION_WEIGHTS = {"crouch": 1.0, "squat": 1.0, "sit": 1.0, "kneel": 1.0, "lunge": 1.0, "pick_up": 1.0,
                   "reach_up": 1.0, "reach_forward": 1.0, "wave": 1.0, "point": 1.0, "look_around": 1.0,
                   "kick": 2.0, "jump": 1.0, "box": 2.0, "balance": 1.5, "dance": 3.0, "side_steps": 1.5}  # fmt: skip
-ACTIONS = tuple(ACTION_WEIGHTS)
 
 
 def _script(rng: np.random.Generator, action: str) -> list[Step]:

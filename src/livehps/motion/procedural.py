@@ -130,7 +130,7 @@ def locomotion(seed: int, body: BodyModel, seconds: float = 10.0, fps: float = 3
         reach_leg = np.where(bent, np.sqrt(thigh**2 + shin**2 + 2 * thigh * shin * np.cos(flex)), leg)
         alpha = np.where(bent, np.arcsin(np.clip(shin * np.sin(flex) / reach_leg, -1, 1)), 0.0)
         line = -np.arcsin(forward / reach_leg)  # negative x: leg forward
-        hip_angle = np.where(stance, line - alpha, line - knee_drive * np.sin(swing)) if knee_drive else line - alpha
+        hip_angle = np.where(stance, line - alpha, line - knee_drive * np.sin(swing))
         knee_angle = np.where(stance, 0.05 + flex, swing_knee * np.sin(swing))
         poses[:, names[f"{side}_hip"], 0] = hip_angle
         poses[:, names[f"{side}_knee"], 0] = knee_angle
@@ -145,11 +145,11 @@ def locomotion(seed: int, body: BodyModel, seconds: float = 10.0, fps: float = 3
             poses[:, names[f"{side}_shoulder"], 0] = arm_pitch * np.sin(phase + offset + np.pi / 2)
         bend = elbow if elbow is not None else (0.25 if gait == "walk" else 1.3)
         poses[:, names[f"{side}_elbow"], 1] = -sign * bend
-    if not on_ground.all():
+    if not on_ground.all() and not foot_on_floor:  # with foot_on_floor the body model places the pelvis below
         pelvis_height = _flight_arcs(pelvis_height, on_ground, fps)
     poses[:, names["spine2"], 1] = 0.08 * np.sin(phase)
     poses[:, names["spine1"], 0] = lean if lean is not None else (0.05 if gait == "walk" else 0.15)
-    if pelvis_pitch:  # the pelvis tips forward; the hips extend by as much so the legs keep their line
+    if pelvis_pitch:  # the pelvis tips forward; the hips flex by as much so the legs keep their line
         for side in ("left", "right"):
             poses[:, names[f"{side}_hip"], 0] -= pelvis_pitch
     poses = clamp_to_limits(poses)
