@@ -2,7 +2,8 @@
 20 Hz over UDP on localhost (target p99 <= 50 ms for small), small and paper configs.
 
 Weights do not change the cost: the networks are freshly initialised unless the shipped
-checkpoint exists (then small uses it). Input: a 320-frame synthesised walker among objects.
+checkpoint exists (then small uses it, with the shipped human segmenter as capture does by
+default, and offline also without it). Input: a 320-frame synthesised walker among objects.
 """
 
 from __future__ import annotations
@@ -88,7 +89,12 @@ def main() -> None:
             model, label = build_model("livehps++", model_config(name), body=body).eval(), name
         rate = offline(model, frames)
         target = " (target >= 300)" if name == "small" else ""
-        print(f"{label}: offline {rate:7.1f} frames/s{target}")
+        print(f"{label}{' --segment' if model.segmenter else ''}: offline {rate:7.1f} frames/s{target}")
+        if name == "small" and model.segmenter is not None:
+            segmenter = model.segmenter
+            model.use_segmenter(None)
+            print(f"{label} --no-segment: offline {offline(model, frames):7.1f} frames/s")
+            model.use_segmenter(segmenter)
         if name == "small":
             model.refinement = Refinement()
             print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")

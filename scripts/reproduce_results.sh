@@ -32,8 +32,9 @@ $L train --config lip-baseline --out "$D/runs/lip" --data "$TRAIN" --val "$VAL" 
 # 3. Table 1, standard and paper-compatible metrics
 CK="LiveHPS++=$D/runs/livehps_pp/checkpoint.pt,LiveHPS=$D/runs/livehps/checkpoint.pt,LiDARCap=$D/runs/lidarcap/checkpoint.pt,LIP=$D/runs/lip/checkpoint.pt"
 TEST="$D/noisemotion/test.h5,$D/clean/test.h5,$D/noisemotion/ood.h5,$D/clean/ood.h5"
-$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --render 0,5,10 --out "$D/table1"
-$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible --out "$D/table1_paper"
+# (--no-segment: the paper's setting, every point to the network; these tables predate the segmenter)
+$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --render 0,5,10 --out "$D/table1" --no-segment
+$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible --out "$D/table1_paper" --no-segment
 $L curves "LiveHPS++=$D/runs/livehps_pp,LiveHPS=$D/runs/livehps,LiDARCap=$D/runs/lidarcap,LIP=$D/runs/lip" \
   --out docs/results/learning_curves.png
 # 4. the shipped weights: the default run without optimiser state or guidance network
@@ -71,6 +72,19 @@ m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sy
   "$D/runs/livehps_pp_everyday/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt  # the shipped file now
 $L eval --checkpoint "LiveHPS++ part 3=$D/runs/livehps_pp_everyday/checkpoint.pt,LiveHPS++ part 2=$D/part2.pt" \
   --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5,$D/everyday/noisemotion/ood.h5" \
-  --trivial "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --render 0,5,9,10 --out "$D/table_everyday"
+  --trivial "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --render 0,5,9,10 --out "$D/table_everyday" \
+  --no-segment
 $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library "$CMU"  # with the CMU takes
 
+# 9. the human segmenter and the shipped default's part 4 (docs/model.md "Human segmenter",
+#    docs/model_card.md): the segmenter on the simulator's point labels of the step-8 data (~18 min),
+#    then part 3 continued on the points it keeps (`default-segmented`, ~40 min); eval ~2 min.
+$L train-segmenter --out "$D/runs/segmenter" --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" \
+  --val "$D/everyday/noisemotion/val.h5"
+cp "$D/runs/segmenter/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
+cp "$D/runs/segmenter/segmenter.pt.sha256" src/livehps/models/weights/segmenter_small.pt.sha256
+$L train --config default-segmented --init "$D/runs/livehps_pp_everyday/checkpoint.pt" --out "$D/runs/livehps_pp_segmented" \
+  --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --val "$D/everyday/noisemotion/val.h5"
+.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.models.checkpoint import model_from_checkpoint, save_model; \
+m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
+  "$D/runs/livehps_pp_segmented/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt  # the shipped file now

@@ -129,9 +129,10 @@ def test_evaluation_harness_on_a_perfect_predictor(tmp_path):
     split = SynthSplit(merge_split(tmp_path, "test", [0]))
     stored_loc = split.h5["loc"][:]
 
-    class Oracle:  # the model contract: a window length, no extra inputs, infer()
+    class Oracle:  # the model contract: a window length, no extra inputs, no segmenter, infer()
         config = type("Config", (), {"window": 8})()
         uses_imu = False
+        segmenter = None
 
         def __init__(self):
             self.body = body
@@ -223,6 +224,7 @@ def test_saved_predictions_recompute_and_equal_capture(tmp_path):
     from livehps.config import from_dict
     from livehps.lidar.sensor import load_sensor
     from livehps.models import build_model
+    from livehps.models.segmenter import SEGMENT_BY_DEFAULT, load_segmenter
     from livehps.motion.procedural import locomotion
     from livehps.scene.config import SynthConfig
     from livehps.synth.compose import generate_sequence
@@ -278,6 +280,7 @@ def test_saved_predictions_recompute_and_equal_capture(tmp_path):
     n_frames = split.sequence_length(0)
     raw = [split.raw_frame(0, k)[0].astype(np.float64) for k in range(n_frames)]
     sequence = PointSequence(raw, np.arange(n_frames) / fps, [f"frame {k}" for k in range(n_frames)], fps)
+    model.use_segmenter(load_segmenter() if SEGMENT_BY_DEFAULT else None)  # as eval ran it
     captured = capture_sequence(model, sequence).joints
     np.testing.assert_allclose(captured, pj, atol=1e-4)
     captured_pst = np.mean([np.linalg.norm(captured[t] - gj[t], axis=1).mean() for t in frames]) * 1000

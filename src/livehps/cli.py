@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from livehps.body.io import ENV_VAR
+from livehps.models.segmenter import SEGMENT_BY_DEFAULT
 
 app = typer.Typer(help="LiveHPS++: LiDAR human motion capture.", no_args_is_help=True, add_completion=False)
 body_app = typer.Typer(help="The SMPL-format body model.", no_args_is_help=True)
@@ -33,6 +34,17 @@ RefineOption = Annotated[
         help="Test-time refinement: fit pose, shape and translation to the predicted joints and "
         "the points after every window (models/refine.py; slower)."
     ),  # fmt: skip
+]
+
+SegmentOption = Annotated[
+    bool,
+    typer.Option(
+        help="Drop the points that the human segmenter judges not the person's (objects, passers-by) "
+        "before the network (models/segmenter.py; beyond the paper)."
+    ),  # fmt: skip
+]
+SegmenterOption = Annotated[
+    Path | None, typer.Option(help="Segmenter checkpoint for --segment; default: the shipped one.")
 ]
 
 CheckpointOption = Annotated[Path | None, typer.Option(help="Model checkpoint; default: the shipped model.")]
@@ -339,6 +351,22 @@ def train_command(
     typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
 
 
+@app.command("train-segmenter")
+def train_segmenter_command(
+    out: Annotated[Path, typer.Option(help="Run folder: checkpoint.pt, log.jsonl, segmenter.pt at the end.")],
+    data: Annotated[str, typer.Option(help="Training splits, comma-separated <split>.h5 (their raw labels).")],
+    val: Annotated[str, typer.Option(help="Validation splits, comma-separated.")] = "",
+    config: Annotated[str, typer.Option(help="Train config name (configs/train) or YAML path.")] = "segmenter",
+    resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.pt.")] = False,
+) -> None:
+    """Train the human segmenter that drops non-human points before the network (``--segment``)."""
+    from livehps.train.segmenter import segmenter_train_config, train_segmenter
+
+    overrides = {"train_data": [p for p in data.split(",") if p], "val_data": [p for p in val.split(",") if p]}
+    result = train_segmenter(segmenter_train_config(config, overrides), out, resume=resume)
+    typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
+
+
 def _methods(checkpoints: str, body) -> dict:
     """``name=path,path,...`` -> {name: model}; a bare path is named by its architecture."""
     from livehps.models.checkpoint import load_checkpoint, model_from_checkpoint
@@ -371,6 +399,8 @@ def eval_command(
         ),
     ] = "",
     refine: RefineOption = False,
+    segment: SegmentOption = SEGMENT_BY_DEFAULT,
+    segmenter: SegmenterOption = None,
     render: Annotated[
         str,
         typer.Option(
@@ -403,6 +433,11 @@ def eval_command(
 
         for model in methods.values():
             model.refinement = Refinement()
+    if segment or segmenter:
+        from livehps.models.segmenter import load_segmenter
+
+        for model in methods.values():
+            model.use_segmenter(load_segmenter(segmenter))
     if trivial:
         from livehps.eval.trivial import trivial_baselines
 
@@ -436,6 +471,8 @@ def eval_command(
 def diagnose_command(
     checkpoint: CheckpointOption = None,
     data: Annotated[str, typer.Option(help="Splits, comma-separated <split>.h5.")] = "",
+    segment: SegmentOption = SEGMENT_BY_DEFAULT,
+    segmenter: SegmenterOption = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Where the heading is lost: refined joints vs SMPL joints vs SMPL root, tilt, heading spread."""
@@ -444,7 +481,7 @@ def diagnose_command(
     from livehps.synth.storage import SynthSplit
 
     body = _load_body(body_model)
-    model = load_model(checkpoint, body)
+    model = load_model(checkpoint, body, segment=segmenter or segment)
     for path in (p for p in data.split(",") if p):
         report = heading_report(model, SynthSplit(path))
         typer.echo(f"{path}: " + ", ".join(f"{key}={value:.3g}" for key, value in report.items()))
@@ -525,6 +562,8 @@ def capture_command(
     meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
     stride: Annotated[int | None, typer.Option(min=1, help="Frames between overlapping windows (default L/2).")] = None,
     refine: RefineOption = False,
+    segment: SegmentOption = SEGMENT_BY_DEFAULT,
+    segmenter: SegmenterOption = None,
     topic: TopicOption = None,
     meta: MetaOption = None,
     sensor_height: SensorHeightOption = None,
@@ -539,7 +578,7 @@ def capture_command(
     body = _load_body(body_model)
     check_outputs(out, tuple(f for f in formats.split(",") if f), meshes, overwrite)
     sequence = read_input(source, fps, topic, meta, sensor_height)
-    model = load_model(checkpoint, body, refine)
+    model = load_model(checkpoint, body, refine, segmenter or segment)
     parts = people_and_segments(sequence, crop)
     typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(parts)} part(s) to capture "
                f"({', '.join(stem for stem, _ in parts)})")  # fmt: skip
@@ -599,6 +638,8 @@ def stream_command(
     rate: Annotated[
         float, typer.Option(help="Replay speed of a recording (1: real time; 0: as fast as it decodes).")
     ] = 1.0,
+    segment: SegmentOption = SEGMENT_BY_DEFAULT,
+    segmenter: SegmenterOption = None,
     topic: TopicOption = None,
     meta: MetaOption = None,
     sensor_height: SensorHeightOption = None,
@@ -625,7 +666,7 @@ def stream_command(
     exports = tuple(f for f in formats.split(",") if f and f != "npz")  # stream.npz is written anyway
     # checked before listening: stream.npz is rewritten as poses arrive, the exports come at the end
     check_outputs(out, exports, None, overwrite) if exports else writable_folder(out)
-    capture = StreamCapture(load_model(checkpoint, body))
+    capture = StreamCapture(load_model(checkpoint, body, segment=segmenter or segment))
     notes: list[str] = []
     stats = StreamStats()
     recording = {"topic": topic, "meta": meta, "sensor_height": sensor_height, "notes": notes}

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from livehps.capture.io import CaptureInputError, PointSequence, read_input
 from livehps.capture.pipeline import CaptureResult, capture_sequence, split_at_gaps
+from livehps.models.segmenter import SEGMENT_BY_DEFAULT
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "weights" / "livehps_pp_small.pt"
 
@@ -13,12 +14,16 @@ __all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "lo
            "read_input"]  # fmt: skip
 
 
-def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = False):
+def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = False,
+               segment: bool | str | Path = SEGMENT_BY_DEFAULT):  # fmt: skip
     """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode;
-    ``refine``: with test-time refinement (``models/refine.py``) after every window."""
+    ``refine``: with test-time refinement (``models/refine.py``) after every window; ``segment``:
+    only the points that a human segmenter keeps reach the network (``models/segmenter.py``;
+    True: the shipped segmenter, or a segmenter checkpoint's path)."""
     from livehps.body import BodyModel
     from livehps.models.checkpoint import model_from_checkpoint
     from livehps.models.refine import Refinement
+    from livehps.models.segmenter import load_segmenter
 
     path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
     if not path.exists():
@@ -27,6 +32,7 @@ def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = F
         )
     model = model_from_checkpoint(path, body or BodyModel())
     model.refinement = Refinement() if refine else None
+    model.use_segmenter(load_segmenter(None if segment is True else segment) if segment else None)
     return model
 
 

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from livehps.capture.io import PointSequence, nominal_fps
+from livehps.models.segmenter import segment_sequence
 from livehps.models.windowing import default_stride, run_windows, window_starts
 from livehps.preprocess import fill_missing_loc, normalise_frame
 from livehps.rotations import matrix_to_axis_angle
@@ -114,6 +115,13 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     slots, grid_times = time_grid(sequence.timestamps, fps)
     n_slots = len(grid_times)
     points, loc, valid, counts = preprocess(sequence, slots, n_slots)
+    notes = list(sequence.notes)
+    if model.segmenter is not None:  # --segment: only the points judged human reach the network
+        points, loc, segmented_valid, kept = segment_sequence(model.segmenter, points, loc, valid)
+        distinct = np.minimum(counts, points.shape[1])
+        notes.append(f"segmenter: {100 * (1 - kept.sum() / max(distinct.sum(), 1)):.1f} % of the sampled points "
+                     f"judged not human and dropped; {int((valid & ~segmented_valid).sum())} frame(s) left "
+                     "without a human point (posed from their neighbours)")  # fmt: skip
     source_frame = np.full(n_slots, -1, dtype=np.int64)
     source_frame[slots] = np.arange(len(slots))
     flags = np.zeros(n_slots, dtype=np.uint8)
@@ -144,7 +152,6 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     observed = np.clip(informative / 64.0, 0.0, 1.0)
     confidence = observed * np.exp(-blended["spread"] / 0.1)
     elapsed = time.perf_counter() - started
-    notes = list(sequence.notes)
     n_missing = int((flags & FLAG_MISSING).astype(bool).sum())
     if n_missing:
         notes.append(f"{n_missing} missing frame(s) in timestamp gaps, filled by the network and flagged")

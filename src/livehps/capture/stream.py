@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from livehps.capture.io import MAX_POINTS, CaptureInputError, checked_points, frame_suffixes, read_frame
+from livehps.models.segmenter import human_probability, keep_human
 from livehps.models.windowing import NO_VERTICES
 from livehps.preprocess import normalise_frame
 
@@ -78,6 +79,10 @@ class StreamCapture:
         self.n_points = n_points
         self.points: deque[np.ndarray] = deque(maxlen=self.length)
         self.loc: deque[np.ndarray] = deque(maxlen=self.length)
+        self.valid: deque[bool] = deque(maxlen=self.length)
+        # with a segmenter: each frame's kept points, loc and validity, segmented once, at the first
+        # network run after it arrived (from the window up to then: causal); None until then
+        self.segmented: deque[tuple[np.ndarray, np.ndarray, bool] | None] = deque(maxlen=self.length)
         self.last_loc: np.ndarray | None = None
 
     def add(self, points: np.ndarray) -> None:
@@ -88,6 +93,20 @@ class StreamCapture:
         self.last_loc = loc
         self.points.append(centred.astype(np.float32))
         self.loc.append(loc)
+        self.valid.append(valid)
+        self.segmented.append(None)
+
+    def segment_new_frames(self, window_points: np.ndarray, window_loc: np.ndarray) -> None:
+        """Segment the frames not segmented yet with one segmenter run on the (padded) window."""
+        pad = self.length - len(self.points)
+        probability = human_probability(self.model.segmenter, window_points, window_loc)
+        for index in [k for k, done in enumerate(self.segmented) if done is None]:
+            frame = slice(pad + index, pad + index + 1)
+            points, loc, valid, _ = keep_human(window_points[frame], window_loc[frame], np.array([self.valid[index]]),
+                                               probability[frame], self.model.segmenter.config.threshold)  # fmt: skip
+            if not valid[0] and index > 0:  # nothing kept: hold the previous frame's position
+                loc = self.segmented[index - 1][1][None]
+            self.segmented[index] = (points[0], loc[0], bool(valid[0]))
 
     @torch.no_grad()
     def pose(self, timestamp: float, frame_id: int, started: float | None = None) -> StreamPose:
@@ -96,6 +115,10 @@ class StreamCapture:
         pad = self.length - len(self.points)
         window_points = np.stack([self.points[0]] * pad + list(self.points))
         window_loc = np.stack([self.loc[0]] * pad + list(self.loc))
+        if self.model.segmenter is not None:
+            self.segment_new_frames(window_points, window_loc)
+            window_points = np.stack([self.segmented[0][0]] * pad + [kept[0] for kept in self.segmented])
+            window_loc = np.stack([self.segmented[0][1]] * pad + [kept[1] for kept in self.segmented])
         window_loc = torch.as_tensor(window_loc, dtype=torch.float32)[None]
         out = self.model.infer(torch.as_tensor(window_points)[None], window_loc, NO_VERTICES)
         # copies: a view would keep the whole window's output tensors alive for every posed frame

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from livehps.body import posed
+from livehps.models.segmenter import segment_inputs
 from livehps.models.windowing import window_starts
 from livehps.preprocess import fill_missing_loc
 from livehps.synth.storage import SynthSplit
@@ -46,7 +47,8 @@ def heading_report(model, split: SynthSplit) -> dict[str, float]:
             window = split.window(sequence, start, length, ("points", "loc", "valid", "poses", "betas", "trans",
                                                             "n_human"))  # fmt: skip
             loc = fill_missing_loc(window["loc"], window["valid"])
-            out = model(torch.as_tensor(window["points"])[None], torch.as_tensor(loc, dtype=torch.float32)[None],
+            points, loc, _ = segment_inputs(model, window["points"], loc, window["valid"])
+            out = model(torch.as_tensor(points)[None], torch.as_tensor(loc, dtype=torch.float32)[None],
                         torch.zeros(0, dtype=torch.long))  # fmt: skip
             truth = posed(model.body, window["poses"], window["betas"], window["trans"])
             seen = window["n_human"] > 0

@@ -17,6 +17,7 @@ import torch
 from livehps.body import posed
 from livehps.data.imu import simulate_imus
 from livehps.eval.metrics import SequenceMetrics, sequence_metrics, summarise
+from livehps.models.segmenter import segment_inputs
 from livehps.models.windowing import run_windows
 from livehps.preprocess import fill_missing_loc
 from livehps.rotations import matrix_to_axis_angle
@@ -46,7 +47,8 @@ def predict_sequence(model, split: SynthSplit, sequence: int) -> dict[str, np.nd
         def extra(starts: list[int]) -> dict[str, torch.Tensor]:
             return {"imu": torch.as_tensor(np.stack([imu[s : s + length] for s in starts]))}
 
-    blended = run_windows(model, window["points"], loc, extra=extra)
+    points, loc, _ = segment_inputs(model, window["points"], loc, window["valid"])
+    blended = run_windows(model, points, loc, extra=extra)
     betas = torch.as_tensor(blended["betas"], dtype=torch.float32)
     rest_pelvis = model.body.rest_joints(betas[None])[0, 0].double().numpy()
     poses = matrix_to_axis_angle(torch.as_tensor(blended["rotmat"])).numpy()

@@ -109,9 +109,9 @@ class CheckpointError(ValueError):
 CHECKPOINT_KEYS = ("model", "model_config", "architecture", "body_digest", "body_path")
 
 
-def load_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> dict:
+def read_checkpoint(path: str | os.PathLike, keys: tuple[str, ...]) -> dict:
     """Read a checkpoint safely (``weights_only``; its SHA-256 checked where one was written);
-    refuse one that is truncated, corrupt, lacks a key, or was made for another body model."""
+    refuse one that is truncated, corrupt or lacks one of ``keys``."""
     path = Path(path)
     previous = previous_path(path)
     offer = f"; the previous checkpoint {previous} (step {_step_of(previous)}) is kept" if previous.exists() else ""
@@ -125,9 +125,15 @@ def load_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> d
     except Exception as error:  # truncated zip, bad pickle opcodes, refused globals
         reason = str(error).splitlines()[0] if str(error) else "empty or truncated"
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(error).__name__}: {reason}){offer}") from None
-    missing = [key for key in CHECKPOINT_KEYS if not isinstance(state, dict) or key not in state]
+    missing = [key for key in keys if not isinstance(state, dict) or key not in state]
     if missing:
         raise CheckpointError(f"{path}: not a livehps checkpoint (missing {missing}){offer}")
+    return state
+
+
+def load_checkpoint(path: str | os.PathLike, body: BodyModel | None = None) -> dict:
+    """``read_checkpoint`` of a model checkpoint; refuse one made for another body model."""
+    state = read_checkpoint(path, CHECKPOINT_KEYS)
     body = body or BodyModel()
     if state["body_digest"] != body.digest:
         raise CheckpointError(f"{path}: made for body model {state['body_digest']} ({state['body_path']}), "

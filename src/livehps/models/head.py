@@ -73,10 +73,17 @@ class BodyModelHead(nn.Module):
     trainable: tuple[str, ...] = ()
     partial_forward: bool = False
     refinement = None  # models/refine.Refinement, set by capture.load_model(refine=True)
+    segmenter = None  # models/segmenter.HumanSegmenter, set by ``use_segmenter``
 
     @property
     def uses_imu(self) -> bool:
         return "imu" in self.inputs
+
+    def use_segmenter(self, segmenter: nn.Module | None) -> None:
+        """Capture and evaluation feed this model only the points ``segmenter`` keeps (None: all).
+        Held outside the module tree: its weights are not the network's and stay out of its
+        checkpoints and ``state_dict``."""
+        self.__dict__["segmenter"] = segmenter
 
     def to_model_frame(self, points: torch.Tensor, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
                                                                               torch.Tensor | None]:  # fmt: skip

@@ -66,3 +66,6 @@ class TrainConfig:
     # weights to start from (a checkpoint or shipped weights of the same architecture and model
     # config): continued training; modules the file lacks (a slim file's guidance) start fresh
     init: str = ""
+    # train on the points a human segmenter keeps (models/segmenter.py; "shipped" or a checkpoint
+    # path; empty: every point, the paper): the inputs capture and eval give with --segment
+    segmenter: str = ""

@@ -7,6 +7,7 @@ import torch
 from torch.utils.data import Dataset
 
 from livehps.data.imu import simulate_imus
+from livehps.models.segmenter import segment_sequence
 from livehps.preprocess import fill_missing_loc
 from livehps.rotations import axis_angle_to_matrix, matrix_to_rot6d
 from livehps.synth.storage import SynthSplit
@@ -23,11 +24,15 @@ class WindowDataset(Dataset):
     betas (10,) (the window's first frame), smpl_trans (L, 3), valid (L,), has_human (L,), fps ().
     """
 
-    def __init__(self, paths: list[str], window: int = 32, stride: int | None = None, with_imu: bool = True):
+    def __init__(self, paths: list[str], window: int = 32, stride: int | None = None, with_imu: bool = True,
+                 segmenter=None):  # fmt: skip
         self.splits = [SynthSplit(path) for path in paths]
         self.window, self.with_imu = window, with_imu
         # decoded once: a window is then a slice of memory, not nine HDF5 reads (~3x faster batches)
         self.arrays = [{key: split.h5[key][:] for key in KEYS} for split in self.splits]
+        if segmenter is not None:  # the network's inputs as capture gives them with --segment
+            for split, arrays in zip(self.splits, self.arrays, strict=True):
+                segment_split(segmenter, arrays, split.seq_offsets)
         self.index = []
         for k, split in enumerate(self.splits):
             valid = self.arrays[k]["valid"]
@@ -36,7 +41,7 @@ class WindowDataset(Dataset):
                 if valid[first : first + window].any():  # a window without one point teaches nothing
                     self.index.append((k, sequence, start))
         if not self.index:
-            raise ValueError(f"{paths}: no sequence has {window} frames")
+            raise ValueError(f"{paths}: no window of {window} frames holds a point (sequences too short, or empty)")
 
     def __len__(self) -> int:
         return len(self.index)
@@ -48,6 +53,16 @@ class WindowDataset(Dataset):
         raw["fps"] = float(self.splits[split].seq_fps[sequence])
         imu_seed = (split * 100_003 + sequence) * 10_007 + start if self.with_imu else None
         return window_tensors(raw, imu_seed=imu_seed)
+
+
+def segment_split(segmenter, arrays: dict[str, np.ndarray], seq_offsets: np.ndarray) -> None:
+    """Replace ``points``, ``loc`` and ``valid`` of a decoded split, sequence by sequence, with the
+    points that ``segmenter`` judges human (``models/segmenter.segment_sequence``)."""
+    for first, end in zip(seq_offsets[:-1], seq_offsets[1:], strict=True):
+        frames = slice(int(first), int(end))
+        loc = fill_missing_loc(arrays["loc"][frames], arrays["valid"][frames])
+        points, loc, valid, _ = segment_sequence(segmenter, arrays["points"][frames], loc, arrays["valid"][frames])
+        arrays["points"][frames], arrays["loc"][frames], arrays["valid"][frames] = points, loc, valid
 
 
 def window_tensors(raw: dict, imu_seed: int | None = 0) -> dict[str, torch.Tensor]:

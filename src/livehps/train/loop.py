@@ -35,6 +35,7 @@ from livehps.models.checkpoint import (  # noqa: F401  (re-exported: the trainer
     write_atomic,
 )
 from livehps.models.config import ModelConfig
+from livehps.models.segmenter import load_segmenter
 from livehps.runtime import keep_freed_memory
 from livehps.train.config import Stage, TrainConfig
 from livehps.train.data import WindowDataset
@@ -301,8 +302,14 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     check_stages(model, config.stages, config.architecture)
     with_imu = model.uses_imu
     window = model_cfg.window  # the model's window is the one source of truth for the training windows
-    dataset = WindowDataset(config.train_data, window, stride=max(1, window // 4), with_imu=with_imu)
-    val_dataset = WindowDataset(config.val_data, window, with_imu=with_imu) if config.val_data else None
+    segmenter = None
+    if config.segmenter:
+        segmenter = load_segmenter(None if config.segmenter == "shipped" else config.segmenter)
+    dataset = WindowDataset(config.train_data, window, stride=max(1, window // 4), with_imu=with_imu,
+                            segmenter=segmenter)  # fmt: skip
+    val_dataset = None
+    if config.val_data:
+        val_dataset = WindowDataset(config.val_data, window, with_imu=with_imu, segmenter=segmenter)
     checkpoint = out / "checkpoint.pt"
     step, optimizer_state = 0, None
     if resume and checkpoint.exists():

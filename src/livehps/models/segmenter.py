@@ -1,0 +1,160 @@
+"""Which points are the person: a per-point human segmenter ahead of the network (beyond the paper).
+
+Why (issue 14, measured): on `noisemotion/test` the shipped network scores J Err (PS) 190 mm with
+31 % of frames flipped front to back; given only the simulator's human hits of the same frames it
+scores 152 mm with 11 % flipped. Objects and passers-by in the crop, not the pose itself, cost
+most of the heading. The paper leaves the noise to the network (the distilled tracker and the
+NVP); this module removes what it can before the network sees it, and is a switch: off, the
+pipeline is the paper's.
+
+Shapes: B windows of L frames of P centred points (the network's own input, ``preprocess``).
+Per frame a PointNet (per-point features and a max-pooled frame feature), the frame features and
+the trajectory of Loc through a bidirectional GRU over the window (a person moves coherently, a
+box does not; a passer-by comes and goes), then a per-point head on [point feature, window
+context] -> one logit per point. Like the network it runs in the sensor frame (``frames.py``):
+the window rotated about the vertical by minus the azimuth of its mean Loc.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from livehps.config import CONFIG_ROOT, from_dict, load_config, named_yaml
+from livehps.models.frames import rotate_points, sensor_yaw, yaw_matrix
+from livehps.models.layers import PointNet, apply_pointwise, mlp, pointwise
+from livehps.models.windowing import default_stride, window_starts, window_weights
+from livehps.preprocess import fill_missing_loc, normalise_frame
+
+ARCHITECTURE = "segmenter"
+SHIPPED_SEGMENTER = Path(__file__).resolve().parent / "weights" / "segmenter_small.pt"
+SEGMENT_BY_DEFAULT = True  # capture, stream and eval without --segment / --no-segment (measured: docs/model.md)
+
+
+@dataclass
+class SegmenterConfig:
+    point_dims: tuple[int, ...] = (32, 64)  # per-point layers after the 3 input coordinates
+    feature_dim: int = 128  # max-pooled frame feature
+    trajectory_dim: int = 16
+    hidden: int = 64  # GRU units per direction
+    head_dim: int = 64
+    window: int = 32  # frames per window (the network's L)
+    threshold: float = 0.5  # human probability at or above which a point is kept
+
+
+def segmenter_config(name_or_path: str) -> SegmenterConfig:
+    return load_config(SegmenterConfig, named_yaml(CONFIG_ROOT / "model", name_or_path, "segmenter config"))
+
+
+class HumanSegmenter(nn.Module):
+    def __init__(self, config: SegmenterConfig):
+        super().__init__()
+        self.config = config
+        self.pointnet = PointNet(config.point_dims, config.feature_dim)
+        self.trajectory = mlp([3, config.trajectory_dim, config.trajectory_dim], final_activation=True)
+        self.temporal = nn.GRU(config.feature_dim + config.trajectory_dim, config.hidden, batch_first=True,
+                               bidirectional=True)  # fmt: skip
+        self.head = pointwise(self.pointnet.point_dim + 2 * config.hidden, config.head_dim)
+        self.logit = nn.Linear(config.head_dim, 1)
+
+    def forward(self, points: torch.Tensor, loc: torch.Tensor) -> torch.Tensor:
+        """points (B, L, P, 3) centred per frame, loc (B, L, 3) world metres -> logits (B, L, P)."""
+        batch, length, n_points, _ = points.shape
+        rotation = yaw_matrix(-sensor_yaw(loc))
+        points_sensor = rotate_points(points, rotation)
+        trajectory = rotate_points(loc - loc[:, :1], rotation)
+        per_point, frame_feature = self.pointnet(points_sensor.reshape(batch * length, n_points, 3))
+        context, _ = self.temporal(torch.cat([frame_feature.view(batch, length, -1), self.trajectory(trajectory)], -1))
+        context = context.reshape(batch * length, 1, -1).expand(-1, n_points, -1)
+        hidden = apply_pointwise(self.head, torch.cat([per_point, context], -1))
+        return self.logit(hidden).view(batch, length, n_points)
+
+
+def save_segmenter(path: Path, segmenter: HumanSegmenter, extra: dict | None = None) -> Path:
+    from livehps.models.checkpoint import code_version, write_atomic
+
+    state = {"model": segmenter.state_dict(), "segmenter_config": asdict(segmenter.config),
+             "architecture": ARCHITECTURE, "code_version": code_version(), **(extra or {})}  # fmt: skip
+    write_atomic(Path(path), state)
+    return Path(path)
+
+
+def load_segmenter(path: str | Path | None = None) -> HumanSegmenter:
+    """The segmenter of a checkpoint (default: the shipped one), in eval mode."""
+    from livehps.models.checkpoint import CheckpointError, read_checkpoint
+
+    path = Path(path) if path is not None else SHIPPED_SEGMENTER
+    state = read_checkpoint(path, ("model", "segmenter_config", "architecture"))
+    if state["architecture"] != ARCHITECTURE:
+        raise CheckpointError(f"{path}: a {state['architecture']} checkpoint, not a segmenter")
+    segmenter = HumanSegmenter(from_dict(SegmenterConfig, state["segmenter_config"], f"{path}: segmenter_config"))
+    segmenter.load_state_dict(state["model"])
+    return segmenter.eval()
+
+
+@torch.no_grad()
+def human_probability(segmenter: HumanSegmenter, points: np.ndarray, loc: np.ndarray, batch: int = 16) -> np.ndarray:
+    """points (T, P, 3) centred per frame, loc (T, 3) -> (T, P) probability that each point is the
+    person's, blended over overlapping windows (the network's windowing: stride L/2, Hann weights)."""
+    length = segmenter.config.window
+    n_frames = len(points)
+    if n_frames < length:  # pad by holding the last frame
+        points = np.concatenate([points, np.repeat(points[-1:], length - n_frames, 0)])
+        loc = np.concatenate([loc, np.repeat(loc[-1:], length - n_frames, 0)])
+    starts = window_starts(len(points), length, default_stride(length))
+    weight = window_weights(length)
+    total = np.zeros(points.shape[:2])
+    weight_sum = np.zeros(len(points))
+    for first in range(0, len(starts), batch):
+        chunk = starts[first : first + batch]
+        window_points = torch.as_tensor(np.stack([points[s : s + length] for s in chunk]), dtype=torch.float32)
+        window_loc = torch.as_tensor(np.stack([loc[s : s + length] for s in chunk]), dtype=torch.float32)
+        probability = torch.sigmoid(segmenter(window_points, window_loc)).double().numpy()
+        for k, start in enumerate(chunk):
+            total[start : start + length] += weight[:, None] * probability[k]
+            weight_sum[start : start + length] += weight
+    return (total / weight_sum[:, None])[:n_frames]
+
+
+def keep_human(points: np.ndarray, loc: np.ndarray, valid: np.ndarray, probability: np.ndarray,
+               threshold: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The network's inputs rebuilt from the points judged human: each frame's distinct points with
+    ``probability >= threshold``, resampled and centred as ``preprocess`` does (tiled when fewer
+    than P). A frame left without a point becomes empty (``valid`` False, Loc interpolated from
+    its neighbours), as a frame the sensor missed. Returns points (T, P, 3) float32, loc (T, 3),
+    valid (T,), kept (T,) the number of distinct points kept."""
+    n_frames, n_points = points.shape[:2]
+    out_points = np.zeros_like(points, dtype=np.float32)
+    out_loc = np.array(loc, dtype=np.float64, copy=True)
+    out_valid = np.zeros(n_frames, dtype=bool)
+    kept = np.zeros(n_frames, dtype=np.int64)
+    for frame in np.flatnonzero(valid):
+        # tiled frames repeat their points: judge each distinct point once
+        _, first = np.unique(points[frame], axis=0, return_index=True)
+        first = np.sort(first)
+        human = first[probability[frame, first] >= threshold]
+        kept[frame] = len(human)
+        if len(human):
+            world = points[frame, human].astype(np.float64) + loc[frame]
+            out_points[frame], out_loc[frame], out_valid[frame] = normalise_frame(world, n_points)
+    return out_points, fill_missing_loc(out_loc, out_valid), out_valid, kept
+
+
+def segment_sequence(segmenter: HumanSegmenter, points: np.ndarray, loc: np.ndarray, valid: np.ndarray,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """``keep_human`` on the segmenter's probabilities: what capture and evaluation call."""
+    probability = human_probability(segmenter, points, loc)
+    return keep_human(points, loc, valid, probability, segmenter.config.threshold)
+
+
+def segment_inputs(model, points: np.ndarray, loc: np.ndarray, valid: np.ndarray,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """A model's inputs through its ``segmenter`` where one is attached (``--segment``), else unchanged."""
+    if model.segmenter is None:
+        return points, loc, valid
+    points, loc, valid, _ = segment_sequence(model.segmenter, points, loc, valid)
+    return points, loc, valid

@@ -1,0 +1,147 @@
+"""The human segmenter ahead of the network: labels, training, resume, and its place in capture/eval."""
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from livehps.config import from_dict
+from livehps.lidar.raycast import HUMAN
+from livehps.lidar.sensor import load_sensor
+from livehps.models.segmenter import HumanSegmenter, SegmenterConfig, keep_human, load_segmenter
+from livehps.motion.procedural import locomotion
+from livehps.scene.config import SynthConfig
+from livehps.synth.compose import generate_sequence
+from livehps.synth.storage import SynthSplit, merge_split, part_path, write_part
+from livehps.train.segmenter import SegmenterTrainConfig, labelled_frames, segmentation_scores, train_segmenter
+
+
+@pytest.fixture(scope="module")
+def split_path(tmp_path_factory, body):
+    """Two 32-frame sequences (the shipped model's window) of a walker with boxes beside and a passer-by."""
+    folder = tmp_path_factory.mktemp("segmenter_data")
+    config = from_dict(SynthConfig, {"frames_per_sequence": 32, "distance_m": [6.0, 8.0],
+                                     "static": {"count": [2, 2], "near_m": [0.3, 0.6]},
+                                     "dynamic": {"count": [1, 1], "pass_m": [0.3, 0.6]}})  # fmt: skip
+    clips = [locomotion(0, body, seconds=4)]
+    for index in range(2):
+        arrays = generate_sequence(config, load_sensor("os1-128"), body, clips, (0, 0, index))
+        write_part(part_path(folder, "train", index), arrays)
+    return merge_split(folder, "train", [0, 1])
+
+
+def test_keep_human_rebuilds_the_inputs_from_the_kept_points():
+    rng = np.random.default_rng(0)
+    human = rng.normal(size=(10, 3)) * 0.3 + [5.0, 2.0, 1.0]
+    noise = rng.normal(size=(5, 3)) * 0.2 + [6.0, 2.0, 0.5]
+    world = np.concatenate([human, noise])
+    n = 32
+    tiled = world[np.resize(np.arange(15), n)]  # a sparse frame: its 15 points tiled to 32
+    loc = np.stack([tiled.mean(0)] * 3)
+    points = np.stack([tiled - loc[0]] * 3).astype(np.float32)
+    probability = np.zeros((3, n))
+    probability[:2, np.resize(np.arange(15), n) < 10] = 0.9  # frames 0 and 1: the human points
+    out_points, out_loc, valid, kept = keep_human(points, loc, np.ones(3, bool), probability, 0.5)
+    assert kept.tolist() == [10, 10, 0] and valid.tolist() == [True, True, False]
+    resampled = human[np.resize(np.arange(10), n)]  # the 10 kept points tiled to 32, as preprocess tiles
+    np.testing.assert_allclose(out_loc[0], resampled.mean(0), atol=1e-5)
+    np.testing.assert_allclose(out_points[0] + out_loc[0], resampled, atol=1e-5)
+    np.testing.assert_allclose(out_loc[2], out_loc[1])  # the emptied frame holds its neighbour's Loc
+    assert not out_points[2].any()
+
+
+def test_labelled_frames_rebuild_the_stored_inputs_with_their_labels(split_path):
+    data = labelled_frames([str(split_path)])
+    split = SynthSplit(split_path)
+    stored = split.window(0, 0, split.sequence_length(0), ("points", "loc", "n_points", "n_human"))
+    length = split.sequence_length(0)
+    np.testing.assert_array_equal(data.points[:length], stored["points"])
+    np.testing.assert_allclose(data.loc[:length], stored["loc"], atol=1e-5)
+    assert data.starts.tolist() == [0, 32] and data.lengths.tolist() == [32, 32]
+    for frame in range(length):  # a frame with at most 256 raw points holds each of them, tiled
+        if 0 < stored["n_points"][frame] <= 256:
+            distinct = data.human[frame, : stored["n_points"][frame]]
+            assert distinct.sum() == stored["n_human"][frame]
+    _, labels, _ = split.raw_frame(0, 0)
+    assert 0 < (labels == HUMAN).mean() < 1  # the scene holds objects: there is something to learn
+
+
+def _config(tmp_path, split_path, steps):
+    model = tmp_path / "segmenter-tiny.yaml"
+    model.write_text(yaml.safe_dump({"point_dims": [16, 32], "feature_dim": 32, "trajectory_dim": 8, "hidden": 16,
+                                     "head_dim": 16, "window": 8}))  # fmt: skip
+    return SegmenterTrainConfig(model=str(model), train_data=[str(split_path)], batch_size=4, steps=steps,
+                                lr=5e-3, warmup_steps=5, val_every=1000, checkpoint_every=10, threads=1)  # fmt: skip
+
+
+def test_segmenter_learns_which_points_are_human_and_resumes_exactly(tmp_path, split_path):
+    config = _config(tmp_path, split_path, steps=80)
+    train_segmenter(config, tmp_path / "whole", progress=False)
+    whole = load_segmenter(tmp_path / "whole" / "segmenter.pt")
+    data = labelled_frames([str(split_path)])
+    scores = segmentation_scores(whole, data)
+    human_share = data.human[data.valid].mean()
+    # keeping every point scores IoU = the human share; the segmenter must do clearly better
+    assert scores["iou"] > human_share + 0.05 and scores["noise_kept"] < 0.5 and scores["recall"] > 0.9
+    train_segmenter(config, tmp_path / "cut", progress=False, stop_after=20)  # killed after step 20 ...
+    train_segmenter(config, tmp_path / "cut", resume=True, progress=False)  # ... resumed
+    resumed = load_segmenter(tmp_path / "cut" / "segmenter.pt")
+    for key, value in whole.state_dict().items():
+        assert torch.equal(value, resumed.state_dict()[key]), key
+
+
+def _constant_segmenter(logit: float) -> HumanSegmenter:
+    segmenter = HumanSegmenter(SegmenterConfig(point_dims=(8,), feature_dim=8, trajectory_dim=4, hidden=4,
+                                               head_dim=4))  # fmt: skip
+    torch.nn.init.zeros_(segmenter.logit.weight)
+    torch.nn.init.constant_(segmenter.logit.bias, logit)
+    return segmenter.eval()
+
+
+def test_a_segmenter_that_keeps_every_point_changes_nothing_and_one_that_drops_some_is_reported(split_path):
+    from livehps.capture import load_model
+    from livehps.capture.io import PointSequence
+    from livehps.capture.pipeline import capture_sequence
+    from livehps.eval.evaluate import predict_sequence
+
+    model = load_model(segment=False)
+    split = SynthSplit(split_path)
+    plain = predict_sequence(model, split, 0)
+    model.use_segmenter(_constant_segmenter(20.0))
+    kept = predict_sequence(model, split, 0)
+    for key in ("poses", "trans", "betas"):
+        np.testing.assert_allclose(kept[key], plain[key], atol=1e-4)
+    frames = [split.raw_frame(0, frame)[0].astype(np.float64) for frame in range(split.sequence_length(0))]
+    sequence = PointSequence(frames, np.arange(len(frames)) / 10.0, [f"frame {k}" for k in range(len(frames))], 10.0)
+    with_all = capture_sequence(model, sequence)
+    assert any("segmenter: 0.0 % of the sampled points" in note for note in with_all.notes)
+    model.use_segmenter(None)
+    without = capture_sequence(model, sequence)
+    np.testing.assert_allclose(with_all.joints, without.joints, atol=1e-4)
+    model.use_segmenter(_constant_segmenter(-20.0))  # judges nothing human: every frame emptied, still posed
+    dropped = capture_sequence(model, sequence)
+    assert any(f"{len(frames)} frame(s) left without a human point" in note for note in dropped.notes)
+    assert np.isfinite(dropped.joints).all() and len(dropped.joints) == len(frames)
+
+
+def test_training_windows_take_the_segmented_inputs(split_path):
+    from livehps.train.data import WindowDataset
+
+    plain = WindowDataset([str(split_path)], window=8)
+    kept = WindowDataset([str(split_path)], window=8, segmenter=_constant_segmenter(20.0))
+    np.testing.assert_allclose(kept.arrays[0]["points"], plain.arrays[0]["points"], atol=1e-5)
+    np.testing.assert_allclose(kept.arrays[0]["loc"], plain.arrays[0]["loc"], atol=1e-5)
+    np.testing.assert_array_equal(kept.arrays[0]["human_points"], plain.arrays[0]["human_points"])  # targets kept
+    with pytest.raises(ValueError, match="no window of 8 frames holds a point"):  # a segmenter that keeps nothing
+        WindowDataset([str(split_path)], window=8, segmenter=_constant_segmenter(-20.0))
+
+
+def test_the_shipped_segmenter_keeps_the_person_and_drops_most_of_the_rest(split_path):
+    from livehps.capture import load_model
+
+    assert load_model().segmenter is not None  # on by default in capture, stream and eval
+    data = labelled_frames([str(split_path)])
+    scores = segmentation_scores(load_segmenter(), data)
+    human_share = data.human[data.valid].mean()
+    # measured 2026-12-17: precision 0.96, recall 0.98, 12 % of the rest kept on noisemotion/val
+    assert scores["recall"] > 0.9 and scores["noise_kept"] < 0.4 and scores["iou"] > human_share + 0.05
