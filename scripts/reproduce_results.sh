@@ -78,13 +78,19 @@ $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library "$CMU"
 
 # 9. the human segmenter and the shipped default's part 4 (docs/model.md "Human segmenter",
 #    docs/model_card.md): the segmenter on the simulator's point labels of the step-8 data (~18 min),
-#    then part 3 continued on the points it keeps (`default-segmented`, ~40 min); eval ~2 min.
+#    then part 3 continued on the points it keeps (`default-segmented`, 30 min: part 4) and the same
+#    schedule once more from part 4 (35 min: part 5, the shipped file); eval ~2 min.
 $L train-segmenter --out "$D/runs/segmenter" --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" \
   --val "$D/everyday/noisemotion/val.h5"
 cp "$D/runs/segmenter/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
 cp "$D/runs/segmenter/segmenter.pt.sha256" src/livehps/models/weights/segmenter_small.pt.sha256
 $L train --config default-segmented --init "$D/runs/livehps_pp_everyday/checkpoint.pt" --out "$D/runs/livehps_pp_segmented" \
   --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --val "$D/everyday/noisemotion/val.h5"
+$L train --config default-segmented --init "$D/runs/livehps_pp_segmented/checkpoint.pt" --out "$D/runs/livehps_pp_part5" \
+  --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --val "$D/everyday/noisemotion/val.h5"
 .venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.models.checkpoint import model_from_checkpoint, save_model; \
 m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
-  "$D/runs/livehps_pp_segmented/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt  # the shipped file now
+  "$D/runs/livehps_pp_part5/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt  # the shipped file now
+$L eval --checkpoint "part 5 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 4=$D/runs/livehps_pp_segmented/checkpoint.pt" \
+  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5,$D/everyday/noisemotion/ood.h5" \
+  --trivial "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --render 0,9,10 --out "$D/table_segmented"

@@ -1,8 +1,8 @@
-# The shipped default's part 4 (docs/model_card.md): part 3 (`default.yaml`) continued on the inputs
+# The shipped default's parts 4 and 5 (docs/model_card.md): part 3 (`default.yaml`) continued on the inputs
 # that the shipped human segmenter keeps (`segmenter: shipped`, models/segmenter.py): the points
 # that capture and eval give the network with --segment (objects and passers-by mostly removed,
 # Loc the mean of the kept points). Same stages and learning rates as part 3; the solver stage
-# shorter (its inputs, the refined joints, change least).
+# shorter (its inputs, the refined joints, change least). Part 5: this schedule again from part 4.
 model: small
 batch_size: 16
 vertex_stride: 8
