@@ -7,6 +7,13 @@ set -euo pipefail
 D=${1:-runs/results}
 L=.venv/bin/livehps
 mkdir -p "$D/runs"
+# the shipped weights from a training checkpoint: no optimiser state, no guidance network
+ship() {
+  .venv/bin/python -c "import sys; from pathlib import Path; from livehps.body import BodyModel; \
+from livehps.models.checkpoint import model_from_checkpoint, save_model; \
+save_model(Path(sys.argv[2]), model_from_checkpoint(sys.argv[1]), 'livehps++', BodyModel())" \
+    "$1" src/livehps/models/weights/livehps_pp_small.pt
+}
 # 1. data: NoiseMotion-style and clean splits with the CMU clips (../shared/mocap/cmu: 89 takes,
 #    subject 01 absent; --clips adds them to the library, split by clip apart from the library's own
 #    clips, so the library's split stays as it was); crawl, roll, flips and get-ups form the ood split
@@ -38,9 +45,7 @@ $L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible 
 $L curves "LiveHPS++=$D/runs/livehps_pp,LiveHPS=$D/runs/livehps,LiDARCap=$D/runs/lidarcap,LIP=$D/runs/lip" \
   --out docs/results/learning_curves.png
 # 4. the shipped weights: the default run without optimiser state or guidance network
-.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.models.checkpoint import model_from_checkpoint, save_model; \
-m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
-  "$D/runs/livehps_pp/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt
+ship "$D/runs/livehps_pp/checkpoint.pt"
 # 5. Table 2 ablations and the KPO window study at the default budget (docs/results.md "Ablations";
 #    ~8-11 min per variant here; the KPO window 32 row is the full model's run)
 $L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
@@ -64,15 +69,15 @@ $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720
 #    shipped file, git show 20e771a:src/livehps/models/weights/livehps_pp_small.pt), ~40 min; eval ~5 min.
 $L synth --config noisemotion --everyday 120 --out "$D/everyday/noisemotion" --workers 2 --sequences train=1000,val=16,test=24,ood=16 --clips "$CMU"
 $L synth --config clean --everyday 120 --out "$D/everyday/clean" --workers 2 --sequences train=320,val=8,test=16,ood=8 --clips "$CMU"
+ETRAIN="$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5"
+EVAL="$D/everyday/noisemotion/val.h5"
+ETEST="$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5,$D/everyday/noisemotion/ood.h5"
 git show 20e771a:src/livehps/models/weights/livehps_pp_small.pt > "$D/part2.pt"
 $L train --config default --init "$D/part2.pt" --out "$D/runs/livehps_pp_everyday" \
-  --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --val "$D/everyday/noisemotion/val.h5"
-.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.models.checkpoint import model_from_checkpoint, save_model; \
-m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
-  "$D/runs/livehps_pp_everyday/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt  # the shipped file now
+  --data "$ETRAIN" --val "$EVAL"
+ship "$D/runs/livehps_pp_everyday/checkpoint.pt"  # the shipped file then
 $L eval --checkpoint "LiveHPS++ part 3=$D/runs/livehps_pp_everyday/checkpoint.pt,LiveHPS++ part 2=$D/part2.pt" \
-  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5,$D/everyday/noisemotion/ood.h5" \
-  --trivial "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --render 0,5,9,10 --out "$D/table_everyday" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,5,9,10 --out "$D/table_everyday" \
   --no-segment
 $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library "$CMU"  # with the CMU takes
 
@@ -80,17 +85,13 @@ $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library "$CMU"
 #    docs/model_card.md): the segmenter on the simulator's point labels of the step-8 data (~18 min),
 #    then part 3 continued on the points it keeps (`default-segmented`, 30 min: part 4) and the same
 #    schedule once more from part 4 (35 min: part 5, the shipped file); eval ~2 min.
-$L train-segmenter --out "$D/runs/segmenter" --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" \
-  --val "$D/everyday/noisemotion/val.h5"
+$L train-segmenter --out "$D/runs/segmenter" --data "$ETRAIN" --val "$EVAL"
 cp "$D/runs/segmenter/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
 cp "$D/runs/segmenter/segmenter.pt.sha256" src/livehps/models/weights/segmenter_small.pt.sha256
 $L train --config default-segmented --init "$D/runs/livehps_pp_everyday/checkpoint.pt" --out "$D/runs/livehps_pp_segmented" \
-  --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --val "$D/everyday/noisemotion/val.h5"
+  --data "$ETRAIN" --val "$EVAL"
 $L train --config default-segmented --init "$D/runs/livehps_pp_segmented/checkpoint.pt" --out "$D/runs/livehps_pp_part5" \
-  --data "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --val "$D/everyday/noisemotion/val.h5"
-.venv/bin/python -c "import sys, torch; from livehps.body import BodyModel; from livehps.models.checkpoint import model_from_checkpoint, save_model; \
-m = model_from_checkpoint(sys.argv[1]); save_model(__import__('pathlib').Path(sys.argv[2]), m, 'livehps++', BodyModel())" \
-  "$D/runs/livehps_pp_part5/checkpoint.pt" src/livehps/models/weights/livehps_pp_small.pt  # the shipped file now
+  --data "$ETRAIN" --val "$EVAL"
+ship "$D/runs/livehps_pp_part5/checkpoint.pt"  # the shipped file now
 $L eval --checkpoint "part 5 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 4=$D/runs/livehps_pp_segmented/checkpoint.pt" \
-  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5,$D/everyday/noisemotion/ood.h5" \
-  --trivial "$D/everyday/noisemotion/train.h5,$D/everyday/clean/train.h5" --render 0,9,10 --out "$D/table_segmented"
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_segmented"

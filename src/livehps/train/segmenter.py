@@ -11,7 +11,6 @@ cross-entropy on the frames that hold a point; AdamW, warm-up then cosine to 10 
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -27,6 +26,8 @@ from livehps.models.segmenter import HumanSegmenter, save_segmenter, segmenter_c
 from livehps.preprocess import fill_missing_loc, sample_indices
 from livehps.runtime import keep_freed_memory
 from livehps.synth.storage import SynthSplit
+from livehps.train.config import Stage
+from livehps.train.loop import lr_at
 
 
 @dataclass
@@ -132,13 +133,6 @@ def segmentation_scores(segmenter: HumanSegmenter, data: LabelledFrames, batch: 
             "noise_kept": fp / max(negatives, 1)}  # fmt: skip
 
 
-def learning_rate(config: SegmenterTrainConfig, step: int) -> float:
-    if step < config.warmup_steps:
-        return config.lr * (step + 1) / config.warmup_steps
-    progress = (step - config.warmup_steps) / max(1, config.steps - config.warmup_steps)
-    return config.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0))))
-
-
 def train_segmenter(config: SegmenterTrainConfig, out: Path, resume: bool = False, progress: bool = True,
                     stop_after: int | None = None) -> dict[str, float]:  # fmt: skip
     """Train (or continue, ``resume``) and write ``out/segmenter.pt`` (weights only) at the end;
@@ -164,6 +158,7 @@ def train_segmenter(config: SegmenterTrainConfig, out: Path, resume: bool = Fals
     val = labelled_frames(config.val_data) if config.val_data else None
     log = out / "log.jsonl"
     length = segmenter.config.window
+    schedule = Stage("segmenter", config.steps, [], [], config.lr)  # the trainer's warm-up + cosine
     scores: dict[str, float] = {}
     started, first_step = time.perf_counter(), step
     bar = tqdm(total=config.steps, initial=step, disable=not progress, desc="segmenter")
@@ -171,7 +166,7 @@ def train_segmenter(config: SegmenterTrainConfig, out: Path, resume: bool = Fals
     while step < config.steps:
         batch = draw_batch(data, length, config.batch_size, config.seed, step)
         for group in optimizer.param_groups:
-            group["lr"] = learning_rate(config, step)
+            group["lr"] = lr_at(schedule, step, config.warmup_steps)
         loss = segmentation_loss(segmenter(batch["points"], batch["loc"]), batch["human"], batch["valid"])
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
