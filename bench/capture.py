@@ -4,12 +4,16 @@
 Weights do not change the cost: the networks are freshly initialised unless the shipped
 checkpoint exists (then small uses it, with the shipped human segmenter as capture does by
 default, and offline also without it). Input: a 320-frame synthesised walker among objects.
+``python bench/capture.py [CHECKPOINT ...]``: those checkpoints in place of the shipped one, one
+after another in this process (a ratio between models: this machine's speed swings between runs).
 """
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -82,29 +86,39 @@ def main() -> None:
     torch.manual_seed(0)
     frames = walker_frames(body, 320)
     print(f"input: {len(frames)} frames, median {np.median([len(f) for f in frames]):.0f} points per frame")
-    for name in ("small", "paper"):
-        if name == "small" and DEFAULT_CHECKPOINT.exists():
-            model, label = load_model(None, body), "small (shipped checkpoint)"
-        else:
-            model, label = build_model("livehps++", model_config(name), body=body).eval(), name
-        rate = offline(model, frames)
-        target = " (target >= 300)" if name == "small" else ""
-        print(f"{label}{' --segment' if model.segmenter else ''}: offline {rate:7.1f} frames/s{target}")
-        if name == "small" and model.segmenter is not None:
-            segmenter = model.segmenter
-            model.use_segmenter(None)
-            print(f"{label} --no-segment: offline {offline(model, frames):7.1f} frames/s")
-            model.use_segmenter(segmenter)
-        if name == "small":
-            model.refinement = Refinement()
-            print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
-            model.refinement = None
-        lat = streaming(model, frames[:200] if name == "small" else frames[:60])
-        target = " (target p99 <= 50)" if name == "small" else ""
-        print(
-            f"{label}: streaming at 20 Hz: median {lat['median_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms, "
-            f"max {lat['max_ms']:.1f} ms; {lat['frames']} of {lat['received']} frames posed{target}"
-        )
+    checkpoints = [Path(arg) for arg in sys.argv[1:]] or ([DEFAULT_CHECKPOINT] if DEFAULT_CHECKPOINT.exists() else [])
+    for name in [f"small:{path}" for path in checkpoints] or ["small"]:
+        run(name, body, frames)
+    run("paper", body, frames)
+
+
+def run(name: str, body: BodyModel, frames: list[np.ndarray]) -> None:
+    """One model's figures; ``small:PATH`` is a trained checkpoint."""
+    if name.startswith("small:"):
+        path = Path(name.split(":", 1)[1])
+        shipped = path == DEFAULT_CHECKPOINT
+        model, label = load_model(path, body), "small (shipped checkpoint)" if shipped else f"small ({path})"
+        name = "small"
+    else:
+        model, label = build_model("livehps++", model_config(name), body=body).eval(), name
+    rate = offline(model, frames)
+    target = " (target >= 300)" if name == "small" else ""
+    print(f"{label}{' --segment' if model.segmenter else ''}: offline {rate:7.1f} frames/s{target}")
+    if name == "small" and model.segmenter is not None:
+        segmenter = model.segmenter
+        model.use_segmenter(None)
+        print(f"{label} --no-segment: offline {offline(model, frames):7.1f} frames/s")
+        model.use_segmenter(segmenter)
+    if name == "small":
+        model.refinement = Refinement()
+        print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
+        model.refinement = None
+    lat = streaming(model, frames[:200] if name == "small" else frames[:60])
+    target = " (target p99 <= 50)" if name == "small" else ""
+    print(
+        f"{label}: streaming at 20 Hz: median {lat['median_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms, "
+        f"max {lat['max_ms']:.1f} ms; {lat['frames']} of {lat['received']} frames posed{target}"
+    )
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import torch
 from livehps.capture import DEFAULT_CHECKPOINT, load_model
 from livehps.demo import DEMO_SEQUENCE, build_demo_sequence, run_demo
 
-# the shipped model scores 124 mm / 73 mm / 15 deg (J Err PST, translation, Ang Err) on the demo
+# the shipped model scores 88 mm / 67 mm / 13 deg (J Err PST, translation, Ang Err) on the demo
 # (docs/results.md), the world-frame default before it 489 mm / 341 mm / 109 deg on the earlier
 # recording, an untrained network 700-2,900 mm: these bounds tell them apart
 DEMO_J_ERR_PST_MAX_MM = 200.0

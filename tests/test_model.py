@@ -421,6 +421,41 @@ def test_guidance_losses_skip_frames_without_human_points():
     assert float(guidance_loss(guided, batch)["guidance_joints"]) == pytest.approx(24 * 3 / 2)
 
 
+def test_euclidean_joint_loss_scores_distance_and_picks_the_likelier_side():
+    """``joint_loss: euclidean``: the joint terms become the summed per-joint distance (J Err's own
+    measure); fitted to targets 3:2 on either side, the squared loss settles between them (a
+    collapsed body), the distance on the majority side."""
+    from livehps.train.losses import LossWeights, joint_distance, network_losses
+
+    target = torch.zeros(1, 2, 24, 3)
+    prediction = target.clone()
+    prediction[..., 0] += 0.3
+    prediction[..., 1] += 0.4  # every joint 0.5 m off
+    exact = 24 * ((0.25 + 1e-6) ** 0.5 - 1e-3)  # 0.5 m, smoothed within 1 mm of zero
+    assert float(joint_distance(prediction, target)) == pytest.approx(exact, abs=1e-4)
+    out = {"joints_tbt": prediction, "translation_tbt": torch.zeros(1, 2, 3)}
+    batch = {"joints": target, "translation": torch.zeros(1, 2, 3)}
+    squared = network_losses(out, batch, None, LossWeights(), {"tbt"})["tbt_joints"]
+    distance = network_losses(out, batch, None, LossWeights(joint_error="euclidean"), {"tbt"})["tbt_joints"]
+    assert float(squared) == pytest.approx(24 * 0.25, abs=1e-4) and float(distance) == pytest.approx(exact, abs=1e-4)
+    with pytest.raises(ValueError, match="joint loss"):
+        LossWeights(joint_error="huber")
+    sides = torch.tensor([1.0, 1.0, 1.0, -1.0, -1.0]).view(5, 1, 1, 1) * torch.tensor([1.0, 0.0, 0.0])
+    fitted = {}
+    for kind in ("squared", "euclidean"):
+        guess = torch.zeros(1, 1, 1, 3, requires_grad=True)
+        optimiser = torch.optim.Adam([guess], lr=0.02)
+        for _ in range(400):
+            optimiser.zero_grad()
+            joint = network_losses({"joints_tbt": guess.expand(5, 1, 1, 3), "translation_tbt": torch.zeros(5, 1, 3)},
+                                   {"joints": sides, "translation": torch.zeros(5, 1, 3)}, None,
+                                   LossWeights(joint_error=kind), {"tbt"})["tbt_joints"]  # fmt: skip
+            joint.backward()
+            optimiser.step()
+        fitted[kind] = float(guess[0, 0, 0, 0])
+    assert fitted["squared"] == pytest.approx(0.2, abs=0.02) and fitted["euclidean"] > 0.9
+
+
 def test_training_windows_come_from_memory_with_the_stored_values(tmp_path, sequences):
     """The dataset decodes the split once; every window equals a direct HDF5 read of it, and the
     IMU readings exist only when asked for."""
@@ -512,6 +547,62 @@ def test_training_starts_from_given_weights(tmp_path, sequences, body32):
     with pytest.raises(CheckpointError, match="kpo_window"):
         start_from(build_model("livehps++", other, body=body32), str(slim), body32, "livehps++", other)
     assert to_dict(model_cfg)["feature_dim"] == 64
+
+
+def test_widened_tracker_computes_the_same_and_trains_apart(tmp_path, sequences, body32):
+    """Net2WiderNet (models/widen.py): a trained network widened in its per-point layers, GRU and
+    joints decoder gives the same outputs (eval and training mode, every intermediate); ``start_from``
+    widens a narrower file; after one optimiser step the copied units differ (the random shares break
+    the symmetry); narrowing and a change of depth are refused."""
+    from livehps.models.widen import widened_state
+    from livehps.train.loop import start_from
+
+    torch.manual_seed(0)
+    narrow = small(window=8, feature_dim=64, attention_dim=16, use_guidance=True)
+    wide = dataclasses.replace(narrow, name="wide", point_dims=(40, 80), tracker_hidden=48, decoder_dims=(64, 40))
+    model = build_model("livehps++", narrow, body=body32)
+    for module in model.modules():  # BatchNorm statistics unlike the defaults, so copying them is tested
+        if isinstance(module, torch.nn.BatchNorm1d):
+            module.running_mean.uniform_(-0.5, 0.5)
+            module.running_var.uniform_(0.5, 2.0)
+            module.weight.data.uniform_(0.5, 1.5)
+    batch = windows(sequences, 8)
+    widened = build_model("livehps++", wide, body=body32)
+    widened.load_state_dict(widened_state(model.state_dict(), narrow, wide))
+
+    def size(network):
+        return sum(p.numel() for p in network.tracker.parameters())
+
+    assert size(widened) > 1.5 * size(model)
+    for mode in ("eval", "train"):
+        model.train(mode == "train"), widened.train(mode == "train")
+        with torch.no_grad():
+            before, after = model(batch["points"], batch["loc"]), widened(batch["points"], batch["loc"])
+        for key in ("joints_tbt", "translation_tbt", "velocity", "joints_kpo", "rot6d", "betas", "smpl_joints"):
+            assert torch.allclose(before[key], after[key], atol=2e-5), (mode, key)
+        if mode == "eval":
+            guided = (model.guide, widened.guide)
+            args = (batch["human_points"], batch["human_loc"], batch["translation"])
+            with torch.no_grad():
+                assert torch.allclose(guided[0](*args)["joints"], guided[1](*args)["joints"], atol=2e-5)
+    slim = tmp_path / "narrow.pt"
+    save_model(slim, model, "livehps++", body32)
+    fresh = build_model("livehps++", wide, body=body32)
+    assert start_from(fresh, str(slim), body32, "livehps++", wide) == ["guidance"]
+    optimiser = torch.optim.SGD(fresh.tracker.parameters(), lr=0.1)
+    out = fresh.train()(batch["points"], batch["loc"])
+    (out["joints_tbt"] - batch["joints"]).square().sum().backward()
+    optimiser.step()
+    start = widened.tracker.points.point_layers[0][0].weight  # units 32..39 copy some of units 0..31
+    source = [int(torch.nonzero((start[:32] == start[j]).all(1))[0]) for j in range(32, 40)]
+    trained = fresh.tracker.points.point_layers[0][0].weight
+    assert all(not torch.allclose(trained[j], trained[i]) for j, i in zip(range(32, 40), source, strict=True))
+    with pytest.raises(ValueError, match="narrow"):
+        widened_state(widened.state_dict(), wide, narrow)
+    with pytest.raises(ValueError, match="depth"):
+        widened_state(model.state_dict(), narrow, dataclasses.replace(narrow, point_dims=(32, 64, 64)))
+    with pytest.raises(ValueError, match="attention_dim"):
+        widened_state(model.state_dict(), narrow, dataclasses.replace(wide, attention_dim=32))
 
 
 def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, sequences):

@@ -738,7 +738,8 @@ def demo(
     typer.echo(f"  J/V Err (PS)  {metrics['j_err_ps']:.1f} / {metrics['v_err_ps']:.1f} mm   "
                f"J/V Err (PST) {metrics['j_err_pst']:.1f} / {metrics['v_err_pst']:.1f} mm")  # fmt: skip
     typer.echo(f"  Ang Err {metrics['ang_err']:.1f} deg   Accel Err {metrics['accel_err']:.2f} m/s^2   "
-               f"Jitter {metrics['jitter']:.2f} x 10^2 m/s^3   translation {metrics['trans_err']:.1f} mm")  # fmt: skip
+               f"Jitter {metrics['jitter']:.2f} (GT {metrics['gt_jitter']:.2f}) x 10^2 m/s^3   "
+               f"translation {metrics['trans_err']:.1f} mm")  # fmt: skip
     typer.echo(f"done in {time.perf_counter() - started:.0f} s")
 
 

@@ -22,6 +22,8 @@ class ModelConfig:
     point_dims: tuple[int, ...] = (32, 64)  # per-point MLP before the feature_dim layer
     input_transforms: bool = False  # PointNet's 3x3 and 64x64 T-Nets (LiveHPS's tracker has them)
     trajectory_dim: int = 64
+    tracker_hidden: int = 0  # GRU units per direction (0: feature_dim / 2, the paper's 512 of 1024)
+    decoder_dims: tuple[int, ...] = ()  # the joints decoder's hidden widths (empty: F/2, F/4, the paper's)
     attention_dim: int = 64  # NVP and KPO token width
     attention_heads: int = 4
     temporal_dim: int = 128  # SMPL solver temporal transformer width (1024 in LiveHPS)
@@ -52,5 +54,10 @@ class ModelConfig:
             raise ValueError(f"frame {self.frame!r}: use world or sensor")
         if self.solver_frame not in ("input", "torso"):
             raise ValueError(f"solver_frame {self.solver_frame!r}: use input or torso")
+        if self.tracker_hidden and self.normalisation != "trajectory" and 2 * self.tracker_hidden != self.feature_dim:
+            raise ValueError(
+                f"tracker_hidden {self.tracker_hidden}: without the trajectory fusion the GRU's two "
+                f"directions are the feature, so it must be feature_dim / 2 = {self.feature_dim // 2}"
+            )
         if self.translation in ("lip", "livehps") and self.optimizer == "none":
             raise ValueError(f"translation {self.translation!r} is trained with the KPO losses: it needs an optimizer")

@@ -53,6 +53,7 @@ class TrainConfig:
     warmup_steps: int = 50
     grad_clip: float = 1.0
     bf16: bool = False  # autocast matmuls to bfloat16 (CPU and GPU)
+    joint_loss: str = "squared"  # beyond the paper: "euclidean" scores the joint terms by distance (losses.py)
     vertex_stride: int = 1  # vertex loss on every k-th vertex (1 = all, the paper; >1 a cheaper CPU estimate)
     # frozen modules' outputs (the teacher's feature, the solver's inputs) computed once per stage
     # for every training window instead of at every step (train/loop.frozen_outputs)

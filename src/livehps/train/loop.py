@@ -263,18 +263,29 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
 
 def start_from(model: nn.Module, path: str, body: BodyModel, architecture: str, model_cfg: ModelConfig) -> list[str]:
     """Load ``path``'s weights into ``model`` for continued training; returns the modules that start
-    fresh because the file lacks them (only the training-only guidance network may be absent)."""
-    from livehps.config import to_dict
+    fresh because the file lacks them (only the training-only guidance network may be absent). A
+    file whose config differs only in wider tracker sizes (``models/widen.WIDENABLE``) is widened
+    to the run's sizes first, computing what it computed (Net2WiderNet)."""
+    from livehps.config import from_dict, to_dict
+    from livehps.models.registry import config_class
+    from livehps.models.widen import WIDENABLE, widened_state
 
     state = load_checkpoint(path, body)
     if state["architecture"] != architecture:
         raise CheckpointError(f"{path}: a {state['architecture']} checkpoint cannot start a {architecture} run")
+    theirs_cfg = from_dict(config_class(architecture), state["model_config"], path)  # defaults for newer keys
     ours = {k: v for k, v in to_dict(model_cfg).items() if k != "use_guidance"}
-    theirs = {k: v for k, v in state["model_config"].items() if k != "use_guidance"}
+    theirs = {k: v for k, v in to_dict(theirs_cfg).items() if k != "use_guidance"}
     differ = sorted(k for k in ours.keys() | theirs.keys() if ours.get(k) != theirs.get(k))
-    if differ:
+    weights = float_weights(state)
+    if set(differ) & set(WIDENABLE) and set(differ) <= {*WIDENABLE, "name"}:  # a widened config has its own name
+        try:
+            weights = widened_state(weights, theirs_cfg, model_cfg)
+        except ValueError as error:
+            raise CheckpointError(f"{path}: cannot widen its tracker to the run's sizes ({error})") from None
+    elif differ:
         raise CheckpointError(f"{path}: model config differs from the run's in {differ}")
-    result = model.load_state_dict(float_weights(state), strict=False)
+    result = model.load_state_dict(weights, strict=False)
     missing = sorted({key.split(".")[0] for key in result.missing_keys})
     if result.unexpected_keys or set(missing) - {"guidance"}:
         raise CheckpointError(f"{path}: weights do not fit the run's model (missing {missing}, "
@@ -325,7 +336,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     if world_size > 1:
         wrapped = nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)
     writer = SummaryWriter(out / "tensorboard") if rank == 0 else None
-    weights = LossWeights()
+    weights = LossWeights(joint_error=config.joint_loss)
     throughput = Throughput(peak_flops(torch.bfloat16 if config.bf16 else torch.float32))
     total = sum(stage.steps for stage in config.stages)
     last: dict[str, float] = {}

@@ -27,6 +27,13 @@ class LossWeights:
     smpl_vertices: float | None = None  # lambda7 = 100 / N_V
     pose: float = 0.2  # lambda8 = 1/5
     shape: float = 1.0  # lambda9
+    # beyond the paper: "squared" (the paper's L2 loss) or "euclidean" (the per-joint distance, J Err's
+    # own measure) for the joint terms of the tracker, the KPO and the solver (TrainConfig.joint_loss)
+    joint_error: str = "squared"
+
+    def __post_init__(self) -> None:
+        if self.joint_error not in ("squared", "euclidean"):
+            raise ValueError(f"joint loss {self.joint_error!r}: use squared or euclidean")
 
 
 def masked_mean(values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -41,6 +48,23 @@ def sse(prediction: torch.Tensor, target: torch.Tensor, dims: int, mask: torch.T
     """Squared error summed over the last ``dims`` axes, averaged over the (masked) rest."""
     error = (prediction - target).square()
     return masked_mean(error.flatten(error.dim() - dims).sum(-1), mask)
+
+
+def joint_distance(prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """(..., J, 3) -> Euclidean distance summed over the joints, averaged over the (masked) rest; smoothed
+    within 1 mm of zero (sqrt(d^2 + eps^2) - eps) so that its gradient is defined there. Under a
+    two-sided doubt (front or back) the squared error's optimum is the average of both, a collapsed
+    body; the distance's is the likelier side, as J Err scores it."""
+    eps = 1e-3
+    distance = ((prediction - target).square().sum(-1) + eps * eps).sqrt() - eps
+    return masked_mean(distance.sum(-1), mask)
+
+
+def joint_error(prediction: torch.Tensor, target: torch.Tensor, weights: LossWeights) -> torch.Tensor:
+    """A joint term (B, L, J, 3) as ``weights.joint_error`` asks."""
+    if weights.joint_error == "euclidean":
+        return joint_distance(prediction, target)
+    return sse(prediction, target, 2)
 
 
 def distillation(teacher_feature: torch.Tensor, student_feature: torch.Tensor,
@@ -79,7 +103,7 @@ def network_losses(
             teacher_feature, out["feature"], batch["has_human"]
         )
     if "tbt" in terms:
-        losses["tbt_joints"] = weights.tbt_joints * sse(out["joints_tbt"], batch["joints"], 2)
+        losses["tbt_joints"] = weights.tbt_joints * joint_error(out["joints_tbt"], batch["joints"], weights)
         losses["tbt_translation"] = weights.tbt_translation * sse(out["translation_tbt"], batch["translation"], 1)
     if "nvp" in terms and "velocity" in out:
         velocity = batch["joints"][:, 1:] - batch["joints"][:, :-1]
@@ -90,13 +114,13 @@ def network_losses(
                 out["velocity_translation"][:, :-1], velocity_t, 1
             )
     if "kpo" in terms and ("velocity" in out or "joints_refined" in out):
-        losses["kpo_joints"] = weights.kpo_joints * sse(out["joints_kpo"], batch["joints"], 2)
+        losses["kpo_joints"] = weights.kpo_joints * joint_error(out["joints_kpo"], batch["joints"], weights)
         losses["kpo_translation"] = weights.kpo_translation * sse(out["translation_kpo"], batch["translation"], 1)
     if "smpl" in terms:
         n_joints, n_vertices = out["smpl_joints"].shape[2], out["vertices"].shape[2]
         joint_weight = weights.smpl_joints if weights.smpl_joints is not None else 100.0 / n_joints
         vertex_weight = weights.smpl_vertices if weights.smpl_vertices is not None else 100.0 / n_vertices
-        losses["smpl_joints"] = joint_weight * sse(out["smpl_joints"], batch["joints"], 2)
+        losses["smpl_joints"] = joint_weight * joint_error(out["smpl_joints"], batch["joints"], weights)
         if gt_vertices is not None:
             losses["smpl_vertices"] = vertex_weight * sse(out["vertices"], gt_vertices, 2)
         losses["pose"] = weights.pose * sse(out["rot6d"], batch["rot6d"], 2)
