@@ -99,11 +99,14 @@ $L eval --checkpoint "part 5 (shipped)=src/livehps/models/weights/livehps_pp_sma
 # 10. the shipped default's parts 6 and 7 (docs/model.md "A wider tracker", "Joint loss";
 #     docs/model_card.md): part 5 widened to `small-wide` (Net2WiderNet at --init) and trained on
 #     the segmented inputs (`default-wide`, 50 min here: part 6), then with the joint terms scored by
-#     distance (`default-wide-euclidean`, 40 min: part 7, the shipped file); eval ~5 min.
+#     distance (`default-wide-euclidean`, 40 min: part 7) and once more, shorter (30 min: part 8,
+#     the shipped file); eval ~5 min.
 git show 8944393:src/livehps/models/weights/livehps_pp_small.pt > "$D/part5.pt"
 $L train --config default-wide --init "$D/part5.pt" --out "$D/runs/livehps_pp_part6" --data "$ETRAIN" --val "$EVAL"
 $L train --config default-wide-euclidean --init "$D/runs/livehps_pp_part6/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part7" --data "$ETRAIN" --val "$EVAL"
-ship "$D/runs/livehps_pp_part7/checkpoint.pt"  # the shipped file now
-$L eval --checkpoint "part 7 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 6=$D/runs/livehps_pp_part6/checkpoint.pt,part 5=$D/part5.pt" \
-  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part7"
+$L train --config default-wide-euclidean-more --init "$D/runs/livehps_pp_part7/checkpoint.pt" \
+  --out "$D/runs/livehps_pp_part8" --data "$ETRAIN" --val "$EVAL"  # 30 min: part 8
+ship "$D/runs/livehps_pp_part8/checkpoint.pt"  # the shipped file now
+$L eval --checkpoint "part 8 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 7=$D/runs/livehps_pp_part7/checkpoint.pt,part 5=$D/part5.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part8"

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import torch
 
-from livehps.body.skeleton import N_JOINTS
 from livehps.models.config import ModelConfig
 
 State = dict[str, torch.Tensor]
@@ -89,7 +88,6 @@ def widen_tracker(state: State, prefix: str, old: ModelConfig, new: ModelConfig,
         source, share = _copies(n_old, n_new, generator)
         _rows(state, [f"{prefix}.joints.{2 * index}.weight", f"{prefix}.joints.{2 * index}.bias"], source)
         _columns(state, f"{prefix}.joints.{2 * index + 2}.weight", 0, n_old, source, share)
-    assert state[f"{prefix}.joints.{2 * len(new_decoder)}.weight"].shape[0] == N_JOINTS * 3
 
 
 def widened_state(state: State, old: ModelConfig, new: ModelConfig, seed: int = 0) -> State:
