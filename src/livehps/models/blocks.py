@@ -21,14 +21,14 @@ class BodyTracker(nn.Module):
     def __init__(self, config: ModelConfig, use_trajectory: bool):
         super().__init__()
         width = config.feature_dim
-        hidden = config.tracker_hidden or width // 2
+        hidden = config.gru_units
         self.points = PointNet(config.point_dims, width, config.input_transforms)
         self.gru = nn.GRU(width, hidden, batch_first=True, bidirectional=True)
         self.trajectory = (
             mlp([3, config.trajectory_dim, config.trajectory_dim], final_activation=True) if use_trajectory else None
         )
         self.fusion = mlp([2 * hidden + config.trajectory_dim, width, width]) if use_trajectory else None
-        self.joints = mlp([width, *(config.decoder_dims or (width // 2, width // 4)), N_JOINTS * 3])
+        self.joints = mlp([width, *config.joint_decoder_dims, N_JOINTS * 3])
         self.offset = mlp([width, width // 4, 3])
 
     def forward(self, points: torch.Tensor, trajectory: torch.Tensor | None) -> dict[str, torch.Tensor]:

@@ -43,6 +43,16 @@ class ModelConfig:
     frame: str = "world"  # world | sensor: predict in the sensor-relative frame (window rotated about Z)
     solver_frame: str = "input"  # input | torso: the SMPL solver reads the joints in their torso frame
 
+    @property
+    def gru_units(self) -> int:
+        """The tracker's GRU units per direction (``tracker_hidden``, else the paper's F / 2)."""
+        return self.tracker_hidden or self.feature_dim // 2
+
+    @property
+    def joint_decoder_dims(self) -> tuple[int, ...]:
+        """The joints decoder's hidden widths (``decoder_dims``, else the paper's F / 2, F / 4)."""
+        return tuple(self.decoder_dims) or (self.feature_dim // 2, self.feature_dim // 4)
+
     def __post_init__(self) -> None:
         if self.normalisation not in ("trajectory", "frame", "sequence"):
             raise ValueError(f"normalisation {self.normalisation!r}: use trajectory, frame or sequence")

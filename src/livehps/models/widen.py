@@ -46,14 +46,6 @@ def _pointwise_keys(prefix: str) -> list[str]:
             f"{prefix}.1.running_mean", f"{prefix}.1.running_var"]  # fmt: skip
 
 
-def _hidden(config: ModelConfig) -> int:
-    return config.tracker_hidden or config.feature_dim // 2
-
-
-def _decoder(config: ModelConfig) -> tuple[int, ...]:
-    return tuple(config.decoder_dims) or (config.feature_dim // 2, config.feature_dim // 4)
-
-
 def widen_tracker(state: State, prefix: str, old: ModelConfig, new: ModelConfig, generator: torch.Generator,
                   point_consumer: str | None = None) -> None:  # fmt: skip
     """Widen the ``BodyTracker`` weights under ``prefix`` in ``state`` (in place) from ``old``'s
@@ -69,7 +61,7 @@ def widen_tracker(state: State, prefix: str, old: ModelConfig, new: ModelConfig,
         _columns(state, consumer, 0, n_old, source, share)
         if last and point_consumer is not None:
             _columns(state, point_consumer, 3, n_old, source, share)
-    n_old, n_new = _hidden(old), _hidden(new)
+    n_old, n_new = old.gru_units, new.gru_units
     if n_new != n_old:
         if f"{prefix}.fusion.0.weight" not in state:
             raise ValueError("the GRU can only widen where the trajectory fusion reads it")
@@ -81,7 +73,7 @@ def widen_tracker(state: State, prefix: str, old: ModelConfig, new: ModelConfig,
             _columns(state, f"{prefix}.gru.weight_hh_{suffix}", 0, n_old, source, share)
             # fusion reads [forward (n), backward (n), trajectory]; the forward block is widened first
             _columns(state, f"{prefix}.fusion.0.weight", direction * n_new, n_old, source, share)
-    old_decoder, new_decoder = _decoder(old), _decoder(new)
+    old_decoder, new_decoder = old.joint_decoder_dims, new.joint_decoder_dims
     if len(old_decoder) != len(new_decoder):
         raise ValueError(f"decoder_dims {old_decoder} -> {new_decoder}: only widths can change, not the depth")
     for index, (n_old, n_new) in enumerate(zip(old_decoder, new_decoder, strict=True)):
