@@ -1,5 +1,6 @@
-"""Capture speed: offline frames/s (target >= 300 for small; >= 30 with ``--refine``) and streaming latency per frame at
-20 Hz over UDP on localhost (target p99 <= 50 ms for small), small and paper configs.
+"""Capture speed: offline frames/s (target >= 300 for small with ``--no-refine``; >= 30 with ``--refine``, the
+default) and streaming latency per frame at 20 Hz over UDP on localhost with 1 and 2 torch threads (target p99 <= 50
+ms for small; streaming does not refine), small and paper configs.
 
 Weights do not change the cost: the networks are freshly initialised unless the shipped
 checkpoint exists (then small uses it, with the shipped human segmenter as capture does by
@@ -49,12 +50,13 @@ def offline(model, frames: list[np.ndarray]) -> float:
     return result.n_frames / (time.perf_counter() - start)
 
 
-def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 20.0) -> dict[str, float]:
+def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 20.0,
+              threads: int = 1) -> dict[str, float]:  # fmt: skip
     """End-to-end latency: sender stamps wall-clock time; latency = pose emitted - frame sent.
     Frames that queue up while the network runs join the window; the newest gets the pose.
-    One torch thread, as ``livehps stream``'s default (a 2-thread pool gave 3x the p99 here)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+    ``threads`` torch threads (``livehps stream --threads``); the sender runs in this process."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
     capture = StreamCapture(model)
     for points in frames[:5]:  # warm-up
         capture.push(points, 0.0, 0)
@@ -77,7 +79,7 @@ def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 
     ready.wait()
     send_frames(frames, port, "udp", fps, wall_clock=True)
     thread.join()
-    torch.set_num_threads(threads)
+    torch.set_num_threads(previous)
     return latency_summary(latencies) | {"received": sum(posed)}
 
 
@@ -97,28 +99,31 @@ def run(name: str, body: BodyModel, frames: list[np.ndarray]) -> None:
     if name.startswith("small:"):
         path = Path(name.split(":", 1)[1])
         shipped = path == DEFAULT_CHECKPOINT
-        model, label = load_model(path, body), "small (shipped checkpoint)" if shipped else f"small ({path})"
+        model = load_model(path, body, refine=False)  # the network alone first; --refine below
+        label = "small (shipped checkpoint)" if shipped else f"small ({path})"
         name = "small"
     else:
         model, label = build_model("livehps++", model_config(name), body=body).eval(), name
     rate = offline(model, frames)
     target = " (target >= 300)" if name == "small" else ""
-    print(f"{label}{' --segment' if model.segmenter else ''}: offline {rate:7.1f} frames/s{target}")
+    print(f"{label}{' --segment' if model.segmenter else ''} --no-refine: offline {rate:7.1f} frames/s{target}")
     if name == "small" and model.segmenter is not None:
         segmenter = model.segmenter
         model.use_segmenter(None)
-        print(f"{label} --no-segment: offline {offline(model, frames):7.1f} frames/s")
+        print(f"{label} --no-segment --no-refine: offline {offline(model, frames):7.1f} frames/s")
         model.use_segmenter(segmenter)
     if name == "small":
         model.refinement = Refinement()
-        print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
+        print(f"{label} --refine (the default): offline {offline(model, frames):7.1f} frames/s (target >= 30)")
         model.refinement = None
-    lat = streaming(model, frames[:200] if name == "small" else frames[:60])
-    target = " (target p99 <= 50)" if name == "small" else ""
-    print(
-        f"{label}: streaming at 20 Hz: median {lat['median_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms, "
-        f"max {lat['max_ms']:.1f} ms; {lat['frames']} of {lat['received']} frames posed{target}"
-    )
+    for threads in (1, 2):
+        lat = streaming(model, frames[:200] if name == "small" else frames[:60], threads=threads)
+        target = " (target p99 <= 50)" if name == "small" else ""
+        print(
+            f"{label}: streaming at 20 Hz, {threads} thread(s): median {lat['median_ms']:.1f} ms, p99 "
+            f"{lat['p99_ms']:.1f} ms, max {lat['max_ms']:.1f} ms; {lat['frames']} of {lat['received']} frames "
+            f"posed{target}"
+        )
 
 
 if __name__ == "__main__":

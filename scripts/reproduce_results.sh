@@ -40,8 +40,8 @@ $L train --config lip-baseline --out "$D/runs/lip" --data "$TRAIN" --val "$VAL" 
 CK="LiveHPS++=$D/runs/livehps_pp/checkpoint.pt,LiveHPS=$D/runs/livehps/checkpoint.pt,LiDARCap=$D/runs/lidarcap/checkpoint.pt,LIP=$D/runs/lip/checkpoint.pt"
 TEST="$D/noisemotion/test.h5,$D/clean/test.h5,$D/noisemotion/ood.h5,$D/clean/ood.h5"
 # (--no-segment: the paper's setting, every point to the network; these tables predate the segmenter)
-$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --render 0,5,10 --out "$D/table1" --no-segment
-$L eval --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible --out "$D/table1_paper" --no-segment
+$L eval --no-refine --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --render 0,5,10 --out "$D/table1" --no-segment
+$L eval --no-refine --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible --out "$D/table1_paper" --no-segment
 $L curves "LiveHPS++=$D/runs/livehps_pp,LiveHPS=$D/runs/livehps,LiDARCap=$D/runs/lidarcap,LIP=$D/runs/lip" \
   --out docs/results/learning_curves.png
 # 4. the shipped weights: the default run without optimiser state or guidance network
@@ -76,7 +76,7 @@ git show 20e771a:src/livehps/models/weights/livehps_pp_small.pt > "$D/part2.pt"
 $L train --config default --init "$D/part2.pt" --out "$D/runs/livehps_pp_everyday" \
   --data "$ETRAIN" --val "$EVAL"
 ship "$D/runs/livehps_pp_everyday/checkpoint.pt"  # the shipped file then
-$L eval --checkpoint "LiveHPS++ part 3=$D/runs/livehps_pp_everyday/checkpoint.pt,LiveHPS++ part 2=$D/part2.pt" \
+$L eval --no-refine --checkpoint "LiveHPS++ part 3=$D/runs/livehps_pp_everyday/checkpoint.pt,LiveHPS++ part 2=$D/part2.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,5,9,10 --out "$D/table_everyday" \
   --no-segment
 $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library "$CMU"  # with the CMU takes
@@ -93,7 +93,7 @@ $L train --config default-segmented --init "$D/runs/livehps_pp_everyday/checkpoi
 $L train --config default-segmented --init "$D/runs/livehps_pp_segmented/checkpoint.pt" --out "$D/runs/livehps_pp_part5" \
   --data "$ETRAIN" --val "$EVAL"
 ship "$D/runs/livehps_pp_part5/checkpoint.pt"  # the shipped file now
-$L eval --checkpoint "part 5 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 4=$D/runs/livehps_pp_segmented/checkpoint.pt" \
+$L eval --no-refine --checkpoint "part 5 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 4=$D/runs/livehps_pp_segmented/checkpoint.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_segmented"
 
 # 10. the shipped default's parts 6 and 7 (docs/model.md "A wider tracker", "Joint loss";
@@ -108,5 +108,17 @@ $L train --config default-wide-euclidean --init "$D/runs/livehps_pp_part6/checkp
 $L train --config default-wide-euclidean-more --init "$D/runs/livehps_pp_part7/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part8" --data "$ETRAIN" --val "$EVAL"  # 30 min: part 8
 ship "$D/runs/livehps_pp_part8/checkpoint.pt"  # the shipped file now
-$L eval --checkpoint "part 8 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 7=$D/runs/livehps_pp_part7/checkpoint.pt,part 5=$D/part5.pt" \
+$L eval --no-refine --checkpoint "part 8 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 7=$D/runs/livehps_pp_part7/checkpoint.pt,part 5=$D/part5.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part8"
+
+# (steps 1-10 evaluate with --no-refine: their tables were measured before the refinement was the default)
+# 11. the shipped default's part 9 (docs/model.md "Test-time refinement", docs/model_card.md): part 8
+#     trained on with the acceleration term (`default-wide-smooth`, ~60 min on a quiet machine here),
+#     the shipped file; eval with the refinement (the default) and without it (~8 min).
+$L train --config default-wide-smooth --init "$D/runs/livehps_pp_part8/checkpoint.pt" \
+  --out "$D/runs/livehps_pp_part9" --data "$ETRAIN" --val "$EVAL"
+ship "$D/runs/livehps_pp_part9/checkpoint.pt"  # the shipped file now
+$L eval --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9"
+$L eval --no-refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
+  --data "$ETEST" --out "$D/table_part9_no_refine"

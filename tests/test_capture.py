@@ -393,3 +393,61 @@ def test_cli_stream_from_a_folder(frames, checkpoint, tmp_path):
     with np.load(tmp_path / "latest" / "stream.npz") as data:
         posed, last = len(data["poses"]), int(data["frame_id"][-1])
     assert f"{posed} frames posed of 10 received" in result.output and 1 <= posed <= 10 and last == 9
+
+
+def test_stream_fast_path_equals_the_whole_window_run(model, frames):
+    """Streaming runs the segmenter's per-point head on the new frames only and poses the newest
+    frame alone (``infer(frames=...)``): the same pose as segmenting the whole window and running
+    the network on it in full, frame after frame, with a segmenter that drops points."""
+    from livehps.capture.stream import StreamCapture
+    from livehps.models.segmenter import HumanSegmenter, SegmenterConfig, human_probability, keep_human
+    from livehps.models.windowing import NO_VERTICES
+
+    torch.manual_seed(1)
+    segmenter = HumanSegmenter(SegmenterConfig(window=model.config.window)).eval()
+    model.use_segmenter(segmenter)
+    try:
+        capture = StreamCapture(model)
+        kept_total = 0
+        for k in range(36):
+            pose = capture.push(frames[k], k / 10, k)
+            pad = capture.length - len(capture.points)
+            window_points = np.stack([capture.points[0]] * pad + list(capture.points))
+            window_loc = np.stack([capture.loc[0]] * pad + list(capture.loc))
+            # the reference: the newest frame segmented from the whole window's probabilities
+            probability = human_probability(segmenter, window_points, window_loc)
+            points, loc, valid, kept = keep_human(window_points[-1:], window_loc[-1:], np.array([capture.valid[-1]]),
+                                                  probability[-1:], segmenter.config.threshold)  # fmt: skip
+            newest = capture.segmented[-1]
+            np.testing.assert_allclose(newest[0], points[0], atol=1e-6)
+            kept_total += int(kept[0])
+            seg_points = np.stack([capture.segmented[0][0]] * pad + [s[0] for s in capture.segmented])
+            seg_loc = np.stack([capture.segmented[0][1]] * pad + [s[1] for s in capture.segmented])
+            full = model.infer(torch.as_tensor(seg_points)[None], torch.as_tensor(seg_loc, dtype=torch.float32)[None],
+                               NO_VERTICES)  # fmt: skip
+            np.testing.assert_allclose(pose.poses, full["pose_axis_angle"][0, -1].numpy(), atol=2e-5)
+            np.testing.assert_allclose(pose.joints, full["joints"][0, -1].numpy(), atol=2e-5)
+            np.testing.assert_allclose(pose.trans, full["trans"][0, -1].numpy(), atol=2e-5)
+            np.testing.assert_allclose(pose.betas, full["betas"][0].numpy(), atol=2e-5)
+        assert 0 < kept_total < 36 * 250  # the segmenter dropped some points and kept some
+    finally:
+        model.use_segmenter(None)
+
+
+@pytest.mark.parametrize("architecture", ["livehps++", "livehps"])
+def test_infer_for_some_frames_equals_those_frames_of_the_full_run(model, architecture):
+    """LiveHPS++ poses only the asked frames; a model without that (LiveHPS) is sliced after."""
+    if architecture != "livehps++":
+        torch.manual_seed(0)
+        model = build_model(architecture, model_config("small", {}), body=model.body).eval()
+    torch.manual_seed(2)
+    length = model.config.window
+    points, loc = 0.3 * torch.randn(2, length, 256, 3), torch.tensor([6.0, -2.0, 0.9]) + torch.randn(2, 1, 3)
+    loc = loc.expand(-1, length, -1) + 0.05 * torch.randn(2, length, 3)
+    full = model.infer(points, loc)
+    for frames in (slice(-1, None), slice(3, 9)):
+        part = model.infer(points, loc, frames=frames)
+        for key in ("pose_axis_angle", "pose_6d", "trans", "translation", "joints", "vertices"):
+            assert part[key].shape[1] == len(range(model.config.window)[frames])
+            torch.testing.assert_close(part[key], full[key][:, frames], atol=2e-5, rtol=0)
+        torch.testing.assert_close(part["betas"], full["betas"], atol=2e-5, rtol=0)

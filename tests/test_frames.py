@@ -106,3 +106,32 @@ def test_refinement_pulls_a_perturbed_body_onto_its_joints_and_points(body):
     refined = refine_window(body, start, gt_betas, start_pelvis, target, points, Refinement(iterations=30, smooth=0))
     after = joint_error(*refined)
     assert after < 0.5 * before, (before, after)
+
+
+def test_nearest_vertex_term_has_the_dense_minimum_value_and_gradient():
+    from livehps.models.refine import nearest_squared
+
+    generator = torch.Generator().manual_seed(4)
+    points = torch.randn(3, 50, 3, generator=generator, dtype=torch.float64)
+    vertices = torch.randn(3, 80, 3, generator=generator, dtype=torch.float64)
+    dense_vertices = vertices.clone().requires_grad_(True)
+    dense = torch.cdist(points, dense_vertices).amin(-1).square()
+    (dense / (dense + 0.01)).sum().backward()
+    sparse_vertices = vertices.clone().requires_grad_(True)
+    sparse = nearest_squared(points, sparse_vertices)
+    (sparse / (sparse + 0.01)).sum().backward()
+    torch.testing.assert_close(sparse, dense)
+    torch.testing.assert_close(sparse_vertices.grad, dense_vertices.grad)
+    assert dense_vertices.grad.abs().sum() > 0 and (dense_vertices.grad.abs().sum(-1) == 0).any()  # only nearest ones
+
+
+def test_each_observed_point_counts_once_however_the_frame_was_tiled():
+    from livehps.models.refine import distinct_points
+
+    generator = torch.Generator().manual_seed(5)
+    cloud = torch.randn(2, 40, 3, generator=generator)
+    tiled = torch.stack([cloud[0, torch.arange(256) % 40], cloud[1, torch.randperm(256, generator=generator) % 40]])
+    mask = distinct_points(tiled)
+    assert mask.sum(1).tolist() == [40, 40]
+    for frame in range(2):  # one of each distinct point, all of them
+        assert torch.equal(torch.unique(tiled[frame][mask[frame]], dim=0), torch.unique(cloud[frame], dim=0))

@@ -456,6 +456,31 @@ def test_euclidean_joint_loss_scores_distance_and_picks_the_likelier_side():
     assert fitted["squared"] == pytest.approx(0.2, abs=0.02) and fitted["euclidean"] > 0.9
 
 
+def test_acceleration_term_scores_jitter_not_a_constant_offset():
+    """``accel_loss``: the KPO and solver joint terms add the error of the joints' second differences
+    at that share of their weight; a constant offset costs nothing extra, frame-to-frame jitter does;
+    0 (the paper) leaves the terms as they were."""
+    from livehps.train.losses import LossWeights, network_losses
+
+    torch.manual_seed(5)
+    target = torch.cumsum(0.05 * torch.randn(2, 8, 24, 3), dim=1)  # a moving body
+    offset = target + 0.1
+    jitter = offset + 0.02 * torch.tensor([1.0, -1.0]).repeat(4).view(1, 8, 1, 1)
+    batch = {"joints": target, "translation": torch.zeros(2, 8, 3)}
+
+    def kpo(prediction, weight):
+        out = {"joints_kpo": prediction, "translation_kpo": torch.zeros(2, 8, 3), "velocity": torch.zeros_like(target)}
+        weights = LossWeights(joint_error="euclidean", acceleration=weight)
+        return float(network_losses(out, batch, None, weights, {"kpo"})["kpo_joints"])
+
+    assert kpo(offset, 0.5) == pytest.approx(kpo(offset, 0.0), rel=1e-5)
+    # the alternating 2 cm (x, y, z) jitter: second differences of 4 * 2 cm * sqrt(3) per joint
+    extra = 0.5 * 24 * 4 * 0.02 * 3**0.5
+    assert kpo(jitter, 0.5) - kpo(jitter, 0.0) == pytest.approx(extra, rel=0.05)
+    with pytest.raises(ValueError, match="acceleration"):
+        LossWeights(acceleration=-1.0)
+
+
 def test_training_windows_come_from_memory_with_the_stored_values(tmp_path, sequences):
     """The dataset decodes the split once; every window equals a direct HDF5 read of it, and the
     IMU readings exist only when asked for."""
@@ -716,3 +741,41 @@ def test_freed_memory_stays_in_the_heap():
         result = subprocess.run([sys.executable, "-c", FAULTS, mode], capture_output=True, text=True, check=True)
         counts[mode] = int(result.stdout.split()[-1])
     assert counts["keep"] < 0.25 * counts["default"], counts
+
+
+@pytest.mark.parametrize("mode", ["kpo", "short"])
+def test_pose_optimizer_equals_eq10_evaluated_candidate_by_candidate(mode):
+    """The KPO's folded computation (no candidate tensor, no per-candidate second layer) against
+    Eq. 10 written out: every candidate X(t_i) + sum_{t_i <= s < t_j} K(s) keyed by the candidate MLP
+    on [candidate - own, (t_i - t_j) / L], softmax-weighed against the frame's query."""
+    from livehps.models.livehps_pp import PoseOptimizer
+
+    torch.manual_seed(3)
+    config = ModelConfig(attention_dim=16, kpo_window=2, optimizer=mode)
+    kpo = PoseOptimizer(config).double()
+    torch.nn.init.normal_(kpo.correction[-1].weight, std=0.1)  # zero at initialisation: make it count
+    batch, length, tokens = 2, 6, 25
+    positions = torch.randn(batch, length, tokens, 3, dtype=torch.float64)
+    velocities = 0.1 * torch.randn_like(positions)
+    feature = torch.randn(batch, length, config.feature_dim, dtype=torch.float64)
+    ref = torch.randn(batch, length, 3, dtype=torch.float64)
+    with torch.no_grad():
+        fast = kpo(positions, velocities, feature, ref)
+        mask = kpo.candidate_mask(length, "cpu")
+        query = kpo.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
+        query = query + kpo.token[:tokens]
+        direct = torch.empty_like(positions)
+        for j in range(length):
+            sources = [i for i in range(length) if mask[j, i]]
+            candidates = torch.stack([positions[:, i] + (velocities[:, i:j].sum(1) if i < j else
+                                      -velocities[:, j:i].sum(1)) for i in sources], 2)  # (B, 25, S, 3)  # fmt: skip
+            steps = torch.tensor([(i - j) / length for i in sources], dtype=torch.float64)
+            own = positions[:, j][:, :, None]
+            step_input = steps[None, None, :, None].expand(batch, tokens, -1, 1)
+            keys = kpo.candidate(torch.cat([candidates - own, step_input], -1))
+            weights = ((keys @ query[:, j][..., None])[..., 0] / keys.shape[-1] ** 0.5).softmax(-1)[..., None]
+            context = (weights * keys).sum(2)
+            direct[:, j] = (weights * candidates).sum(2) + kpo.correction(torch.cat([query[:, j], context], -1))
+    assert (fast - direct).abs().max() < 1e-10
+    # and it moves the positions: the check is not of an identity
+    assert (direct - positions).abs().mean() > 1e-2

@@ -104,7 +104,8 @@ def test_a_segmenter_that_keeps_every_point_changes_nothing_and_one_that_drops_s
     from livehps.capture.pipeline import capture_sequence
     from livehps.eval.evaluate import predict_sequence
 
-    model = load_model(segment=False)
+    # the network path (--refine's nearest-vertex fit is piecewise: resampled inputs may switch a match)
+    model = load_model(segment=False, refine=False)
     split = SynthSplit(split_path)
     plain = predict_sequence(model, split, 0)
     model.use_segmenter(_constant_segmenter(20.0))

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from livehps.body.io import ENV_VAR
+from livehps.models.refine import REFINE_BY_DEFAULT
 from livehps.models.segmenter import SEGMENT_BY_DEFAULT
 
 app = typer.Typer(help="LiveHPS++: LiDAR human motion capture.", no_args_is_help=True, add_completion=False)
@@ -31,8 +32,9 @@ BodyModelOption = Annotated[
 RefineOption = Annotated[
     bool,
     typer.Option(
-        help="Test-time refinement: fit pose, shape and translation to the predicted joints and "
-        "the points after every window (models/refine.py; slower)."
+        help="Test-time refinement: fit pose, shape and translation of the whole sequence to the "
+        "network's joints and the points (models/refine.py; on by default: more accurate and smoother, "
+        "~5x slower than --no-refine)."
     ),  # fmt: skip
 ]
 
@@ -398,7 +400,7 @@ def eval_command(
             "two trivial baselines' rows (eval/trivial.py); empty: none."
         ),
     ] = "",
-    refine: RefineOption = False,
+    refine: RefineOption = REFINE_BY_DEFAULT,
     segment: SegmentOption = SEGMENT_BY_DEFAULT,
     segmenter: SegmenterOption = None,
     render: Annotated[
@@ -561,7 +563,7 @@ def capture_command(
     formats: Annotated[str, typer.Option(help="Comma-separated: npz, bvh, glb.")] = "npz,bvh,glb",
     meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
     stride: Annotated[int | None, typer.Option(min=1, help="Frames between overlapping windows (default L/2).")] = None,
-    refine: RefineOption = False,
+    refine: RefineOption = REFINE_BY_DEFAULT,
     segment: SegmentOption = SEGMENT_BY_DEFAULT,
     segmenter: SegmenterOption = None,
     topic: TopicOption = None,

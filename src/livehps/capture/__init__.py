@@ -6,6 +6,7 @@ from pathlib import Path
 
 from livehps.capture.io import CaptureInputError, PointSequence, read_input
 from livehps.capture.pipeline import CaptureResult, capture_sequence, split_at_gaps
+from livehps.models.refine import REFINE_BY_DEFAULT
 from livehps.models.segmenter import SEGMENT_BY_DEFAULT
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "weights" / "livehps_pp_small.pt"
@@ -14,10 +15,11 @@ __all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "lo
            "read_input"]  # fmt: skip
 
 
-def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = False,
+def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = REFINE_BY_DEFAULT,
                segment: bool | str | Path = SEGMENT_BY_DEFAULT):  # fmt: skip
     """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode;
-    ``refine``: with test-time refinement (``models/refine.py``) after every window; ``segment``:
+    ``refine``: with test-time refinement of each captured sequence (``models/refine.py``; on by
+    default, streaming does without it); ``segment``:
     only the points that a human segmenter keeps reach the network (``models/segmenter.py``;
     True: the shipped segmenter, or a segmenter checkpoint's path)."""
     from livehps.body import BodyModel

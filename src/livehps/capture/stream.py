@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from livehps.capture.io import MAX_POINTS, CaptureInputError, checked_points, frame_suffixes, read_frame
-from livehps.models.segmenter import human_probability, keep_human
+from livehps.models.segmenter import keep_human
 from livehps.models.windowing import NO_VERTICES
 from livehps.preprocess import normalise_frame
 
@@ -96,14 +96,22 @@ class StreamCapture:
         self.valid.append(valid)
         self.segmented.append(None)
 
+    @torch.no_grad()
     def segment_new_frames(self, window_points: np.ndarray, window_loc: np.ndarray) -> None:
-        """Segment the frames not segmented yet with one segmenter run on the (padded) window."""
+        """Segment the frames not segmented yet with one segmenter run on the (padded) window; its
+        per-point head runs on those frames only (they are the newest)."""
         pad = self.length - len(self.points)
-        probability = human_probability(self.model.segmenter, window_points, window_loc)
-        for index in [k for k, done in enumerate(self.segmented) if done is None]:
+        new = [k for k, done in enumerate(self.segmented) if done is None]
+        first = pad + new[0]
+        window = (torch.as_tensor(window_points, dtype=torch.float32)[None],
+                  torch.as_tensor(window_loc, dtype=torch.float32)[None])  # fmt: skip
+        logits = self.model.segmenter(*window, slice(first, None))
+        probability = torch.sigmoid(logits[0]).double().numpy()
+        for index in new:
             frame = slice(pad + index, pad + index + 1)
             points, loc, valid, _ = keep_human(window_points[frame], window_loc[frame], np.array([self.valid[index]]),
-                                               probability[frame], self.model.segmenter.config.threshold)  # fmt: skip
+                                               probability[frame.start - first : frame.stop - first],
+                                               self.model.segmenter.config.threshold)  # fmt: skip
             if not valid[0] and index > 0:  # nothing kept: hold the previous frame's position
                 loc = self.segmented[index - 1][1][None]
             self.segmented[index] = (points[0], loc[0], bool(valid[0]))
@@ -120,7 +128,7 @@ class StreamCapture:
             window_points = np.stack([self.segmented[0][0]] * pad + [kept[0] for kept in self.segmented])
             window_loc = np.stack([self.segmented[0][1]] * pad + [kept[1] for kept in self.segmented])
         window_loc = torch.as_tensor(window_loc, dtype=torch.float32)[None]
-        out = self.model.infer(torch.as_tensor(window_points)[None], window_loc, NO_VERTICES)
+        out = self.model.infer(torch.as_tensor(window_points)[None], window_loc, NO_VERTICES, frames=slice(-1, None))
         # copies: a view would keep the whole window's output tensors alive for every posed frame
         return StreamPose(frame_id, timestamp, out["pose_axis_angle"][0, -1].numpy().copy(),
                           out["trans"][0, -1].numpy().copy(), out["betas"][0].numpy().copy(),

@@ -102,11 +102,15 @@ class SolverBlock(nn.Module):
         nn.init.normal_(self.joint_embedding, std=0.02)
         fast_attention(self)
 
-    def forward(self, joints: torch.Tensor, feature: torch.Tensor) -> torch.Tensor:
-        """joints (B, L, 24, 3) root-relative, feature (B, L, F) -> (B, L, 24, out) or pooled (B, out)."""
+    def forward(self, joints: torch.Tensor, feature: torch.Tensor, frames: slice | None = None) -> torch.Tensor:
+        """joints (B, L, 24, 3) root-relative, feature (B, L, F) -> (B, L, 24, out) or pooled (B, out);
+        ``frames``: only those frames' outputs (the temporal transformer still reads every frame)."""
         batch, length = joints.shape[:2]
         x = self.temporal_in(torch.cat([joints.flatten(2), feature], -1))
         x = self.temporal(x + sinusoidal_encoding(length, x.shape[-1], x.device, x.dtype))
+        if frames is not None and not self.pooled:
+            x, joints, feature = x[:, frames], joints[:, frames], feature[:, frames]
+            length = x.shape[1]
         per_joint = self.to_joints(x).view(batch, length, N_JOINTS, -1)
         tokens = self.spatial_tokens(per_joint, joints, feature)
         tokens = self.spatial((tokens + self.joint_embedding).view(batch * length, N_JOINTS, -1))

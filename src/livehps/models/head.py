@@ -53,6 +53,7 @@ class Inference(TypedDict):
     translation: torch.Tensor
     joints: torch.Tensor
     vertices: torch.Tensor
+    joints_kpo: torch.Tensor  # the network's refined joints before the solver (what --refine fits to)
 
 
 class BodyModelHead(nn.Module):
@@ -72,7 +73,8 @@ class BodyModelHead(nn.Module):
     inputs: tuple[str, ...] = ()
     trainable: tuple[str, ...] = ()
     partial_forward: bool = False
-    refinement = None  # models/refine.Refinement, set by capture.load_model(refine=True)
+    output_frames: bool = False  # forward(..., only_frames=...) poses only those frames (``infer`` slices otherwise)
+    refinement = None  # models/refine.Refinement, set by capture.load_model(refine=True); run_windows applies it
     segmenter = None  # models/segmenter.HumanSegmenter, set by ``use_segmenter``
 
     @property
@@ -142,32 +144,24 @@ class BodyModelHead(nn.Module):
 
     @torch.no_grad()
     def infer(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None,
-              **inputs: torch.Tensor) -> Inference:  # fmt: skip
+              frames: slice | None = None, **inputs: torch.Tensor) -> Inference:  # fmt: skip
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> pose (axis-angle, 6D, matrices),
-        betas, SMPL trans, pelvis translation, joints, vertices (float32); ``vertex_ids`` limits
-        the vertices (an empty tensor skips them: capture needs none); ``inputs``: a model's extra
-        inputs (LIP: ``imu`` (B, L, 4, 12))."""
+        betas, SMPL trans, pelvis translation, joints, vertices, KPO joints (float32); ``vertex_ids`` limits
+        the vertices (an empty tensor skips them: capture needs none); ``frames``: the outputs of
+        those frames only (``slice(-1, None)``: the newest, as streaming asks); ``inputs``: a
+        model's extra inputs (LIP: ``imu`` (B, L, 4, 12))."""
         dtype = next(p for n, p in self.named_parameters() if not n.startswith("body")).dtype
         extra = {key: value.to(dtype) for key, value in inputs.items()}
+        if frames is not None and self.output_frames:
+            extra["only_frames"] = frames
         out = self.forward(points.to(dtype), loc.to(dtype), vertex_ids, **extra)
         out = {key: value.float() for key, value in out.items()}
-        refinement = self.refinement
-        if refinement is not None:  # test-time refinement (models/refine.py), then the body posed again
-            from livehps.models.refine import refine_window
-
-            rot6d, betas, translation = refine_window(
-                self.body,
-                out["rot6d"],
-                out["betas"],
-                out["translation_kpo"],
-                out["joints_kpo"],
-                points + loc[:, :, None],
-                refinement,
-            )
-            out |= self.pose_body(rot6d, betas, translation, vertex_ids)
-            out["translation_kpo"] = translation
+        if frames is not None:  # per-frame outputs still of the window's length
+            length = points.shape[1]
+            out = {key: value[:, frames] if value.dim() > 2 and value.shape[1] == length and key != "feature"
+                   else value for key, value in out.items()}  # fmt: skip
         return {
             "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
             "betas": out["betas"], "trans": out["smpl_trans"], "translation": out["translation_kpo"],
-            "joints": out["smpl_joints"], "vertices": out["vertices"],
+            "joints": out["smpl_joints"], "vertices": out["vertices"], "joints_kpo": out["joints_kpo"],
         }  # fmt: skip

@@ -102,23 +102,28 @@ class PoseOptimizer(nn.Module):
         # The candidate MLP's first layer is linear in [candidate - own, (t_i - t_j) / L], so it splits
         # into a per-source, a per-target and a per-step term: the same keys without materialising
         # the (B, L_j, 25, L_i, 4) candidate inputs (layout (B, L_j, 25, L_i, .) keeps the matmuls copy-free).
-        first, rest = self.candidate[0], self.candidate[1:]
+        # The second layer is linear too: keys = relu(h) @ W2^T + b2, so the logits are relu(h) . (W2^T q)
+        # + b2 . q and, the weights summing to 1, the context W2 (sum_i w_i relu(h_i)) + b2: no
+        # (B, L_j, 25, L_i, d) x (d, d) matmul (the same numbers up to rounding).
+        first, second = self.candidate[0], self.candidate[2]
         w_position, w_step = first.weight[:, :3], first.weight[:, 3]
         offsets = torch.arange(length, device=positions.device, dtype=positions.dtype)
         steps = (offsets[None, :] - offsets[:, None]) / length  # (L_j, L_i)
-        keys = rest(
+        hidden = (
             (start @ w_position.T)[:, None]  # (B, 1, 25, L_i, d)
             + ((integrated - positions) @ w_position.T + first.bias)[:, :, :, None]  # (B, L_j, 25, 1, d)
             + (steps[..., None] * w_step)[None, :, None]  # (1, L_j, 1, L_i, d)
-        )
+        ).relu_()
         query = self.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
         query = query + self.token[:tokens]  # (B, L_j, 25, d)
-        logits = (keys @ query[..., None])[..., 0] / keys.shape[-1] ** 0.5  # (B, L_j, 25, L_i)
+        scale = second.weight.shape[0] ** -0.5
+        logits = (hidden @ (query @ second.weight)[..., None])[..., 0] + (query @ second.bias)[..., None]
         mask = self.candidate_mask(length, positions.device)[None, :, None, :]
-        weights = logits.masked_fill(~mask, float("-inf")).softmax(dim=-1)[..., None, :]  # (B, L_j, 25, 1, L_i)
+        weights = (logits * scale).masked_fill(~mask, float("-inf")).softmax(dim=-1)
+        weights = weights[..., None, :]  # (B, L_j, 25, 1, L_i)
         # the weights sum to 1: sum_i w_i (start_i + P(t_j)) = sum_i w_i start_i + P(t_j)
         combined = (weights @ start[:, None])[..., 0, :] + integrated
-        context = (weights @ keys)[..., 0, :]
+        context = second((weights @ hidden)[..., 0, :])
         return combined + self.correction(torch.cat([query, context], dim=-1))
 
 
@@ -127,6 +132,7 @@ class LiveHPSPlusPlus(BodyModelHead):
     """The full network; ``forward`` gives every intermediate that a loss or a metric needs."""
 
     partial_forward = True  # forward(..., until=...) (see forward)
+    output_frames = True  # forward(..., only_frames=...) (see forward)
     trainable = ("guidance", "tracker", "velocity", "optimizer", "translation", "rotation", "shape")
     solver_modules = ("rotation", "shape")  # they read only ``solver_inputs`` (a stage may cache those)
 
@@ -188,20 +194,22 @@ class LiveHPSPlusPlus(BodyModelHead):
 
     def forward(
         self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None, until: str = "smpl",
-        solver_inputs: dict[str, torch.Tensor] | None = None,
+        solver_inputs: dict[str, torch.Tensor] | None = None, only_frames: slice | None = None,
     ) -> ModelOutput:  # fmt: skip
         """points (B, L, 256, 3) centred per frame, loc (B, L, 3) -> all outputs (global, metres);
         ``vertex_ids`` limits the output vertices to a subset (a cheaper vertex loss); ``until``
         (``tbt``, ``kpo``, ``smpl``) stops after that module: a training stage runs what its losses need.
         ``solver_inputs``: this batch's ``solver_inputs(points, loc)`` computed before (a stage
-        that trains the solver alone caches them): only the solver and the body model run."""
+        that trains the solver alone caches them): only the solver and the body model run.
+        ``only_frames``: the solver's per-frame outputs and the body model for those frames only (the
+        newest, in streaming); the modules before it still run on the whole window."""
         if solver_inputs is not None:
             out = {key: value for key, value in solver_inputs.items() if key != "to_world"}
-            out.update(self.solve(out["joints_kpo"], out["translation_kpo"], out["feature"], vertex_ids))
+            out.update(self.solve(out["joints_kpo"], out["translation_kpo"], out["feature"], vertex_ids, only_frames))
             to_world = solver_inputs.get("to_world")
         else:
             points, loc, to_world = self.to_model_frame(points, loc)
-            out = self.forward_in_frame(points, loc, vertex_ids, until)
+            out = self.forward_in_frame(points, loc, vertex_ids, until, only_frames)
         return out if to_world is None else frames.outputs_to_world(out, to_world)
 
     def solver_inputs(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -213,7 +221,7 @@ class LiveHPSPlusPlus(BodyModelHead):
         return inputs if to_world is None else inputs | {"to_world": to_world}
 
     def forward_in_frame(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None,
-                         until: str) -> dict[str, torch.Tensor]:  # fmt: skip
+                         until: str, only_frames: slice | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
         """``forward`` in the model's own frame (``to_model_frame``)."""
         tracked = self.track(points, loc)
         ref, feature = tracked["ref"], tracked["feature"]
@@ -244,7 +252,7 @@ class LiveHPSPlusPlus(BodyModelHead):
         out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=translation_offset(loc, translation))
         if until == "kpo":
             return out
-        out.update(self.solve(joints, translation, feature, vertex_ids))
+        out.update(self.solve(joints, translation, feature, vertex_ids, only_frames))
         return out
 
     def estimate_translation(self, points: torch.Tensor, loc: torch.Tensor, joints: torch.Tensor,
@@ -257,8 +265,13 @@ class LiveHPSPlusPlus(BodyModelHead):
         return loc - self.translation(joints - loc[:, :, None], points, tracked["feature"])
 
     def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor,
-              vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
-        """SMPL solver + body model: 24 x 6D rotations and one beta per window from the refined joints."""
+              vertex_ids: torch.Tensor | None = None,
+              only_frames: slice | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        """SMPL solver + body model: 24 x 6D rotations and one beta per window from the refined joints
+        (rotations and the posed body for ``only_frames``, when given)."""
         local, torso = self.solver_joints(joints)
-        rot6d = self.root_from_torso(self.rotation(local, feature), torso)
+        if only_frames is not None:
+            torso = torso[:, only_frames] if torso is not None else None
+            translation = translation[:, only_frames]
+        rot6d = self.root_from_torso(self.rotation(local, feature, only_frames), torso)
         return self.pose_body(rot6d, self.shape(local, feature), translation, vertex_ids)

@@ -1,12 +1,13 @@
-"""Optional test-time refinement (``--refine``; beyond the paper): a few gradient steps per window
-that fit the SMPL pose, shape and translation to what the network and the scan say.
+"""Optional test-time refinement (``--refine``; beyond the paper): gradient steps that fit the SMPL
+pose, shape and translation of a whole captured sequence to what the network and the scan say.
 
-Objective per window (B windows of L frames, metres):
+It runs once on the sequence after the windows are blended (``windowing.run_windows``): every frame
+is fitted once and the smoothness term spans the window seams. Objective over the T frames (metres):
 - joints: squared distance of the body's joints to the network's refined (KPO) joints, which the
   solver's rotations only approximate;
 - points: a robust (Geman-McClure, scale ``point_scale``) distance of every observed point to the
   nearest body vertex of a fixed subset: points far from the body (objects, other people) saturate
-  and pull nothing;
+  and pull nothing. This term gives the gain (docs/model.md "Test-time refinement");
 - smoothness: squared second difference of the joints over time;
 - prior: squared change of the 6D pose and betas from the network's answer (stay near it).
 Adam, ``iterations`` steps, the network untouched; gradients only flow into the fitted values.
@@ -16,22 +17,60 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from livehps.body import BodyModel
-from livehps.rotations import rot6d_to_matrix
+from livehps.rotations import matrix_to_rot6d, rot6d_to_matrix
+
+REFINE_BY_DEFAULT = True  # capture and eval without --refine / --no-refine (measured: docs/model.md)
 
 
 @dataclass
 class Refinement:
-    iterations: int = 8
-    lr: float = 0.05
+    """Chosen on noisemotion/val (docs/model.md "Test-time refinement"): 32 Adam steps at 0.01 with
+    the nearest vertices searched every 4th step."""
+
+    iterations: int = 32
+    lr: float = 0.01  # Adam's step: ~0.01 per step on each 6D entry and metre of the pelvis
     joints: float = 1.0
     points: float = 0.3
     point_scale: float = 0.05  # m: the robust kernel's scale
     smooth: float = 1.0
     prior: float = 0.1
     vertex_stride: int = 8  # the point term's vertex subset
+    match_every: int = 4  # steps between searches for the points' nearest vertices (ICP-style; 1: every step)
+
+
+def nearest_vertices(points: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
+    """points (F, P, 3), vertices (F, V, 3) -> (F, P) index of each point's nearest vertex (no gradient;
+    in chunks of frames: a whole sequence's (F, P, V) distances would not fit)."""
+    with torch.no_grad():
+        return torch.cat([torch.cdist(points[k : k + 64], vertices[k : k + 64]).argmin(-1)
+                          for k in range(0, len(points), 64)])  # fmt: skip
+
+
+def nearest_squared(points: torch.Tensor, vertices: torch.Tensor, nearest: torch.Tensor | None = None) -> torch.Tensor:
+    """points (F, P, 3), vertices (F, V, 3) -> (F, P) squared distance of each point to its nearest
+    vertex (``nearest``: the indices, found by ``nearest_vertices`` when not given). The distance is
+    differentiated at the nearest vertex: the gradient of the minimum wherever it is unique, without
+    cdist's dense (F, P, V) backward (6x faster per step here)."""
+    nearest = nearest_vertices(points, vertices) if nearest is None else nearest
+    matched = torch.gather(vertices, 1, nearest[..., None].expand(-1, -1, 3))
+    return (points - matched).square().sum(-1)
+
+
+def distinct_points(points: torch.Tensor) -> torch.Tensor:
+    """points (F, P, 3) -> (F, P) bool, True at each distinct point's first occurrence: frames with
+    fewer points than P are tiled (``preprocess``), and each observed point should count once, however
+    the frame was tiled."""
+    mask = torch.zeros(points.shape[:2], dtype=torch.bool)
+    for frame in range(len(points)):
+        _, inverse = torch.unique(points[frame], dim=0, return_inverse=True)
+        first = torch.full((int(inverse.max()) + 1,), points.shape[1], dtype=torch.long)
+        first.scatter_reduce_(0, inverse, torch.arange(points.shape[1]), reduce="amin")
+        mask[frame, first] = True
+    return mask
 
 
 def refine_window(body: BodyModel, rot6d: torch.Tensor, betas: torch.Tensor, translation: torch.Tensor,
@@ -51,21 +90,24 @@ def refine_window(body: BodyModel, rot6d: torch.Tensor, betas: torch.Tensor, tra
     points = points_world.detach().to(dtype).reshape(frames, -1, 3)
     # frames without a point carry zeros (all at Loc after un-centring): nothing to fit there
     observed = (points - points[:, :1]).abs().amax(dim=(1, 2)) > 0
+    distinct = distinct_points(points[observed]).to(dtype)
     vertex_ids = torch.arange(0, body.n_vertices, config.vertex_stride)
     optimiser = torch.optim.Adam([pose, shape, pelvis], lr=config.lr)
+    nearest = None
     with torch.enable_grad():
-        for _ in range(config.iterations):
+        for step in range(config.iterations):
             frame_betas = shape[:, None].expand(-1, length, -1).reshape(frames, -1)
             rest_pelvis = body.rest_joints(frame_betas)[:, 0]
             posed = body(rot6d_to_matrix(pose).reshape(frames, 24, 3, 3), frame_betas,
                          pelvis.reshape(frames, 3) - rest_pelvis, vertex_ids)  # fmt: skip
             joints = posed.joints.view(batch, length, 24, 3)
             loss = config.joints * (joints - target).square().sum(-1).mean()
-            if config.points:
-                nearest = torch.cdist(points[observed], posed.vertices[observed]).amin(-1).square()
-                scale = config.point_scale**2
-                if nearest.numel():
-                    loss = loss + config.points * (nearest / (nearest + scale)).mean()
+            if config.points and observed.any():
+                if step % config.match_every == 0:
+                    nearest = nearest_vertices(points[observed], posed.vertices[observed])
+                squared = nearest_squared(points[observed], posed.vertices[observed], nearest)
+                robust = squared / (squared + config.point_scale**2)
+                loss = loss + config.points * (robust * distinct).sum() / distinct.sum()
             if config.smooth and length > 2:
                 accel = joints[:, 2:] - 2 * joints[:, 1:-1] + joints[:, :-2]
                 loss = loss + config.smooth * accel.square().sum(-1).mean()
@@ -76,3 +118,18 @@ def refine_window(body: BodyModel, rot6d: torch.Tensor, betas: torch.Tensor, tra
             loss.backward()
             optimiser.step()
     return pose.detach().float(), shape.detach().float(), pelvis.detach().float()
+
+
+def refine_sequence(body: BodyModel, rotmat: np.ndarray, pelvis: np.ndarray, betas: np.ndarray,
+                    target_joints: np.ndarray, points_world: np.ndarray,
+                    config: Refinement | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """A blended sequence: rotmat (T, 24, 3, 3), pelvis (T, 3), betas (S,), target joints (T, 24, 3),
+    points_world (T, P, 3) -> refined (rotmat, pelvis, betas), float64, as one window of T frames."""
+    rot6d, refined_betas, refined_pelvis = refine_window(
+        body, matrix_to_rot6d(torch.as_tensor(rotmat, dtype=torch.float32))[None],
+        torch.as_tensor(betas, dtype=torch.float32)[None], torch.as_tensor(pelvis, dtype=torch.float32)[None],
+        torch.as_tensor(target_joints, dtype=torch.float32)[None],
+        torch.as_tensor(points_world, dtype=torch.float32)[None], config,
+    )  # fmt: skip
+    return (rot6d_to_matrix(rot6d[0]).double().numpy(), refined_pelvis[0].double().numpy(),
+            refined_betas[0].double().numpy())  # fmt: skip

@@ -61,17 +61,21 @@ class HumanSegmenter(nn.Module):
         self.head = pointwise(self.pointnet.point_dim + 2 * config.hidden, config.head_dim)
         self.logit = nn.Linear(config.head_dim, 1)
 
-    def forward(self, points: torch.Tensor, loc: torch.Tensor) -> torch.Tensor:
-        """points (B, L, P, 3) centred per frame, loc (B, L, 3) world metres -> logits (B, L, P)."""
+    def forward(self, points: torch.Tensor, loc: torch.Tensor, frames: slice | None = None) -> torch.Tensor:
+        """points (B, L, P, 3) centred per frame, loc (B, L, 3) world metres -> logits (B, L, P);
+        ``frames``: those frames' logits only (B, L', P) (every frame still informs the context)."""
         batch, length, n_points, _ = points.shape
         rotation = yaw_matrix(-sensor_yaw(loc))
         points_sensor = rotate_points(points, rotation)
         trajectory = rotate_points(loc - loc[:, :1], rotation)
         per_point, frame_feature = self.pointnet(points_sensor.reshape(batch * length, n_points, 3))
         context, _ = self.temporal(torch.cat([frame_feature.view(batch, length, -1), self.trajectory(trajectory)], -1))
-        context = context.reshape(batch * length, 1, -1).expand(-1, n_points, -1)
+        per_point = per_point.view(batch, length, n_points, -1)
+        if frames is not None:
+            per_point, context = per_point[:, frames], context[:, frames]
+        context = context[:, :, None].expand(-1, -1, n_points, -1)
         hidden = apply_pointwise(self.head, torch.cat([per_point, context], -1))
-        return self.logit(hidden).view(batch, length, n_points)
+        return self.logit(hidden)[..., 0]
 
 
 def save_segmenter(path: Path, segmenter: HumanSegmenter, extra: dict | None = None) -> Path:

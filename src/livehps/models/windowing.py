@@ -4,7 +4,8 @@ run in batches; each frame's outputs are blended over the windows that cover it 
 weight that vanishes towards window borders, so no seam appears where windows meet. Rotations are
 blended as weighted means of rotation matrices projected back onto SO(3) (chordal mean);
 translations linearly; betas are one weighted mean for the whole sequence. Sequences shorter than
-L are padded by repeating their last frame.
+L are padded by repeating their last frame. A model with a ``refinement`` (``--refine``) has the
+blended sequence refined once, every frame in one fit (``models/refine.refine_sequence``).
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
     weight = window_weights(length, blend)
     rot_sum = np.zeros((total, 24, 3, 3))
     pelvis_sum = np.zeros((total, 3))
+    target_sum = np.zeros((total, 24, 3))  # the KPO's joints: what --refine fits to
     pelvis_sq = np.zeros(total)
     weight_sum = np.zeros(total)
     betas_sum = np.zeros(model.body.n_betas)
@@ -76,18 +78,29 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
         out = model.infer(window_points, window_loc, NO_VERTICES, **(extra(chunk) if extra else {}))
         rotmat = out["rotmat"].double().numpy()
         pelvis = out["translation"].double().numpy()
+        target = out["joints_kpo"].double().numpy()
         for k, start in enumerate(chunk):
             span = slice(start, start + length)
             rot_sum[span] += weight[:, None, None, None] * rotmat[k]
             pelvis_sum[span] += weight[:, None] * pelvis[k]
+            target_sum[span] += weight[:, None, None] * target[k]
             pelvis_sq[span] += weight * (pelvis[k] ** 2).sum(-1)
             weight_sum[span] += weight
             betas_sum += weight.sum() * out["betas"][k].double().numpy()
     mean_pelvis = pelvis_sum / weight_sum[:, None]
     spread = np.sqrt(np.maximum(pelvis_sq / weight_sum - (mean_pelvis**2).sum(-1), 0.0))
-    return {
+    blended = {
         "rotmat": project_to_rotation(rot_sum / weight_sum[:, None, None, None])[:n_frames],
         "pelvis": mean_pelvis[:n_frames],
         "betas": betas_sum / (weight.sum() * len(starts)),
         "spread": spread[:n_frames],
     }
+    if getattr(model, "refinement", None) is not None:  # --refine: the blended sequence, every frame once
+        from livehps.models.refine import refine_sequence
+
+        blended["rotmat"], blended["pelvis"], blended["betas"] = refine_sequence(
+            model.body, blended["rotmat"], blended["pelvis"], blended["betas"],
+            target_sum[:n_frames] / weight_sum[:n_frames, None, None], (points + loc[:, None])[:n_frames],
+            model.refinement,
+        )  # fmt: skip
+    return blended

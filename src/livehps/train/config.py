@@ -54,6 +54,9 @@ class TrainConfig:
     grad_clip: float = 1.0
     bf16: bool = False  # autocast matmuls to bfloat16 (CPU and GPU)
     joint_loss: str = "squared"  # beyond the paper: "euclidean" scores the joint terms by distance (losses.py)
+    # beyond the paper: the KPO and solver joint terms also score acceleration, at this share of
+    # their weight (losses.LossWeights.acceleration; 0: the paper)
+    accel_loss: float = 0.0
     vertex_stride: int = 1  # vertex loss on every k-th vertex (1 = all, the paper; >1 a cheaper CPU estimate)
     # frozen modules' outputs (the teacher's feature, the solver's inputs) computed once per stage
     # for every training window instead of at every step (train/loop.frozen_outputs)

@@ -336,7 +336,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     if world_size > 1:
         wrapped = nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)
     writer = SummaryWriter(out / "tensorboard") if rank == 0 else None
-    weights = LossWeights(joint_error=config.joint_loss)
+    weights = LossWeights(joint_error=config.joint_loss, acceleration=config.accel_loss)
     throughput = Throughput(peak_flops(torch.bfloat16 if config.bf16 else torch.float32))
     total = sum(stage.steps for stage in config.stages)
     last: dict[str, float] = {}

@@ -30,10 +30,16 @@ class LossWeights:
     # beyond the paper: "squared" (the paper's L2 loss) or "euclidean" (the per-joint distance, J Err's
     # own measure) for the joint terms of the tracker, the KPO and the solver (TrainConfig.joint_loss)
     joint_error: str = "squared"
+    # beyond the paper: the KPO's and the solver's joint terms also score the joints' second
+    # differences over time (acceleration, m per frame^2), at this share of each term's own weight
+    # (0: the paper; TrainConfig.accel_loss)
+    acceleration: float = 0.0
 
     def __post_init__(self) -> None:
         if self.joint_error not in ("squared", "euclidean"):
             raise ValueError(f"joint loss {self.joint_error!r}: use squared or euclidean")
+        if self.acceleration < 0:
+            raise ValueError(f"acceleration loss weight {self.acceleration}: must be >= 0")
 
 
 def masked_mean(values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -65,6 +71,21 @@ def joint_error(prediction: torch.Tensor, target: torch.Tensor, weights: LossWei
     if weights.joint_error == "euclidean":
         return joint_distance(prediction, target)
     return sse(prediction, target, 2)
+
+
+def second_difference(joints: torch.Tensor) -> torch.Tensor:
+    """(B, L, J, 3) -> (B, L - 2, J, 3): x(t+1) - 2 x(t) + x(t-1), metres per frame^2."""
+    return joints[:, 2:] - 2 * joints[:, 1:-1] + joints[:, :-2]
+
+
+def joint_terms(prediction: torch.Tensor, target: torch.Tensor, weights: LossWeights) -> torch.Tensor:
+    """A joint term (B, L, J, 3), plus its acceleration share when ``weights.acceleration`` > 0."""
+    error = joint_error(prediction, target, weights)
+    if weights.acceleration and prediction.shape[1] > 2:
+        error = error + weights.acceleration * joint_error(
+            second_difference(prediction), second_difference(target), weights
+        )
+    return error
 
 
 def distillation(teacher_feature: torch.Tensor, student_feature: torch.Tensor,
@@ -114,13 +135,13 @@ def network_losses(
                 out["velocity_translation"][:, :-1], velocity_t, 1
             )
     if "kpo" in terms and ("velocity" in out or "joints_refined" in out):
-        losses["kpo_joints"] = weights.kpo_joints * joint_error(out["joints_kpo"], batch["joints"], weights)
+        losses["kpo_joints"] = weights.kpo_joints * joint_terms(out["joints_kpo"], batch["joints"], weights)
         losses["kpo_translation"] = weights.kpo_translation * sse(out["translation_kpo"], batch["translation"], 1)
     if "smpl" in terms:
         n_joints, n_vertices = out["smpl_joints"].shape[2], out["vertices"].shape[2]
         joint_weight = weights.smpl_joints if weights.smpl_joints is not None else 100.0 / n_joints
         vertex_weight = weights.smpl_vertices if weights.smpl_vertices is not None else 100.0 / n_vertices
-        losses["smpl_joints"] = joint_weight * joint_error(out["smpl_joints"], batch["joints"], weights)
+        losses["smpl_joints"] = joint_weight * joint_terms(out["smpl_joints"], batch["joints"], weights)
         if gt_vertices is not None:
             losses["smpl_vertices"] = vertex_weight * sse(out["vertices"], gt_vertices, 2)
         losses["pose"] = weights.pose * sse(out["rot6d"], batch["rot6d"], 2)
