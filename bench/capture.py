@@ -1,6 +1,6 @@
-"""Capture speed: offline frames/s (target >= 300 for small with ``--no-refine``; >= 30 with ``--refine``, the
-default) and streaming latency per frame at 20 Hz over UDP on localhost with 1 and 2 torch threads (target p99 <= 50
-ms for small; streaming does not refine), small and paper configs.
+"""Capture speed: offline frames/s (target >= 300 for small, the default ``--no-refine``; >= 30 with
+``--refine``) and streaming latency per frame at 20 Hz over UDP on localhost with 1 and 2 torch threads
+(target p99 <= 50 ms for small; streaming does not refine), small and paper configs.
 
 Weights do not change the cost: the networks are freshly initialised unless the shipped
 checkpoint exists (then small uses it, with the shipped human segmenter as capture does by
@@ -114,7 +114,7 @@ def run(name: str, body: BodyModel, frames: list[np.ndarray]) -> None:
         model.use_segmenter(segmenter)
     if name == "small":
         model.refinement = Refinement()
-        print(f"{label} --refine (the default): offline {offline(model, frames):7.1f} frames/s (target >= 30)")
+        print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
         model.refinement = None
     for threads in (1, 2):
         lat = streaming(model, frames[:200] if name == "small" else frames[:60], threads=threads)

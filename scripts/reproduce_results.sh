@@ -114,11 +114,11 @@ $L eval --no-refine --checkpoint "part 8 (shipped)=src/livehps/models/weights/li
 # (steps 1-10 evaluate with --no-refine: their tables were measured before the refinement was the default)
 # 11. the shipped default's part 9 (docs/model.md "Test-time refinement", docs/model_card.md): part 8
 #     trained on with the acceleration term (`default-wide-smooth`, ~60 min on a quiet machine here),
-#     the shipped file; eval with the refinement (the default) and without it (~8 min).
+#     the shipped file; eval with the refinement (--refine) and without it (the default; ~8 min).
 $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part8/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part9" --data "$ETRAIN" --val "$EVAL"
 ship "$D/runs/livehps_pp_part9/checkpoint.pt"  # the shipped file now
-$L eval --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
+$L eval --refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9"
 $L eval --no-refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
   --data "$ETEST" --out "$D/table_part9_no_refine"

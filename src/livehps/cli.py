@@ -33,8 +33,8 @@ RefineOption = Annotated[
     bool,
     typer.Option(
         help="Test-time refinement: fit pose, shape and translation of the whole sequence to the "
-        "network's joints and the points (models/refine.py; on by default: more accurate and smoother, "
-        "~5x slower than --no-refine)."
+        "network's joints and the points (models/refine.py; more accurate and smoother on average, "
+        "~5x slower, and not smooth in its input: off by default)."
     ),  # fmt: skip
 ]
 

@@ -18,7 +18,7 @@ __all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "lo
 def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = REFINE_BY_DEFAULT,
                segment: bool | str | Path = SEGMENT_BY_DEFAULT):  # fmt: skip
     """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode;
-    ``refine``: with test-time refinement of each captured sequence (``models/refine.py``; on by
+    ``refine``: with test-time refinement of each captured sequence (``models/refine.py``; off by
     default, streaming does without it); ``segment``:
     only the points that a human segmenter keeps reach the network (``models/segmenter.py``;
     True: the shipped segmenter, or a segmenter checkpoint's path)."""

@@ -1,4 +1,4 @@
-"""Optional test-time refinement (``--refine``; beyond the paper): gradient steps that fit the SMPL
+"""Optional test-time refinement (``--refine``, off by default; beyond the paper): gradient steps that fit the SMPL
 pose, shape and translation of a whole captured sequence to what the network and the scan say.
 
 It runs once on the sequence after the windows are blended (``windowing.run_windows``): every frame
@@ -23,7 +23,10 @@ import torch
 from livehps.body import BodyModel
 from livehps.rotations import matrix_to_rot6d, rot6d_to_matrix
 
-REFINE_BY_DEFAULT = True  # capture and eval without --refine / --no-refine (measured: docs/model.md)
+# capture and eval without --refine / --no-refine: off. The refinement is more accurate on average
+# (docs/model.md "Test-time refinement") but not smooth in its input: points that differ by rounding
+# (a text export at 1e-6 m, float32 vs float64) can move a sparse frame's answer by more than 1 cm.
+REFINE_BY_DEFAULT = False
 
 
 @dataclass

@@ -67,7 +67,8 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
     weight = window_weights(length, blend)
     rot_sum = np.zeros((total, 24, 3, 3))
     pelvis_sum = np.zeros((total, 3))
-    target_sum = np.zeros((total, 24, 3))  # the KPO's joints: what --refine fits to
+    refining = getattr(model, "refinement", None) is not None
+    target_sum = np.zeros((total, 24, 3))  # the KPO's joints: what --refine fits to (read only then)
     pelvis_sq = np.zeros(total)
     weight_sum = np.zeros(total)
     betas_sum = np.zeros(model.body.n_betas)
@@ -78,12 +79,13 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
         out = model.infer(window_points, window_loc, NO_VERTICES, **(extra(chunk) if extra else {}))
         rotmat = out["rotmat"].double().numpy()
         pelvis = out["translation"].double().numpy()
-        target = out["joints_kpo"].double().numpy()
+        target = out["joints_kpo"].double().numpy() if refining else None
         for k, start in enumerate(chunk):
             span = slice(start, start + length)
             rot_sum[span] += weight[:, None, None, None] * rotmat[k]
             pelvis_sum[span] += weight[:, None] * pelvis[k]
-            target_sum[span] += weight[:, None, None] * target[k]
+            if refining:
+                target_sum[span] += weight[:, None, None] * target[k]
             pelvis_sq[span] += weight * (pelvis[k] ** 2).sum(-1)
             weight_sum[span] += weight
             betas_sum += weight.sum() * out["betas"][k].double().numpy()
@@ -95,7 +97,7 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
         "betas": betas_sum / (weight.sum() * len(starts)),
         "spread": spread[:n_frames],
     }
-    if getattr(model, "refinement", None) is not None:  # --refine: the blended sequence, every frame once
+    if refining:  # --refine: the blended sequence, every frame once
         from livehps.models.refine import refine_sequence
 
         blended["rotmat"], blended["pelvis"], blended["betas"] = refine_sequence(
