@@ -108,10 +108,9 @@ class StreamCapture:
         logits = self.model.segmenter(*window, slice(first, None))
         probability = torch.sigmoid(logits[0]).double().numpy()
         for index in new:
-            frame = slice(pad + index, pad + index + 1)
+            frame, row = slice(pad + index, pad + index + 1), slice(index - new[0], index - new[0] + 1)
             points, loc, valid, _ = keep_human(window_points[frame], window_loc[frame], np.array([self.valid[index]]),
-                                               probability[frame.start - first : frame.stop - first],
-                                               self.model.segmenter.config.threshold)  # fmt: skip
+                                               probability[row], self.model.segmenter.config.threshold)  # fmt: skip
             if not valid[0] and index > 0:  # nothing kept: hold the previous frame's position
                 loc = self.segmented[index - 1][1][None]
             self.segmented[index] = (points[0], loc[0], bool(valid[0]))

@@ -158,8 +158,8 @@ class BodyModelHead(nn.Module):
         out = {key: value.float() for key, value in out.items()}
         if frames is not None:  # per-frame outputs still of the window's length
             length = points.shape[1]
-            out = {key: value[:, frames] if value.dim() > 2 and value.shape[1] == length and key != "feature"
-                   else value for key, value in out.items()}  # fmt: skip
+            out = {key: value[:, frames] if value.dim() > 2 and value.shape[1] == length else value
+                   for key, value in out.items()}  # fmt: skip
         return {
             "pose_axis_angle": matrix_to_axis_angle(out["rotmat"]), "pose_6d": out["rot6d"], "rotmat": out["rotmat"],
             "betas": out["betas"], "trans": out["smpl_trans"], "translation": out["translation_kpo"],
