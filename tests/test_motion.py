@@ -485,6 +485,34 @@ def test_pose_coverage_ignores_place_and_heading_and_matches_brute_force(body32)
     assert np.allclose(results[0].distances_mm, alone.distances_mm)
 
 
+def test_coverage_by_body_half_finds_each_half_in_its_own_clip(body32):
+    """``part="lower"`` / ``"upper"`` compare only that half's joints: a walk whose legs live in one
+    library clip and whose arms and spine live in another is covered exactly half by half (so
+    ``halves`` is 0) but not as a whole."""
+    import dataclasses
+
+    from livehps.motion import coverage
+
+    walk = locomotion(0, body32, seconds=3, fps=10.0)
+    other = random_clip(walk.n_frames, fps=10.0, seed=4)
+    legs = [j for j in coverage.LOWER_BODY if j]  # the root (0) stays the walk's in both library clips
+    arms = [j for j in range(1, 24) if j not in legs]
+    walk_legs = walk.poses.copy()
+    walk_legs[:, arms] = other.poses[:, arms]
+    walk_arms = walk.poses.copy()
+    walk_arms[:, legs] = other.poses[:, legs]
+    library = [dataclasses.replace(walk, poses=walk_legs, name="legs"),
+               dataclasses.replace(walk, poses=walk_arms, name="arms")]  # fmt: skip
+    (lower,) = coverage.coverage(library, [walk], body32, part="lower")
+    (upper,) = coverage.coverage(library, [walk], body32, part="upper")
+    (whole,) = coverage.coverage(library, [walk], body32)
+    assert lower.distances_mm.max() < 1e-3 and upper.distances_mm.max() < 1e-3
+    assert coverage.halves(lower, upper).distances_mm.max() < 1e-3
+    assert whole.median_mm > 30.0
+    with pytest.raises(ValueError, match="unknown body part"):
+        coverage.coverage(library, [walk], body32, part="arms")
+
+
 def test_contact_grounding_keeps_the_feet_on_the_floor_despite_a_low_frame(body32):
     """One crouch or capture glitch below the feet (3 frames dropped by 16 cm, as the boxing clip
     the issue found): grounding on the lowest vertex floats every other frame by 16 cm; grounding

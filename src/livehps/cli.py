@@ -187,6 +187,13 @@ def motion_coverage(
         ),
     ] = "",  # fmt: skip
     fps: Annotated[float, typer.Option(help="Rate both are compared at (Hz).")] = 10.0,
+    part: Annotated[
+        str,
+        typer.Option(
+            help="Joints compared: all, lower (pelvis, legs), upper (spine, head, arms), or halves "
+            "(each half from its own nearest frame: what layering upper over lower bodies could reach)."
+        ),
+    ] = "all",  # fmt: skip
     body_model: BodyModelOption = None,
 ) -> None:
     """Pose coverage: each frame's distance to the nearest library frame (mean per-joint error on
@@ -197,20 +204,28 @@ def motion_coverage(
     from livehps.motion.catalogue import library_clips, user_clips
     from livehps.synth.run import clip_group
 
-    body = _load_body(body_model)
-    shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday)
-    results = []
-    if clips:
-        results += coverage.coverage(shipped, user_clips(list(clips), body, with_mirrors=False), body, fps)
-    if leave_one_out:
-        names = [clip.name for clip in shipped if fnmatch(clip.name, leave_one_out)]
-        if not names:
-            typer.echo(f"error: no library clip matches {leave_one_out!r}", err=True)
-            raise typer.Exit(2)
-        results += coverage.leave_one_out(shipped, names, body, clip_group, fps)
-    if not results:
+    if part not in (*coverage.BODY_PARTS, "halves"):
+        typer.echo(f"error: unknown --part {part!r}; one of {', '.join(coverage.BODY_PARTS)}, halves", err=True)
+        raise typer.Exit(2)
+    if not clips and not leave_one_out:
         typer.echo("error: give --clips or --leave-one-out", err=True)
         raise typer.Exit(2)
+    body = _load_body(body_model)
+    shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday)
+    queries = user_clips(list(clips), body, with_mirrors=False) if clips else []
+    names = [clip.name for clip in shipped if fnmatch(clip.name, leave_one_out)] if leave_one_out else []
+    if leave_one_out and not names:
+        typer.echo(f"error: no library clip matches {leave_one_out!r}", err=True)
+        raise typer.Exit(2)
+
+    def scored(joints: str) -> list:
+        found = coverage.coverage(shipped, queries, body, fps, joints) if queries else []
+        return found + (coverage.leave_one_out(shipped, names, body, clip_group, fps, joints) if names else [])
+
+    if part == "halves":
+        results = [coverage.halves(lower, upper) for lower, upper in zip(scored("lower"), scored("upper"), strict=True)]
+    else:
+        results = scored(part)
     frames = sum(clip.n_frames for clip in shipped)
     typer.echo(f"library: {len(shipped)} clips ({frames} frames at their own rates); distances in mm")
     typer.echo(f"{'clip':32s} {'frames':>6s} {'median':>7s} {'p90':>7s} {'>100mm':>7s}")

@@ -5,6 +5,9 @@ default body (zero betas) after removing the pelvis position and the heading (th
 body's facing direction): a pose is covered when the library holds the same articulation and tilt,
 wherever and whichever way the person stood. ``leave_one_out`` judges a library by clips that it
 holds: each clip against all the others except its own group (its mirror, its speed variants).
+``part`` restricts the distance to the joints of one half of the body (``BODY_PARTS``), so that a
+gap shows where it lies, and the two halves bound what layering one clip's upper body over another
+clip's lower body could cover.
 """
 
 from __future__ import annotations
@@ -21,6 +24,13 @@ from livehps.motion.clip import MotionClip
 from livehps.motion.ops import resample
 
 CANDIDATES = 16  # nearest neighbours in the flat 72-d space, re-ranked by the mean per-joint distance
+# SMPL joint indices: the pelvis, legs and feet; the spine, head, collars, arms and hands
+LOWER_BODY = (0, 1, 2, 4, 5, 7, 8, 10, 11)
+BODY_PARTS: dict[str, tuple[int, ...]] = {
+    "all": tuple(range(24)),
+    "lower": LOWER_BODY,
+    "upper": tuple(j for j in range(24) if j not in LOWER_BODY),
+}
 
 
 @dataclass
@@ -66,16 +76,22 @@ def pose_features(clip: MotionClip, body: BodyModel, fps: float = 10.0) -> np.nd
 
 
 class Library:
-    """The pose features of a set of clips, searchable for each query frame's nearest pose."""
+    """The pose features of a set of clips, searchable for each query frame's nearest pose over
+    the joints of ``part`` (``BODY_PARTS``)."""
 
-    def __init__(self, features: list[np.ndarray]):
-        self.features = np.concatenate(features) if features else np.zeros((0, 24, 3))
-        if not len(self.features):
+    def __init__(self, features: list[np.ndarray], part: str = "all"):
+        if part not in BODY_PARTS:
+            raise ValueError(f"unknown body part {part!r}; one of {', '.join(BODY_PARTS)}")
+        self.joints = list(BODY_PARTS[part])
+        stacked = np.concatenate(features) if features else np.zeros((0, 24, 3))
+        if not len(stacked):
             raise ValueError("an empty motion library covers nothing")
+        self.features = stacked[:, self.joints]
         self.tree = cKDTree(self.features.reshape(len(self.features), -1))
 
     def nearest_mm(self, query: np.ndarray) -> np.ndarray:
         """(T,) mean per-joint distance (mm) of each query frame (T, 24, 3) to its nearest library frame."""
+        query = query[:, self.joints]
         k = min(CANDIDATES, len(self.features))
         _, index = self.tree.query(query.reshape(len(query), -1), k=k)
         index = index.reshape(len(query), k)
@@ -83,14 +99,15 @@ class Library:
         return 1000.0 * per_joint.min(1)
 
 
-def coverage(library: list[MotionClip], clips: list[MotionClip], body: BodyModel, fps: float = 10.0) -> list[Coverage]:
+def coverage(library: list[MotionClip], clips: list[MotionClip], body: BodyModel, fps: float = 10.0,
+             part: str = "all") -> list[Coverage]:  # fmt: skip
     """Each of ``clips`` against the whole ``library``."""
-    index = Library([pose_features(clip, body, fps) for clip in library])
+    index = Library([pose_features(clip, body, fps) for clip in library], part)
     return [Coverage(clip.name, index.nearest_mm(pose_features(clip, body, fps))) for clip in clips]
 
 
 def leave_one_out(library: list[MotionClip], queries: list[str], body: BodyModel, group_of,
-                  fps: float = 10.0) -> list[Coverage]:  # fmt: skip
+                  fps: float = 10.0, part: str = "all") -> list[Coverage]:  # fmt: skip
     """Each library clip named in ``queries`` against the library without its group
     (``group_of(name) -> group``: its mirror and speed variants); one result per group."""
     features = [pose_features(clip, body, fps) for clip in library]
@@ -101,8 +118,17 @@ def leave_one_out(library: list[MotionClip], queries: list[str], body: BodyModel
             continue
         scored.add(group)
         others = [f for f, g in zip(features, groups, strict=True) if g != group]
-        results.append(Coverage(clip.name, Library(others).nearest_mm(feature)))
+        results.append(Coverage(clip.name, Library(others, part).nearest_mm(feature)))
     return results
+
+
+def halves(lower: Coverage, upper: Coverage) -> Coverage:
+    """Per frame, the mean per-joint distance when each half of the body comes from its own nearest
+    library frame (``lower`` and ``upper`` from ``part="lower"`` / ``"upper"``): roughly what a
+    library that layered every clip's upper body over every clip's lower body would reach."""
+    n_lower, n_upper = len(BODY_PARTS["lower"]), len(BODY_PARTS["upper"])
+    combined = (n_lower * lower.distances_mm + n_upper * upper.distances_mm) / (n_lower + n_upper)
+    return Coverage(lower.name, combined)
 
 
 def summary(results: list[Coverage]) -> dict[str, float]:
