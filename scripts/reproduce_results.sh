@@ -122,3 +122,16 @@ $L eval --refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/liveh
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9"
 $L eval --no-refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
   --data "$ETEST" --out "$D/table_part9_no_refine"
+
+# 12. the second segmenter (docs/model.md "The second segmenter"): the same segmenter trained three
+#     times as long (`segmenter-long`, ~47 min here), chosen on noisemotion/val and on val64 (64
+#     sequences of the validation clips, the first 16 noisemotion/val's; 2 min) against the first,
+#     then shipped; part 9 (trained behind the first) behind it on the test splits (~5 min).
+$L synth --config noisemotion --everyday 120 --clips "$CMU" --sequences val=64 --out "$D/val64"
+$L train-segmenter --config segmenter-long --out "$D/runs/segmenter2" --data "$ETRAIN" --val "$EVAL"
+$L eval --no-refine --segmenter "$D/runs/segmenter2/segmenter.pt" --checkpoint "part 9=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_segmenter2_val"
+cp "$D/runs/segmenter2/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
+cp "$D/runs/segmenter2/segmenter.pt.sha256" src/livehps/models/weights/segmenter_small.pt.sha256
+$L eval --no-refine --checkpoint "part 9 + segmenter 2 (shipped)=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9_segmenter2"

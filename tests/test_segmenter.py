@@ -144,5 +144,45 @@ def test_the_shipped_segmenter_keeps_the_person_and_drops_most_of_the_rest(split
     data = labelled_frames([str(split_path)])
     scores = segmentation_scores(load_segmenter(), data)
     human_share = data.human[data.valid].mean()
-    # measured 2026-12-17: precision 0.96, recall 0.98, 12 % of the rest kept on noisemotion/val
+    # measured 2026-12-18 (the second segmenter): precision 0.97, recall 0.98, 9 % of the rest kept on noisemotion/val
     assert scores["recall"] > 0.9 and scores["noise_kept"] < 0.4 and scores["iou"] > human_share + 0.05
+
+
+def test_motion_features_tell_what_stands_still_from_what_moves():
+    """``frame_motion``: a wall sampled anew each frame (its points shuffled, the crop's centre
+    moving with the person) is a sample spacing from itself in the neighbouring frames; points that
+    moved 10 cm score 10 cm; the window's ends borrow their one neighbour; a single frame gets 0."""
+    from livehps.models.segmenter import MOTION_CLAMP_M, frame_motion
+
+    rng = np.random.default_rng(0)
+    wall = np.stack([np.full(64, 3.0), rng.uniform(-1, 1, 64), rng.uniform(0, 2, 64)], -1)  # x = 3 m
+    walker = np.stack([np.zeros(64), rng.uniform(-0.2, 0.2, 64), rng.uniform(0, 1.8, 64)], -1)
+    frames, locs = [], []
+    for t in range(4):
+        world = np.concatenate([wall[rng.permutation(64)], walker + [0.1 * t, 0.0, 0.0]])
+        locs.append(world.mean(0))
+        frames.append(world - locs[-1])
+    points = torch.as_tensor(np.stack(frames)[None], dtype=torch.float32)
+    loc = torch.as_tensor(np.stack(locs)[None], dtype=torch.float32)
+    metres = frame_motion(points, loc)[0] * MOTION_CLAMP_M  # (4, 128, 2)
+    assert metres[:, :64].abs().max() < 1e-3  # the wall: the same points, in another order
+    # the walker moved 10 cm along x each frame; its nearest earlier point is at most 10 cm away
+    assert 0.02 < metres[1:, 64:, 0].mean() <= 0.1 + 1e-3
+    assert torch.equal(metres[0, :, 0], metres[0, :, 1]) and torch.equal(metres[-1, :, 0], metres[-1, :, 1])
+    assert frame_motion(points[:, :1], loc[:, :1]).abs().max() == 0
+    far = frame_motion(points, loc + torch.arange(4.0)[None, :, None] * 5)
+    assert torch.allclose(far, torch.ones_like(far))  # 5 m a frame: everything moved, clamped to 1
+
+
+def test_a_segmenter_with_motion_features_streams_the_newest_frame_as_the_whole_window_does():
+    """The streaming fast path (``frames``) gives the newest frame the logits of the whole-window run."""
+    segmenter = HumanSegmenter(SegmenterConfig(point_dims=(8, 16), feature_dim=16, trajectory_dim=4, hidden=8,
+                                               head_dim=8, window=8, motion_features=True)).eval()  # fmt: skip
+    generator = torch.Generator().manual_seed(0)
+    points = torch.randn(2, 8, 32, 3, generator=generator) * 0.3
+    loc = torch.randn(2, 8, 3, generator=generator)
+    with torch.no_grad():
+        whole = segmenter(points, loc)
+        newest = segmenter(points, loc, frames=slice(-1, None))
+    assert newest.shape == (2, 1, 32) and torch.allclose(newest, whole[:, -1:], atol=1e-6)
+    assert segmenter.pointnet.point_layers[0][0].weight.shape[1] == 5  # xyz + the two distances

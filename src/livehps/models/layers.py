@@ -102,13 +102,15 @@ class TNet(nn.Module):
 
 
 class PointNet(nn.Module):
-    """Per-frame PointNet: (N, P, 3) points -> per-point features (N, P, C) and a global (N, F) one."""
+    """Per-frame PointNet: (N, P, in_dim) points (xyz, then any per-point features) -> per-point
+    features (N, P, C) and a global (N, F) one."""
 
-    def __init__(self, point_dims: tuple[int, ...], feature_dim: int, input_transforms: bool = False):
+    def __init__(self, point_dims: tuple[int, ...], feature_dim: int, input_transforms: bool = False,
+                 in_dim: int = 3):  # fmt: skip
         super().__init__()
-        self.input_transform = TNet(3) if input_transforms else None
+        self.input_transform = TNet(in_dim) if input_transforms else None
         self.feature_transform = TNet(point_dims[0]) if input_transforms else None
-        dims = [3, *point_dims]
+        dims = [in_dim, *point_dims]
         self.point_layers = nn.ModuleList(pointwise(a, b) for a, b in zip(dims[:-1], dims[1:], strict=True))
         self.global_layer = pointwise(dims[-1], feature_dim, activation=False)
         self.point_dim = dims[-1]

@@ -44,6 +44,9 @@ class SegmenterConfig:
     head_dim: int = 64
     window: int = 32  # frames per window (the network's L)
     threshold: float = 0.5  # human probability at or above which a point is kept
+    # beyond xyz, each point's distance to the nearest point of the previous and of the next frame
+    # (world frame): what stands still (boxes, walls, furniture) against what moves (``frame_motion``)
+    motion_features: bool = False
 
 
 def segmenter_config(name_or_path: str) -> SegmenterConfig:
@@ -54,7 +57,7 @@ class HumanSegmenter(nn.Module):
     def __init__(self, config: SegmenterConfig):
         super().__init__()
         self.config = config
-        self.pointnet = PointNet(config.point_dims, config.feature_dim)
+        self.pointnet = PointNet(config.point_dims, config.feature_dim, in_dim=5 if config.motion_features else 3)
         self.trajectory = mlp([3, config.trajectory_dim, config.trajectory_dim], final_activation=True)
         self.temporal = nn.GRU(config.feature_dim + config.trajectory_dim, config.hidden, batch_first=True,
                                bidirectional=True)  # fmt: skip
@@ -66,9 +69,11 @@ class HumanSegmenter(nn.Module):
         ``frames``: those frames' logits only (B, L', P) (every frame still informs the context)."""
         batch, length, n_points, _ = points.shape
         rotation = yaw_matrix(-sensor_yaw(loc))
-        points_sensor = rotate_points(points, rotation)
+        inputs = rotate_points(points, rotation)
+        if self.config.motion_features:
+            inputs = torch.cat([inputs, frame_motion(points, loc)], -1)
         trajectory = rotate_points(loc - loc[:, :1], rotation)
-        per_point, frame_feature = self.pointnet(points_sensor.reshape(batch * length, n_points, 3))
+        per_point, frame_feature = self.pointnet(inputs.reshape(batch * length, n_points, -1))
         context, _ = self.temporal(torch.cat([frame_feature.view(batch, length, -1), self.trajectory(trajectory)], -1))
         per_point = per_point.view(batch, length, n_points, -1)
         if frames is not None:
@@ -76,6 +81,33 @@ class HumanSegmenter(nn.Module):
         context = context[:, :, None].expand(-1, -1, n_points, -1)
         hidden = apply_pointwise(self.head, torch.cat([per_point, context], -1))
         return self.logit(hidden)[..., 0]
+
+
+MOTION_CLAMP_M = 0.5  # farther than this counts as "moved"; the features are scaled to [0, 1]
+
+
+@torch.no_grad()
+def frame_motion(points: torch.Tensor, loc: torch.Tensor) -> torch.Tensor:
+    """points (B, L, P, 3) centred per frame, loc (B, L, 3) -> (B, L, P, 2): each point's distance
+    (clamped at ``MOTION_CLAMP_M``, divided by it) to the nearest point of the previous frame and
+    of the next, in the world (sensor) frame. A window's first frame takes its next frame's
+    distance for the previous one, its last frame (the newest, when streaming) the reverse.
+    A static object's points lie on the surface seen a frame earlier (a sample spacing away), a
+    moving person's do not; a frame alone (L = 1) gets zeros."""
+    batch, length, n_points, _ = points.shape
+    if length == 1:
+        return points.new_zeros(batch, 1, n_points, 2)
+    # the earlier frame moved into the later one's centred frame: small coordinates keep cdist's
+    # matrix-product form exact to ~0.1 mm (world coordinates 20 m out cost it ~7 mm in float32)
+    shift = (loc[:, :-1] - loc[:, 1:])[:, :, None]
+    later = points[:, 1:].reshape(-1, n_points, 3)
+    earlier = (points[:, :-1] + shift).reshape(-1, n_points, 3)
+    distance = torch.cdist(later, earlier)  # (B (L - 1), P later, P earlier)
+    to_previous = distance.amin(-1).view(batch, length - 1, n_points)  # frames 1 .. L-1
+    to_next = distance.amin(-2).view(batch, length - 1, n_points)  # frames 0 .. L-2
+    previous = torch.cat([to_next[:, :1], to_previous], 1)
+    following = torch.cat([to_next, to_previous[:, -1:]], 1)
+    return torch.stack([previous, following], -1).clamp(max=MOTION_CLAMP_M) / MOTION_CLAMP_M
 
 
 def save_segmenter(path: Path, segmenter: HumanSegmenter, extra: dict | None = None) -> Path:
