@@ -123,15 +123,20 @@ $L eval --refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/liveh
 $L eval --no-refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
   --data "$ETEST" --out "$D/table_part9_no_refine"
 
-# 12. the second segmenter (docs/model.md "The second segmenter"): the same segmenter trained three
-#     times as long (`segmenter-long`, ~47 min here), chosen on noisemotion/val and on val64 (64
-#     sequences of the validation clips, the first 16 noisemotion/val's; 2 min) against the first,
-#     then shipped; part 9 (trained behind the first) behind it on the test splits (~5 min).
+# 12. the second and third segmenters (docs/model.md "The second and third segmenters"): the first
+#     trained three times as long (`segmenter-long`, ~47 min here), then with per-point motion
+#     features (`segmenter-motion`, ~48 min), each chosen on noisemotion/val and on val64 (64
+#     sequences of the validation clips, the first 16 noisemotion/val's; 2 min) against the one
+#     before; the third is shipped; part 9 (trained behind the first) behind each on the test
+#     splits (~5 min each).
 $L synth --config noisemotion --everyday 120 --clips "$CMU" --sequences val=64 --out "$D/val64"
 $L train-segmenter --config segmenter-long --out "$D/runs/segmenter2" --data "$ETRAIN" --val "$EVAL"
-$L eval --no-refine --segmenter "$D/runs/segmenter2/segmenter.pt" --checkpoint "part 9=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_segmenter2_val"
-cp "$D/runs/segmenter2/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
-cp "$D/runs/segmenter2/segmenter.pt.sha256" src/livehps/models/weights/segmenter_small.pt.sha256
-$L eval --no-refine --checkpoint "part 9 + segmenter 2 (shipped)=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9_segmenter2"
+$L train-segmenter --config segmenter-motion --out "$D/runs/segmenter3" --data "$ETRAIN" --val "$EVAL"
+for S in 2 3; do
+  $L eval --no-refine --segmenter "$D/runs/segmenter$S/segmenter.pt" --checkpoint "part 9 + segmenter $S=src/livehps/models/weights/livehps_pp_small.pt" \
+    --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_segmenter${S}_val"
+  $L eval --no-refine --segmenter "$D/runs/segmenter$S/segmenter.pt" --checkpoint "part 9 + segmenter $S=src/livehps/models/weights/livehps_pp_small.pt" \
+    --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9_segmenter$S"
+done
+cp "$D/runs/segmenter3/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
+cp "$D/runs/segmenter3/segmenter.pt.sha256" src/livehps/models/weights/segmenter_small.pt.sha256

@@ -98,7 +98,7 @@ def frame_motion(points: torch.Tensor, loc: torch.Tensor) -> torch.Tensor:
     if length == 1:
         return points.new_zeros(batch, 1, n_points, 2)
     # the earlier frame moved into the later one's centred frame: small coordinates keep cdist's
-    # matrix-product form exact to ~0.1 mm (world coordinates 20 m out cost it ~7 mm in float32)
+    # matrix-product form within ~0.5 mm (world coordinates 20 m out cost it ~7 mm in float32)
     shift = (loc[:, :-1] - loc[:, 1:])[:, :, None]
     later = points[:, 1:].reshape(-1, n_points, 3)
     earlier = (points[:, :-1] + shift).reshape(-1, n_points, 3)
