@@ -12,7 +12,9 @@ Per frame a PointNet (per-point features and a max-pooled frame feature), the fr
 the trajectory of Loc through a bidirectional GRU over the window (a person moves coherently, a
 box does not; a passer-by comes and goes), then a per-point head on [point feature, window
 context] -> one logit per point. Like the network it runs in the sensor frame (``frames.py``):
-the window rotated about the vertical by minus the azimuth of its mean Loc.
+the window rotated about the vertical by minus the azimuth of its mean Loc. With
+``motion_features`` (the shipped segmenter) each point also carries its distance to the nearest
+point of the previous and the next frame (``frame_motion``): what stands still is not the person.
 """
 
 from __future__ import annotations
