@@ -488,7 +488,7 @@ def test_pose_coverage_ignores_place_and_heading_and_matches_brute_force(body32)
 def test_coverage_by_body_half_finds_each_half_in_its_own_clip(body32):
     """``part="lower"`` / ``"upper"`` compare only that half's joints: a walk whose legs live in one
     library clip and whose arms and spine live in another is covered exactly half by half (so
-    ``halves`` is 0) but not as a whole."""
+    ``"halves"`` is 0) but not as a whole."""
     import dataclasses
 
     from livehps.motion import coverage
@@ -507,7 +507,8 @@ def test_coverage_by_body_half_finds_each_half_in_its_own_clip(body32):
     (upper,) = coverage.coverage(library, [walk], body32, part="upper")
     (whole,) = coverage.coverage(library, [walk], body32)
     assert lower.distances_mm.max() < 1e-3 and upper.distances_mm.max() < 1e-3
-    assert coverage.halves(lower, upper).distances_mm.max() < 1e-3
+    (halves,) = coverage.coverage(library, [walk], body32, part="halves")
+    assert halves.distances_mm.max() < 1e-3
     assert whole.median_mm > 30.0
     with pytest.raises(ValueError, match="unknown body part"):
         coverage.coverage(library, [walk], body32, part="arms")

@@ -204,8 +204,8 @@ def motion_coverage(
     from livehps.motion.catalogue import library_clips, user_clips
     from livehps.synth.run import clip_group
 
-    if part not in (*coverage.BODY_PARTS, "halves"):
-        typer.echo(f"error: unknown --part {part!r}; one of {', '.join(coverage.BODY_PARTS)}, halves", err=True)
+    if part not in coverage.PARTS:
+        typer.echo(f"error: unknown --part {part!r}; one of {', '.join(coverage.PARTS)}", err=True)
         raise typer.Exit(2)
     if not clips and not leave_one_out:
         typer.echo("error: give --clips or --leave-one-out", err=True)
@@ -217,15 +217,9 @@ def motion_coverage(
     if leave_one_out and not names:
         typer.echo(f"error: no library clip matches {leave_one_out!r}", err=True)
         raise typer.Exit(2)
-
-    def scored(joints: str) -> list:
-        found = coverage.coverage(shipped, queries, body, fps, joints) if queries else []
-        return found + (coverage.leave_one_out(shipped, names, body, clip_group, fps, joints) if names else [])
-
-    if part == "halves":
-        results = [coverage.halves(lower, upper) for lower, upper in zip(scored("lower"), scored("upper"), strict=True)]
-    else:
-        results = scored(part)
+    results = coverage.coverage(shipped, queries, body, fps, part) if queries else []
+    if names:
+        results += coverage.leave_one_out(shipped, names, body, clip_group, fps, part)
     frames = sum(clip.n_frames for clip in shipped)
     typer.echo(f"library: {len(shipped)} clips ({frames} frames at their own rates); distances in mm")
     typer.echo(f"{'clip':32s} {'frames':>6s} {'median':>7s} {'p90':>7s} {'>100mm':>7s}")

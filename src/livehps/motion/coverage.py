@@ -6,8 +6,8 @@ body's facing direction): a pose is covered when the library holds the same arti
 wherever and whichever way the person stood. ``leave_one_out`` judges a library by clips that it
 holds: each clip against all the others except its own group (its mirror, its speed variants).
 ``part`` restricts the distance to the joints of one half of the body (``BODY_PARTS``), so that a
-gap shows where it lies, and the two halves bound what layering one clip's upper body over another
-clip's lower body could cover.
+gap shows where it lies; ``"halves"`` takes each half from its own nearest frame, roughly what
+layering one clip's upper body over another clip's lower body could cover.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ BODY_PARTS: dict[str, tuple[int, ...]] = {
     "lower": LOWER_BODY,
     "upper": tuple(j for j in range(24) if j not in LOWER_BODY),
 }
+PARTS = (*BODY_PARTS, "halves")
 
 
 @dataclass
@@ -77,20 +78,25 @@ def pose_features(clip: MotionClip, body: BodyModel, fps: float = 10.0) -> np.nd
 
 class Library:
     """The pose features of a set of clips, searchable for each query frame's nearest pose over
-    the joints of ``part`` (``BODY_PARTS``)."""
+    the joints of ``part`` (``BODY_PARTS``), or each half of the body on its own (``"halves"``)."""
 
     def __init__(self, features: list[np.ndarray], part: str = "all"):
-        if part not in BODY_PARTS:
-            raise ValueError(f"unknown body part {part!r}; one of {', '.join(BODY_PARTS)}")
-        self.joints = list(BODY_PARTS[part])
+        if part not in PARTS:
+            raise ValueError(f"unknown body part {part!r}; one of {', '.join(PARTS)}")
         stacked = np.concatenate(features) if features else np.zeros((0, 24, 3))
         if not len(stacked):
             raise ValueError("an empty motion library covers nothing")
-        self.features = stacked[:, self.joints]
-        self.tree = cKDTree(self.features.reshape(len(self.features), -1))
+        self.halves = [Library([stacked], "lower"), Library([stacked], "upper")] if part == "halves" else None
+        if self.halves is None:
+            self.joints = list(BODY_PARTS[part])
+            self.features = stacked[:, self.joints]
+            self.tree = cKDTree(self.features.reshape(len(self.features), -1))
 
     def nearest_mm(self, query: np.ndarray) -> np.ndarray:
-        """(T,) mean per-joint distance (mm) of each query frame (T, 24, 3) to its nearest library frame."""
+        """(T,) mean per-joint distance (mm) of each query frame (T, 24, 3) to its nearest library
+        frame; for ``"halves"`` the mean over all 24 joints, each half matched on its own."""
+        if self.halves is not None:
+            return sum(len(half.joints) * half.nearest_mm(query) for half in self.halves) / 24
         query = query[:, self.joints]
         k = min(CANDIDATES, len(self.features))
         _, index = self.tree.query(query.reshape(len(query), -1), k=k)
@@ -120,15 +126,6 @@ def leave_one_out(library: list[MotionClip], queries: list[str], body: BodyModel
         others = [f for f, g in zip(features, groups, strict=True) if g != group]
         results.append(Coverage(clip.name, Library(others, part).nearest_mm(feature)))
     return results
-
-
-def halves(lower: Coverage, upper: Coverage) -> Coverage:
-    """Per frame, the mean per-joint distance when each half of the body comes from its own nearest
-    library frame (``lower`` and ``upper`` from ``part="lower"`` / ``"upper"``): roughly what a
-    library that layered every clip's upper body over every clip's lower body would reach."""
-    n_lower, n_upper = len(BODY_PARTS["lower"]), len(BODY_PARTS["upper"])
-    combined = (n_lower * lower.distances_mm + n_upper * upper.distances_mm) / (n_lower + n_upper)
-    return Coverage(lower.name, combined)
 
 
 def summary(results: list[Coverage]) -> dict[str, float]:

@@ -1,4 +1,4 @@
-# The human segmenter, three times the steps of segmenter.yaml (the shipped one since part 9; docs/model.md).
+# The second human segmenter: segmenter.yaml at three times the steps (docs/model.md "The second and third segmenters").
 model: segmenter-small
 batch_size: 16
 steps: 7200
