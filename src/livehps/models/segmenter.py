@@ -86,6 +86,7 @@ class HumanSegmenter(nn.Module):
 
 
 MOTION_CLAMP_M = 0.5  # farther than this counts as "moved"; the features are scaled to [0, 1]
+MOTION_CHUNK = 64  # frame pairs per cdist: 64 x 256 x 256 distances, 16 MB
 
 
 @torch.no_grad()
@@ -104,9 +105,13 @@ def frame_motion(points: torch.Tensor, loc: torch.Tensor) -> torch.Tensor:
     shift = (loc[:, :-1] - loc[:, 1:])[:, :, None]
     later = points[:, 1:].reshape(-1, n_points, 3)
     earlier = (points[:, :-1] + shift).reshape(-1, n_points, 3)
-    distance = torch.cdist(later, earlier)  # (B (L - 1), P later, P earlier)
-    to_previous = distance.amin(-1).view(batch, length - 1, n_points)  # frames 1 .. L-1
-    to_next = distance.amin(-2).view(batch, length - 1, n_points)  # frames 0 .. L-2
+    to_previous, to_next = [], []
+    for first in range(0, len(later), MOTION_CHUNK):  # a batch's (B (L - 1), P, P) distances at once: 130 MB
+        distance = torch.cdist(later[first : first + MOTION_CHUNK], earlier[first : first + MOTION_CHUNK])
+        to_previous.append(distance.amin(-1))  # each later point to the earlier frame
+        to_next.append(distance.amin(-2))  # each earlier point to the later frame
+    to_previous = torch.cat(to_previous).view(batch, length - 1, n_points)  # frames 1 .. L-1
+    to_next = torch.cat(to_next).view(batch, length - 1, n_points)  # frames 0 .. L-2
     previous = torch.cat([to_next[:, :1], to_previous], 1)
     following = torch.cat([to_next, to_previous[:, -1:]], 1)
     return torch.stack([previous, following], -1).clamp(max=MOTION_CLAMP_M) / MOTION_CLAMP_M
