@@ -575,16 +575,18 @@ def test_training_starts_from_given_weights(tmp_path, sequences, body32):
 
 
 def test_widened_tracker_computes_the_same_and_trains_apart(tmp_path, sequences, body32):
-    """Net2WiderNet (models/widen.py): a trained network widened in its per-point layers, GRU and
-    joints decoder gives the same outputs (eval and training mode, every intermediate); ``start_from``
-    widens a narrower file; after one optimiser step the copied units differ (the random shares break
-    the symmetry); narrowing and a change of depth are refused."""
+    """Net2WiderNet (models/widen.py): a trained network widened in its per-point layers, pooled
+    feature, GRU and joints decoder gives the same outputs (eval and training mode, every
+    intermediate); ``start_from`` widens a narrower file; after one optimiser step the copied units
+    differ (the random shares break the symmetry); narrowing and a change of depth are refused."""
     from livehps.models.widen import widened_state
     from livehps.train.loop import start_from
 
     torch.manual_seed(0)
     narrow = small(window=8, feature_dim=64, attention_dim=16, use_guidance=True)
-    wide = dataclasses.replace(narrow, name="wide", point_dims=(40, 80), tracker_hidden=48, decoder_dims=(64, 40))
+    wide = dataclasses.replace(
+        narrow, name="wide", point_dims=(40, 80), global_dim=96, tracker_hidden=48, decoder_dims=(64, 40)
+    )
     model = build_model("livehps++", narrow, body=body32)
     for module in model.modules():  # BatchNorm statistics unlike the defaults, so copying them is tested
         if isinstance(module, torch.nn.BatchNorm1d):

@@ -84,7 +84,7 @@ class LIP(BodyModelHead):
         self.config = config
         self.body = body or BodyModel()
         self.tracker = BodyTracker(config, use_trajectory=False)
-        self.imu = mlp([4 * 12, config.feature_dim, config.feature_dim])
+        self.imu = mlp([4 * 12, config.feature_dim, config.pooled_dim])
         self.rotation = SolverBlock(config, 6, pooled=False)
         self.shape = SolverBlock(config, self.body.n_betas, pooled=True)
 

@@ -22,8 +22,8 @@ class BodyTracker(nn.Module):
         super().__init__()
         width = config.feature_dim
         hidden = config.gru_units
-        self.points = PointNet(config.point_dims, width, config.input_transforms)
-        self.gru = nn.GRU(width, hidden, batch_first=True, bidirectional=True)
+        self.points = PointNet(config.point_dims, config.pooled_dim, config.input_transforms)
+        self.gru = nn.GRU(config.pooled_dim, hidden, batch_first=True, bidirectional=True)
         self.trajectory = (
             mlp([3, config.trajectory_dim, config.trajectory_dim], final_activation=True) if use_trajectory else None
         )

@@ -19,7 +19,8 @@ class ModelConfig:
     window: int = 32  # L, frames per window
     n_points: int = 256
     feature_dim: int = 128  # F (1024 in the paper)
-    point_dims: tuple[int, ...] = (32, 64)  # per-point MLP before the feature_dim layer
+    point_dims: tuple[int, ...] = (32, 64)  # per-point MLP before the max-pooled layer
+    global_dim: int = 0  # the PointNet's max-pooled frame feature (0: feature_dim, the paper's 1024 = F)
     input_transforms: bool = False  # PointNet's 3x3 and 64x64 T-Nets (LiveHPS's tracker has them)
     trajectory_dim: int = 64
     tracker_hidden: int = 0  # GRU units per direction (0: feature_dim / 2, the paper's 512 of 1024)
@@ -47,6 +48,11 @@ class ModelConfig:
     def gru_units(self) -> int:
         """The tracker's GRU units per direction (``tracker_hidden``, else the paper's F / 2)."""
         return self.tracker_hidden or self.feature_dim // 2
+
+    @property
+    def pooled_dim(self) -> int:
+        """The width of the tracker's max-pooled per-frame feature (``global_dim``, else F)."""
+        return self.global_dim or self.feature_dim
 
     @property
     def joint_decoder_dims(self) -> tuple[int, ...]:

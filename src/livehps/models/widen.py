@@ -4,9 +4,10 @@ A layer grows from n to m units by copying units: new unit j repeats old unit ``
 incoming weights, bias and BatchNorm statistics), and every layer that reads it takes the old
 column times a share; the shares of one old unit's copies sum to 1, so each consumer's sum is
 unchanged. The shares are random (not 1/k), so the copies get different gradients and part from
-each other once training goes on. Widens the per-point layers (``point_dims``), the GRU
-(``tracker_hidden``) and the joints decoder (``decoder_dims``) of ``tracker`` (and ``guidance``);
-the rest of the network is copied as it is.
+each other once training goes on. Widens the per-point layers (``point_dims``), the max-pooled
+frame feature (``global_dim``: a copied unit's max is the same max), the GRU (``tracker_hidden``)
+and the joints decoder (``decoder_dims``) of ``tracker`` (and ``guidance``); the rest of the
+network is copied as it is.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import torch
 from livehps.models.config import ModelConfig
 
 State = dict[str, torch.Tensor]
-WIDENABLE = ("point_dims", "tracker_hidden", "decoder_dims")
+WIDENABLE = ("point_dims", "global_dim", "tracker_hidden", "decoder_dims")
 
 
 def _copies(n_old: int, n_new: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
@@ -61,6 +62,12 @@ def widen_tracker(state: State, prefix: str, old: ModelConfig, new: ModelConfig,
         _columns(state, consumer, 0, n_old, source, share)
         if last and point_consumer is not None:
             _columns(state, point_consumer, 3, n_old, source, share)
+    n_old, n_new = old.pooled_dim, new.pooled_dim
+    if n_new != n_old:
+        source, share = _copies(n_old, n_new, generator)
+        _rows(state, _pointwise_keys(f"{prefix}.points.global_layer"), source)
+        for suffix in ("l0", "l0_reverse"):
+            _columns(state, f"{prefix}.gru.weight_ih_{suffix}", 0, n_old, source, share)
     n_old, n_new = old.gru_units, new.gru_units
     if n_new != n_old:
         if f"{prefix}.fusion.0.weight" not in state:
@@ -90,6 +97,8 @@ def widened_state(state: State, old: ModelConfig, new: ModelConfig, seed: int = 
     differ = sorted(k for k in old_values if k not in ignored and old_values[k] != new_values[k])
     if differ:
         raise ValueError(f"only {list(WIDENABLE)} can be widened; the configs also differ in {differ}")
+    if old.pooled_dim != new.pooled_dim and "imu.0.weight" in state:
+        raise ValueError("global_dim cannot widen where an IMU branch adds to the pooled feature (LIP)")
     generator = torch.Generator().manual_seed(seed)
     widened = dict(state)
     for prefix in ("tracker", "guidance"):
