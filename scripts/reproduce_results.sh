@@ -140,3 +140,15 @@ for S in 2 3; do
 done
 cp "$D/runs/segmenter3/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
 cp "$D/runs/segmenter3/segmenter.pt.sha256" src/livehps/models/weights/segmenter_small.pt.sha256
+
+# 13. the shipped default's part 10 (docs/results.md, docs/model_card.md): part 9 trained on with its
+#     own recipe behind the third segmenter (`default-wide-smooth`; `segmenter: shipped` is the third
+#     now; 39 min on a quiet machine here), chosen over part 9 on val64 and the validation splits
+#     (~1 min), then the test splits (~3 min).
+cp src/livehps/models/weights/livehps_pp_small.pt "$D/part9.pt"
+$L train --config default-wide-smooth --init "$D/part9.pt" --out "$D/runs/livehps_pp_part10" --data "$ETRAIN" --val "$EVAL"
+$L eval --no-refine --checkpoint "part 10=$D/runs/livehps_pp_part10/checkpoint.pt,part 9=$D/part9.pt" \
+  --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part10_val"
+ship "$D/runs/livehps_pp_part10/checkpoint.pt"  # the shipped file now
+$L eval --no-refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt,part 9=$D/part9.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part10"
