@@ -1,6 +1,7 @@
 """Training speed on this CPU: small windows/s per stage of a schedule (``--schedule``, default
 ``default-scratch``: the paper's five stages, at the schedule's batch size) and over it, the paper
-model's step time at batch 8 (fine-tuning, every loss), FLOPs per window (PyTorch's counter,
+model's step time at batch 8 (fine-tuning, every loss), with ``--models ...,livehps`` the LiveHPS
+baseline's stages (``livehps-baseline``'s schedule, ``livehps-small``), FLOPs per window (PyTorch's counter,
 ``train/flops.py``), achieved GFLOP/s and utilisation of the measured fp32 GEMM peak, peak memory.
 As the trainer runs: freed memory kept in the heap (``runtime.py``) and frozen modules' outputs
 cached where a stage draws at least as many windows as the training set holds (``--windows``, the
@@ -36,6 +37,7 @@ from livehps.train.loop import model_config, set_trainable, step_losses, train_c
 from livehps.train.losses import LossWeights
 
 PAPER_BATCH = 8
+BASELINE_SCHEDULE = "livehps-baseline"  # the LiveHPS baseline's stages (--models ...,livehps)
 
 try:  # features the code under test may predate (--baseline-ref)
     from livehps.runtime import keep_freed_memory
@@ -121,16 +123,21 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
     figures: dict = {"peak_gflops": peak / 1e9, "threads": torch.get_num_threads(), "batch": config.batch_size}
     stages = {stage.name: stage for stage in config.stages}
     for name in models:
-        batch_size = config.batch_size if name == "small" else PAPER_BATCH
+        batch_size = PAPER_BATCH if name == "paper" else config.batch_size
         batch = fake_batch(body, batch_size)
-        model = build_model("livehps++", model_config(name), body=body)
-        stride = train_config(name).vertex_stride
+        if name == "livehps":
+            model = build_model("livehps", model_config("livehps-small", {}, "livehps"), body=body)
+            baseline = train_config(BASELINE_SCHEDULE)
+            stride, model_stages = baseline.vertex_stride, {stage.name: stage for stage in baseline.stages}
+        else:
+            model = build_model("livehps++", model_config(name), body=body)
+            stride, model_stages = train_config(name).vertex_stride, stages
         rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {}}
         total_steps = total_seconds = total_flops = 0.0
-        for label, stage in stages.items():
+        for label, stage in model_stages.items():
             if name == "paper" and label != "finetune":
                 continue
-            seconds, flops = step_time(model, batch, stage, stride, 5 if name == "small" else 1, windows)
+            seconds, flops = step_time(model, batch, stage, stride, 1 if name == "paper" else 5, windows)
             total_steps, total_seconds, total_flops = (total_steps + stage.steps, total_seconds + stage.steps * seconds,
                                                        total_flops + stage.steps * flops)  # fmt: skip
             rows["stages"][label] = {"seconds": seconds, "windows_per_s": batch_size / seconds,
@@ -144,17 +151,18 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
 
 def report(figures: dict, schedule: str) -> None:
     print(f"fp32 GEMM peak (measured, {figures['threads']} threads): {figures['peak_gflops']:.0f} GFLOP/s")
-    for name in ("small", "paper"):
+    for name in ("small", "paper", "livehps"):
         if name not in figures:
             continue
         rows = figures[name]
-        print(f"{name}: {rows['parameters_m']:.1f} M parameters (guidance included), schedule {schedule}")
+        print(f"{name}: {rows['parameters_m']:.1f} M parameters (guidance included), "
+              f"schedule {BASELINE_SCHEDULE if name == 'livehps' else schedule}")  # fmt: skip
         for label, row in rows["stages"].items():
-            batch = figures["batch"] if name == "small" else PAPER_BATCH
+            batch = PAPER_BATCH if name == "paper" else figures["batch"]
             print(f"  train step, batch {batch}, stage {label:9s}: {row['seconds']:6.2f} s -> "
                   f"{row['windows_per_s']:5.1f} w/s, {row['gflop_per_window']:6.2f} GFLOP/window, "
                   f"{row['gflops']:6.1f} GFLOP/s, utilisation {100 * row['utilisation']:4.1f} %")  # fmt: skip
-        if name == "small":
+        if name != "paper":
             print(f"  over the schedule's stages (step-weighted): {rows['schedule_windows_per_s']:5.1f} windows/s, "
                   f"utilisation {100 * rows['schedule_utilisation']:4.1f} %")  # fmt: skip
     print(f"peak memory (max RSS): {figures['max_rss_mb']:.0f} MB")

@@ -84,6 +84,20 @@ def test_baseline_shapes_and_paper_sizes(body_b, architecture, small, paper):
     assert n_params > 30e6  # the published widths (1024-d features)
 
 
+def test_livehps_partial_forward_stops_where_a_stage_stops(body_b):
+    """A LiveHPS training stage runs only what its losses read (``until``, as LiveHPS++): the same
+    numbers as the whole forward, and nothing past the module it stops at."""
+    model = build_model("livehps", model_config("livehps-small", {"window": 8}, "livehps"), body=body_b).eval()
+    points, loc = torch.randn(2, 8, 256, 3) * 0.3, torch.randn(2, 8, 3) + torch.tensor([6.0, 0.0, 0.0])
+    with torch.no_grad():
+        whole = model(points, loc)
+        tracker, refined = model(points, loc, until="tbt"), model(points, loc, until="kpo")
+    assert model.partial_forward and "joints_kpo" not in tracker and "rot6d" not in refined
+    assert torch.equal(tracker["joints_tbt"], whole["joints_tbt"])
+    assert torch.equal(refined["joints_kpo"], whole["joints_kpo"])
+    assert torch.equal(refined["translation_kpo"], whole["translation_kpo"])
+
+
 def test_lidarcap_has_no_translation_branch(body_b):
     """LiDARCap's pelvis is the point mean (the 'Average' translation) and its shape the mean."""
     model = build_model("lidarcap", model_config("lidarcap-small", {}, "lidarcap"), body=body_b).eval()

@@ -40,6 +40,7 @@ class LiveHPS(BodyModelHead):
     """LiveHPS: tracker -> joint refinement -> translation -> rotation -> shape (frame-normalised)."""
 
     trainable = ("tracker", "optimizer", "translation", "rotation", "shape")
+    partial_forward = True  # forward(..., until=...), as LiveHPS++: a training stage runs what its losses read
 
     def __init__(self, config: ModelConfig, body: BodyModel | None = None):
         super().__init__()
@@ -53,23 +54,34 @@ class LiveHPS(BodyModelHead):
         nn.init.zeros_(self.optimizer.head[-1].weight)
         nn.init.zeros_(self.optimizer.head[-1].bias)
 
-    def forward(self, points: torch.Tensor, loc: torch.Tensor,
-                vertex_ids: torch.Tensor | None = None) -> ModelOutput:  # fmt: skip
+    def forward(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None = None,
+                until: str = "smpl") -> ModelOutput:  # fmt: skip
+        """points (B, L, 256, 3), loc (B, L, 3) -> outputs; ``until`` (``tbt``: the tracker, ``kpo``:
+        with the refinement and translation, ``smpl``: everything) stops after that module."""
         points, loc, to_world = self.to_model_frame(points, loc)
+        out = self.forward_in_frame(points, loc, vertex_ids, until)
+        return out if to_world is None else frames.outputs_to_world(out, to_world)
+
+    def forward_in_frame(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None,
+                         until: str) -> dict[str, torch.Tensor]:  # fmt: skip
         tracked = self.tracker(points, None)
         feature = tracked["feature"]
         joints_local = tracked["joints"]
+        out = {"feature": feature, "joints_tbt": joints_local + loc[:, :, None], "translation_tbt": loc}
+        if until == "tbt":
+            return out
         refined_local = joints_local + self.optimizer(joints_local, feature)
         offset = self.translation(refined_local, points, feature)
         translation = loc - offset
         joints = refined_local + loc[:, :, None]
-        out = {"feature": feature, "joints_tbt": joints_local + loc[:, :, None], "translation_tbt": loc,
-               "joints_kpo": joints, "joints_refined": joints,
-               "translation_kpo": translation, "offset_kpo": translation_offset(loc, translation)}  # fmt: skip
+        out.update(joints_kpo=joints, joints_refined=joints, translation_kpo=translation,
+                   offset_kpo=translation_offset(loc, translation))  # fmt: skip
+        if until == "kpo":
+            return out
         root_relative, torso = self.solver_joints(joints)
         rot6d = self.root_from_torso(self.rotation(root_relative, feature), torso)
         out.update(self.pose_body(rot6d, self.shape(root_relative, feature), translation, vertex_ids))
-        return out if to_world is None else frames.outputs_to_world(out, to_world)
+        return out
 
 
 @register("lip")
