@@ -152,3 +152,13 @@ $L eval --no-refine --checkpoint "part 10=$D/runs/livehps_pp_part10/checkpoint.p
 ship "$D/runs/livehps_pp_part10/checkpoint.pt"  # the shipped file now
 $L eval --no-refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt,part 9=$D/part9.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part10"
+
+# 14. LiveHPS++ vs LiveHPS at an equal budget (docs/results.md "... 76,800 windows each"): both
+#     from scratch on part 3's data, the paper's recipe for each (~33 and ~31 min here), evaluated
+#     behind the shipped segmenter (~1 min).
+$L train --config default-scratch --out "$D/runs/equal_livehps_pp" --data "$ETRAIN" --val "$EVAL"
+$L train --config livehps-baseline --out "$D/runs/equal_livehps" --data "$ETRAIN" --val "$EVAL"
+$L eval --no-refine --checkpoint "LiveHPS++ (76800 windows)=$D/runs/equal_livehps_pp/checkpoint.pt,LiveHPS (76800 windows)=$D/runs/equal_livehps/checkpoint.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --out "$D/table_equal_budget"
+$L curves "LiveHPS++ (76800 windows)=$D/runs/equal_livehps_pp,LiveHPS (76800 windows)=$D/runs/equal_livehps" \
+  --out docs/results/learning_curves_equal_budget.png
