@@ -152,6 +152,8 @@ $L eval --no-refine --checkpoint "part 10=$D/runs/livehps_pp_part10/checkpoint.p
 ship "$D/runs/livehps_pp_part10/checkpoint.pt"  # the shipped file now
 $L eval --no-refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt,part 9=$D/part9.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part10"
+$L eval --refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part10_refine"
 
 # 14. LiveHPS++ vs LiveHPS at an equal budget (docs/results.md "... 76,800 windows each"): both
 #     from scratch on part 3's data, the paper's recipe for each (~33 and ~31 min here), evaluated
