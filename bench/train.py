@@ -120,19 +120,21 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
     body = BodyModel()
     config = train_config(schedule)
     peak = peak_flops(torch.float32)
-    figures: dict = {"peak_gflops": peak / 1e9, "threads": torch.get_num_threads(), "batch": config.batch_size}
+    figures: dict = {"peak_gflops": peak / 1e9, "threads": torch.get_num_threads()}
     stages = {stage.name: stage for stage in config.stages}
     for name in models:
-        batch_size = PAPER_BATCH if name == "paper" else config.batch_size
-        batch = fake_batch(body, batch_size)
         if name == "livehps":
             model = build_model("livehps", model_config("livehps-small", {}, "livehps"), body=body)
             baseline = train_config(BASELINE_SCHEDULE)
             stride, model_stages = baseline.vertex_stride, {stage.name: stage for stage in baseline.stages}
+            batch_size = baseline.batch_size
         else:
             model = build_model("livehps++", model_config(name), body=body)
             stride, model_stages = train_config(name).vertex_stride, stages
-        rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {}}
+            batch_size = PAPER_BATCH if name == "paper" else config.batch_size
+        batch = fake_batch(body, batch_size)
+        rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {},
+                                "batch": batch_size}  # fmt: skip
         total_steps = total_seconds = total_flops = 0.0
         for label, stage in model_stages.items():
             if name == "paper" and label != "finetune":
@@ -158,8 +160,7 @@ def report(figures: dict, schedule: str) -> None:
         print(f"{name}: {rows['parameters_m']:.1f} M parameters (guidance included), "
               f"schedule {BASELINE_SCHEDULE if name == 'livehps' else schedule}")  # fmt: skip
         for label, row in rows["stages"].items():
-            batch = PAPER_BATCH if name == "paper" else figures["batch"]
-            print(f"  train step, batch {batch}, stage {label:9s}: {row['seconds']:6.2f} s -> "
+            print(f"  train step, batch {rows['batch']}, stage {label:9s}: {row['seconds']:6.2f} s -> "
                   f"{row['windows_per_s']:5.1f} w/s, {row['gflop_per_window']:6.2f} GFLOP/window, "
                   f"{row['gflops']:6.1f} GFLOP/s, utilisation {100 * row['utilisation']:4.1f} %")  # fmt: skip
         if name != "paper":
