@@ -577,8 +577,9 @@ def test_training_starts_from_given_weights(tmp_path, sequences, body32):
 def test_widened_tracker_computes_the_same_and_trains_apart(tmp_path, sequences, body32):
     """Net2WiderNet (models/widen.py): a trained network widened in its per-point layers, pooled
     feature, GRU and joints decoder gives the same outputs (eval and training mode, every
-    intermediate); ``start_from`` widens a narrower file; after one optimiser step the copied units
-    differ (the random shares break the symmetry); narrowing and a change of depth are refused."""
+    intermediate); ``start_from`` widens a narrower file; after one SGD step the copied units
+    differ (the random shares break the symmetry; not under Adam: the next test); narrowing and a
+    change of depth are refused."""
     from livehps.models.widen import widened_state
     from livehps.train.loop import start_from
 
@@ -630,6 +631,74 @@ def test_widened_tracker_computes_the_same_and_trains_apart(tmp_path, sequences,
         widened_state(model.state_dict(), narrow, dataclasses.replace(narrow, point_dims=(32, 64, 64)))
     with pytest.raises(ValueError, match="attention_dim"):
         widened_state(model.state_dict(), narrow, dataclasses.replace(wide, attention_dim=32))
+
+
+def test_fresh_widening_computes_the_same_and_its_units_learn_apart_under_adam(sequences, body32):
+    """``widened_state(fresh=True)``: new units drawn at random, read by zero weights, give the
+    same outputs (eval and training mode); under Adam (the trainer's optimiser) Net2WiderNet's
+    copies stay near their sources while fresh units start, and stay, apart from every old unit."""
+    from livehps.models.widen import widened_state
+
+    torch.manual_seed(0)
+    narrow = small(window=8, feature_dim=64, attention_dim=16)
+    wide = dataclasses.replace(narrow, name="wide", point_dims=(40, 80), global_dim=96, tracker_hidden=48,
+                               decoder_dims=(64, 40))  # fmt: skip
+    model = build_model("livehps++", narrow, body=body32)
+    batch = windows(sequences, 8)
+    key = "tracker.points.global_layer.0.weight"
+
+    def parted(state) -> float:
+        """Median distance of the pooled layer's new units to their nearest old unit / old norm."""
+        old, new = state[key][:64], state[key][64:]
+        return float((torch.cdist(new, old).min(1).values / old.norm(dim=1).mean()).median())
+
+    result = {}
+    for fresh in (False, True):
+        widened = build_model("livehps++", wide, body=body32)
+        widened.load_state_dict(widened_state(model.state_dict(), narrow, wide, seed=1, fresh=fresh))
+        for mode in ("eval", "train"):
+            model.train(mode == "train"), widened.train(mode == "train")
+            with torch.no_grad():
+                before, after = model(batch["points"], batch["loc"]), widened(batch["points"], batch["loc"])
+            for name in ("joints_tbt", "velocity", "joints_kpo", "rot6d", "betas", "smpl_joints"):
+                assert torch.allclose(before[name], after[name], atol=2e-5), (fresh, mode, name)
+        optimiser = torch.optim.Adam(widened.tracker.parameters(), lr=1e-3)
+        for _ in range(5):
+            optimiser.zero_grad()
+            out = widened(batch["points"], batch["loc"])
+            (out["joints_tbt"] - batch["joints"]).square().sum().backward()
+            optimiser.step()
+        result[fresh] = parted({k: v.detach() for k, v in widened.state_dict().items()})
+    assert result[False] < 0.05, result  # copies: still within a few % of their sources
+    assert result[True] > 0.5, result  # fresh: as far from the old units as old units from each other
+
+
+def test_refreshing_duplicate_units_keeps_the_outputs_and_leaves_no_duplicates(sequences, body32):
+    """``refresh_duplicates``: a Net2WiderNet-widened tracker (every added unit an exact copy) has
+    its copies found in every widened layer and redrawn; the outputs stay the same (the pair's
+    outgoing weights summed on the representative) and no layer holds a duplicate any more."""
+    from livehps.models.widen import _tracker_layers, _unit_rows, duplicate_units, refresh_duplicates, widened_state
+
+    torch.manual_seed(0)
+    narrow = small(window=8, feature_dim=64, attention_dim=16)
+    wide = dataclasses.replace(narrow, name="wide", point_dims=(40, 80), tracker_hidden=48, decoder_dims=(64, 40))
+    model = build_model("livehps++", narrow, body=body32).eval()
+    widened = build_model("livehps++", wide, body=body32).eval()
+    state = widened_state(model.state_dict(), narrow, wide)
+    refreshed = refresh_duplicates(state, wide)
+    added = {"tracker.points.point_layers.0.0": 8, "tracker.points.point_layers.1.0": 16, "tracker.gru_l0": 16,
+             "tracker.gru_l0_reverse": 16, "tracker.joints.0": 32, "tracker.joints.2": 8}  # fmt: skip
+    for name, copies in added.items():
+        assert refreshed[name] >= copies, (name, refreshed)
+    assert refreshed["tracker.points.global_layer.0"] == 0
+    widened.load_state_dict(state)
+    batch = windows(sequences, 8)
+    with torch.no_grad():
+        before, after = model(batch["points"], batch["loc"]), widened(batch["points"], batch["loc"])
+    for name in ("joints_tbt", "velocity", "joints_kpo", "rot6d", "betas", "smpl_joints"):
+        assert torch.allclose(before[name], after[name], atol=5e-5), name
+    for layer in _tracker_layers(state, "tracker", wide, "velocity.key.weight"):
+        assert duplicate_units(_unit_rows(state, layer), 0.1) == {}, layer
 
 
 def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, sequences):

@@ -70,6 +70,14 @@ class TrainConfig:
     # weights to start from (a checkpoint or shipped weights of the same architecture and model
     # config): continued training; modules the file lacks (a slim file's guidance) start fresh
     init: str = ""
+    # how ``init`` widens a narrower tracker (models/widen.py): "copy" (Net2WiderNet: copied units,
+    # which under Adam stay near their sources), "fresh" (new units at random, read by zero weights)
+    # or "refresh" (fresh, and the tracker's units that duplicate another redrawn fresh)
+    widen: str = "copy"
     # train on the points a human segmenter keeps (models/segmenter.py; "shipped" or a checkpoint
     # path; empty: every point, the paper): the inputs capture and eval give with --segment
     segmenter: str = ""
+
+    def __post_init__(self) -> None:
+        if self.widen not in ("copy", "fresh", "refresh"):
+            raise ValueError(f"widen {self.widen!r}: use copy, fresh or refresh")

@@ -261,14 +261,17 @@ def validate(model: nn.Module, dataset: WindowDataset, config: TrainConfig) -> d
     )
 
 
-def start_from(model: nn.Module, path: str, body: BodyModel, architecture: str, model_cfg: ModelConfig) -> list[str]:
+def start_from(model: nn.Module, path: str, body: BodyModel, architecture: str, model_cfg: ModelConfig,
+               widen: str = "copy") -> list[str]:  # fmt: skip
     """Load ``path``'s weights into ``model`` for continued training; returns the modules that start
     fresh because the file lacks them (only the training-only guidance network may be absent). A
     file whose config differs only in wider tracker sizes (``models/widen.WIDENABLE``) is widened
-    to the run's sizes first, computing what it computed (Net2WiderNet)."""
+    to the run's sizes first, computing what it computed (``widen``: "copy", Net2WiderNet, or
+    "fresh" units); "refresh" widens as "fresh" and also redraws the tracker's units that duplicate
+    another (``models/widen.refresh_duplicates``: earlier copies that training never parted)."""
     from livehps.config import from_dict, to_dict
     from livehps.models.registry import config_class
-    from livehps.models.widen import WIDENABLE, widened_state
+    from livehps.models.widen import WIDENABLE, refresh_duplicates, widened_state
 
     state = load_checkpoint(path, body)
     if state["architecture"] != architecture:
@@ -280,11 +283,13 @@ def start_from(model: nn.Module, path: str, body: BodyModel, architecture: str, 
     weights = float_weights(state)
     if set(differ) & set(WIDENABLE) and set(differ) <= {*WIDENABLE, "name"}:  # a widened config has its own name
         try:
-            weights = widened_state(weights, theirs_cfg, model_cfg)
+            weights = widened_state(weights, theirs_cfg, model_cfg, fresh=widen in ("fresh", "refresh"))
         except ValueError as error:
             raise CheckpointError(f"{path}: cannot widen its tracker to the run's sizes ({error})") from None
     elif differ:
         raise CheckpointError(f"{path}: model config differs from the run's in {differ}")
+    if widen == "refresh":
+        refresh_duplicates(weights, model_cfg)
     result = model.load_state_dict(weights, strict=False)
     missing = sorted({key.split(".")[0] for key in result.missing_keys})
     if result.unexpected_keys or set(missing) - {"guidance"}:
@@ -331,7 +336,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             optimizer_state = None  # saved at a stage boundary: the next stage starts a fresh optimiser anyway
         torch.set_rng_state(state["rng"])
     if config.init and step == 0:
-        start_from(model, config.init, body, config.architecture, model_cfg)
+        start_from(model, config.init, body, config.architecture, model_cfg, config.widen)
     wrapped = model
     if world_size > 1:
         wrapped = nn.parallel.DistributedDataParallel(model, find_unused_parameters=True)
