@@ -164,3 +164,21 @@ $L eval --no-refine --checkpoint "LiveHPS++ (76800 windows)=$D/runs/equal_livehp
   --data "$ETEST" --trivial "$ETRAIN" --out "$D/table_equal_budget"
 $L curves "LiveHPS++ (76800 windows)=$D/runs/equal_livehps_pp,LiveHPS (76800 windows)=$D/runs/equal_livehps" \
   --out docs/results/learning_curves_equal_budget.png
+
+# 15. part 11 (docs/results.md, docs/model.md "Copies do not part under Adam"): part 10 trained on
+#     with its own recipe once more (~35 min here), against three runs of the same recipe on a
+#     256-wide pooled feature (`small-wide-g256`) widened from part 10 by copies (stopped at step
+#     600), by fresh units and by fresh units plus redrawn duplicates (stopped at step 1,500);
+#     chosen on val64 and the validation splits (~1 min), then the test splits (~3 min).
+cp src/livehps/models/weights/livehps_pp_small.pt "$D/part10.pt"
+$L train --config default-wide-smooth --init "$D/part10.pt" --out "$D/runs/livehps_pp_part11" --data "$ETRAIN" --val "$EVAL"
+$L train --config default-wide-g256-fresh --init "$D/part10.pt" --out "$D/runs/part11_g256_fresh" --data "$ETRAIN" --val "$EVAL"
+$L train --config default-wide-g256 --init "$D/part10.pt" --out "$D/runs/part11_g256_copy" --data "$ETRAIN" --val "$EVAL" --stop-after 600
+$L train --config default-wide-g256-refresh --init "$D/part10.pt" --out "$D/runs/part11_g256_refresh" --data "$ETRAIN" --val "$EVAL" --stop-after 1500
+$L eval --no-refine --checkpoint "part 11=$D/runs/livehps_pp_part11/checkpoint.pt,part 11 g256 fresh=$D/runs/part11_g256_fresh/checkpoint.pt,part 10=$D/part10.pt" \
+  --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part11_val"
+$L curves "part 11=$D/runs/livehps_pp_part11,g256 fresh=$D/runs/part11_g256_fresh,g256 copies=$D/runs/part11_g256_copy,g256 refresh=$D/runs/part11_g256_refresh" \
+  --out docs/results/learning_curves_part11.png
+ship "$D/runs/livehps_pp_part11/checkpoint.pt"  # the shipped file now
+$L eval --no-refine --checkpoint "part 11=src/livehps/models/weights/livehps_pp_small.pt,part 10=$D/part10.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part11"

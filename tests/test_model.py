@@ -526,6 +526,25 @@ def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
     assert 0 < summary["schedule"]["utilisation"] < 2 and summary["schedule"]["windows"] == 8
 
 
+def test_cli_stop_after_leaves_a_checkpoint_there_and_resume_finishes(tmp_path, sequences):
+    """``livehps train --stop-after N`` stops at step N with a checkpoint at N even where N is no
+    multiple of ``checkpoint_every``; ``--resume`` then runs the schedule to its end."""
+    from typer.testing import CliRunner
+
+    from livehps.cli import app
+
+    path = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(2, 2))
+    config = yaml.safe_load(Path(path).read_text()) | {"checkpoint_every": 100}
+    Path(path).write_text(yaml.safe_dump(config))
+    run = ["train", "--config", path, "--out", str(tmp_path / "run")]
+    result = CliRunner().invoke(app, [*run, "--stop-after", "3"])
+    assert result.exit_code == 0, result.output
+    assert torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)["step"] == 3
+    result = CliRunner().invoke(app, [*run, "--resume"])
+    assert result.exit_code == 0, result.output
+    assert torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)["step"] == 4
+
+
 def test_resume_from_a_checkpoint_on_a_stage_boundary(tmp_path, sequences):
     """A run stopped exactly where a stage ends resumes (the next stage's fresh optimiser) and ends
     with the weights of an uninterrupted run."""

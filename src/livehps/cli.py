@@ -340,6 +340,9 @@ def train_command(
     init: Annotated[
         str, typer.Option(help="Start from these weights (same architecture and model config): continued training.")
     ] = "",
+    stop_after: Annotated[
+        int | None, typer.Option(help="Stop after this step, with a checkpoint there (--resume goes on).")
+    ] = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Train a model with the staged schedule (torchrun for several processes)."""
@@ -358,7 +361,7 @@ def train_command(
     if not cfg.train_data:
         typer.echo("error: no training data (--data DIR/train.h5)", err=True)
         raise typer.Exit(2)
-    result = train(cfg, out, resume=resume, body=body)
+    result = train(cfg, out, resume=resume, body=body, stop_after=stop_after)
     typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
 
 

@@ -399,7 +399,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         bar.update()
         bar.set_postfix(stage=stage.name, loss=f"{last['loss']:.4f}", GFLOPs=f"{speed['gflops']:.1f}",
                         util=f"{100 * speed['utilisation']:.1f}%")  # fmt: skip
-        if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
+        if rank == 0 and (step % config.checkpoint_every == 0 or step in (total, stop_after)):
             save_checkpoint(checkpoint, wrapped, optimizer, step, config, model_cfg, body)
         if rank == 0 and config.keep_every and step % config.keep_every == 0:
             save_model(out / f"checkpoint-{step}.pt", wrapped, config.architecture, body, {"step": step})
