@@ -12,7 +12,8 @@ after 200 steps, distinct units 112 %): the copies add parameters, not capacity.
 ``fresh=True`` widens without copies, still computing the same: the new units' incoming weights
 and biases are drawn at random (normal, each tensor's own spread), their outgoing weights are zero
 and the old units keep theirs; a new unit's outgoing weights get gradients from the first step and
-its incoming ones from the second, each unit from its own random start.
+its incoming ones from the second, each unit from its own random start. ``refresh_duplicates``
+does the same for units that an earlier copy widening left duplicated.
 
 Widens the per-point layers (``point_dims``), the max-pooled frame feature (``global_dim``: a
 copied unit's max is the same max; a fresh unit's is read by zero weights), the GRU
