@@ -1,5 +1,5 @@
 # Part 11's candidate (issue 14): `default-wide-g256-fresh`, and the tracker's units that are
-# still copies of another (part 4's Net2WiderNet widening, never parted under Adam: 149 units
+# still copies of another (part 6's Net2WiderNet widening, never parted under Adam: 134 units
 # within 10 % of another in part 10) redrawn fresh (`widen: refresh`, models/widen.refresh_duplicates).
 model: small-wide-g256
 batch_size: 16
