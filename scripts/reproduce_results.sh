@@ -166,7 +166,7 @@ $L curves "LiveHPS++ (76800 windows)=$D/runs/equal_livehps_pp,LiveHPS (76800 win
   --out docs/results/learning_curves_equal_budget.png
 
 # 15. part 11 (docs/results.md, docs/model.md "Copies do not part under Adam"): part 10 trained on
-#     with its own recipe once more (~35 min here), against three runs of the same recipe on a
+#     with its own recipe once more (~36 min here), against three runs of the same recipe on a
 #     256-wide pooled feature (`small-wide-g256`) widened from part 10 by copies (stopped at step
 #     600), by fresh units and by fresh units plus redrawn duplicates (stopped at step 1,500);
 #     chosen on val64 and the validation splits (~1 min), then the test splits (~3 min).
