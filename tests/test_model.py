@@ -593,6 +593,16 @@ def test_training_starts_from_given_weights(tmp_path, sequences, body32):
     assert to_dict(model_cfg)["feature_dim"] == 64
 
 
+def assert_computes_the_same(model, widened, batch, keys, atol: float = 2e-5) -> None:
+    """``widened`` gives ``model``'s outputs ``keys`` on ``batch`` in eval and in training mode."""
+    for mode in ("eval", "train"):
+        model.train(mode == "train"), widened.train(mode == "train")
+        with torch.no_grad():
+            before, after = model(batch["points"], batch["loc"]), widened(batch["points"], batch["loc"])
+        for key in keys:
+            assert torch.allclose(before[key], after[key], atol=atol), (mode, key)
+
+
 def test_widened_tracker_computes_the_same_and_trains_apart(tmp_path, sequences, body32):
     """Net2WiderNet (models/widen.py): a trained network widened in its per-point layers, pooled
     feature, GRU and joints decoder gives the same outputs (eval and training mode, every
@@ -621,17 +631,13 @@ def test_widened_tracker_computes_the_same_and_trains_apart(tmp_path, sequences,
         return sum(p.numel() for p in network.tracker.parameters())
 
     assert size(widened) > 1.5 * size(model)
-    for mode in ("eval", "train"):
-        model.train(mode == "train"), widened.train(mode == "train")
-        with torch.no_grad():
-            before, after = model(batch["points"], batch["loc"]), widened(batch["points"], batch["loc"])
-        for key in ("joints_tbt", "translation_tbt", "velocity", "joints_kpo", "rot6d", "betas", "smpl_joints"):
-            assert torch.allclose(before[key], after[key], atol=2e-5), (mode, key)
-        if mode == "eval":
-            guided = (model.guide, widened.guide)
-            args = (batch["human_points"], batch["human_loc"], batch["translation"])
-            with torch.no_grad():
-                assert torch.allclose(guided[0](*args)["joints"], guided[1](*args)["joints"], atol=2e-5)
+    keys = ("joints_tbt", "translation_tbt", "velocity", "joints_kpo", "rot6d", "betas", "smpl_joints")
+    assert_computes_the_same(model, widened, batch, keys)
+    model.eval(), widened.eval()
+    guided = (model.guide, widened.guide)
+    args = (batch["human_points"], batch["human_loc"], batch["translation"])
+    with torch.no_grad():
+        assert torch.allclose(guided[0](*args)["joints"], guided[1](*args)["joints"], atol=2e-5)
     slim = tmp_path / "narrow.pt"
     save_model(slim, model, "livehps++", body32)
     fresh = build_model("livehps++", wide, body=body32)
@@ -675,12 +681,8 @@ def test_fresh_widening_computes_the_same_and_its_units_learn_apart_under_adam(s
     for fresh in (False, True):
         widened = build_model("livehps++", wide, body=body32)
         widened.load_state_dict(widened_state(model.state_dict(), narrow, wide, seed=1, fresh=fresh))
-        for mode in ("eval", "train"):
-            model.train(mode == "train"), widened.train(mode == "train")
-            with torch.no_grad():
-                before, after = model(batch["points"], batch["loc"]), widened(batch["points"], batch["loc"])
-            for name in ("joints_tbt", "velocity", "joints_kpo", "rot6d", "betas", "smpl_joints"):
-                assert torch.allclose(before[name], after[name], atol=2e-5), (fresh, mode, name)
+        keys = ("joints_tbt", "velocity", "joints_kpo", "rot6d", "betas", "smpl_joints")
+        assert_computes_the_same(model, widened, batch, keys)
         optimiser = torch.optim.Adam(widened.tracker.parameters(), lr=1e-3)
         for _ in range(5):
             optimiser.zero_grad()

@@ -214,7 +214,8 @@ def refresh_duplicates(state: State, config: ModelConfig, threshold: float = 0.1
             continue
         consumer = "velocity.key.weight" if prefix == "tracker" and "velocity.key.weight" in state else None
         for layer in _tracker_layers(state, prefix, config, consumer):
-            duplicates = duplicate_units(_unit_rows(state, layer), threshold)
+            rows = _unit_rows(state, layer)
+            units, duplicates = len(rows), duplicate_units(rows, threshold)
             name = layer.get("linear") or f"{prefix}.gru_{layer['suffix']}"
             refreshed[name] = len(duplicates)
             if not duplicates:
@@ -225,17 +226,15 @@ def refresh_duplicates(state: State, config: ModelConfig, threshold: float = 0.1
                     weight[:, start + representative] += weight[:, start + unit]
                     weight[:, start + unit] = 0.0
                 state[key] = weight
-            n = len(_unit_rows(state, layer))
-            new = torch.zeros(n, dtype=torch.bool)
+            new = torch.zeros(units, dtype=torch.bool)
             new[list(duplicates)] = True
-            source = torch.arange(n)
             if layer["kind"] == "gru":
                 keys = [
                     f"{prefix}.gru.{kind}_{layer['suffix']}"
                     for kind in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
                 ]
-                growth.rows(state, keys, torch.arange(3 * n), tuple(keys), torch.cat([new] * 3))
+                growth.rows(state, keys, torch.arange(3 * units), tuple(keys), torch.cat([new] * 3))
             else:
                 keys = [f"{layer['linear']}.weight", f"{layer['linear']}.bias"]
-                growth.rows(state, keys, source, tuple(keys), new)
+                growth.rows(state, keys, torch.arange(units), tuple(keys), new)
     return refreshed
