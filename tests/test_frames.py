@@ -125,6 +125,19 @@ def test_nearest_vertex_term_has_the_dense_minimum_value_and_gradient():
     assert dense_vertices.grad.abs().sum() > 0 and (dense_vertices.grad.abs().sum(-1) == 0).any()  # only nearest ones
 
 
+def test_nearest_vertices_are_exact_in_float32_far_from_the_sensor():
+    """A body 20 m away in float32: cdist's |x|^2 + |y|^2 - 2xy form loses millimetres there; the
+    search about each frame's own origin finds the same vertices as float64 does."""
+    from livehps.models.refine import nearest_vertices
+
+    generator = torch.Generator().manual_seed(6)
+    far = torch.tensor([17.0, -11.0, 0.9], dtype=torch.float64)
+    vertices = far + 0.3 * torch.randn(4, 860, 3, generator=generator, dtype=torch.float64)
+    points = vertices[:, :200] + 0.01 * torch.randn(4, 200, 3, generator=generator, dtype=torch.float64)
+    exact = torch.cdist(points, vertices).argmin(-1)
+    assert torch.equal(nearest_vertices(points.float(), vertices.float()), exact)
+
+
 def test_each_observed_point_counts_once_however_the_frame_was_tiled():
     from livehps.models.refine import distinct_points
 

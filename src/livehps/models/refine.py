@@ -49,6 +49,10 @@ def nearest_vertices(points: torch.Tensor, vertices: torch.Tensor) -> torch.Tens
     """points (F, P, 3), vertices (F, V, 3) -> (F, P) index of each point's nearest vertex (no gradient;
     in chunks of frames: a whole sequence's (F, P, V) distances would not fit)."""
     with torch.no_grad():
+        # about each frame's first point: cdist's |x|^2 + |y|^2 - 2xy in float32 loses millimetres at
+        # 20 m from the sensor (1.3 % of the matches were not the nearest, docs/model.md)
+        origin = points[:, :1]
+        points, vertices = points - origin, vertices - origin
         return torch.cat([torch.cdist(points[k : k + 64], vertices[k : k + 64]).argmin(-1)
                           for k in range(0, len(points), 64)])  # fmt: skip
 
