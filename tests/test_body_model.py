@@ -209,3 +209,20 @@ def test_vertex_subset_equals_the_full_forward(body):
     subset = body(pose, betas, torch.ones(3, 3, dtype=torch.float64), vertex_ids=ids)
     assert torch.allclose(subset.vertices, full.vertices[:, ids], atol=1e-12)
     assert torch.equal(subset.joints, full.joints)
+
+
+def test_skinning_is_each_vertexs_weighted_sum_of_joint_transforms(body):
+    """Linear blend skinning written out vertex by vertex: sum_j w_vj (R_j (v - J_j) + J'_j), with R_j
+    and J'_j the global rotations and posed joints (the batched GEMM and its layout in ``forward``)."""
+    assert body.posedirs is None  # the embedded model: no pose blend shapes to add to the rest vertices
+    generator = torch.Generator().manual_seed(3)
+    pose = 0.4 * torch.randn(4, 24, 3, generator=generator, dtype=torch.float64)
+    betas = torch.randn(4, 10, generator=generator, dtype=torch.float64)
+    ids = torch.arange(0, body.n_vertices, 5)
+    out = body(pose, betas, vertex_ids=ids)
+    rest_vertices = body.shaped_vertices(betas, ids)
+    for frame in range(4):
+        relative = rest_vertices[frame][:, None] - out.rest_joints[frame][None]  # (V, J, 3)
+        moved = torch.einsum("jab,vjb->vja", out.joint_rotations[frame], relative) + out.joints[frame][None]
+        expected = (body.weights[ids][..., None] * moved).sum(1)
+        torch.testing.assert_close(out.vertices[frame], expected, atol=1e-10, rtol=0)
