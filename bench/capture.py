@@ -1,6 +1,7 @@
 """Capture speed: offline frames/s (target >= 300 for small, the default ``--no-refine``; >= 30 with
-``--refine``) and streaming latency per frame at 20 Hz over UDP on localhost with 1 and 2 torch threads
-(target p99 <= 50 ms for small; streaming does not refine), small and paper configs.
+``--refine``; ``--mirror`` reported) and streaming latency per frame at 20 Hz over UDP on localhost
+with 1 and 2 torch threads (target p99 <= 50 ms for small; streaming does not refine), small and
+paper configs.
 
 Weights do not change the cost: the networks are freshly initialised unless the shipped
 checkpoint exists (then small uses it, with the shipped human segmenter as capture does by
@@ -113,6 +114,9 @@ def run(name: str, body: BodyModel, frames: list[np.ndarray]) -> None:
         print(f"{label} --no-segment --no-refine: offline {offline(model, frames):7.1f} frames/s")
         model.use_segmenter(segmenter)
     if name == "small":
+        model.mirror = True
+        print(f"{label} --mirror: offline {offline(model, frames):7.1f} frames/s")
+        model.mirror = False
         model.refinement = Refinement()
         print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
         model.refinement = None

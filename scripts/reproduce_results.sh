@@ -182,3 +182,29 @@ $L curves "part 11=$D/runs/livehps_pp_part11,g256 fresh=$D/runs/part11_g256_fres
 ship "$D/runs/livehps_pp_part11/checkpoint.pt"  # the shipped file now
 $L eval --no-refine --checkpoint "part 11=src/livehps/models/weights/livehps_pp_small.pt,part 10=$D/part10.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part11"
+
+# 16. parts 12-14 (docs/results.md "part 14"): part 11 trained on with its own recipe three more
+#     times (~31-37 min each here), each chosen over the one before on val64 and the validation
+#     splits (~1 min each), then the test splits (~3 min), --refine and --mirror on them (~4 min).
+cp src/livehps/models/weights/livehps_pp_small.pt "$D/part11.pt"
+$L train --config default-wide-smooth --init "$D/part11.pt" --out "$D/runs/livehps_pp_part12" --data "$ETRAIN" --val "$EVAL"
+$L train --config default-wide-smooth --init "$D/runs/livehps_pp_part12/checkpoint.pt" --out "$D/runs/livehps_pp_part13" \
+  --data "$ETRAIN" --val "$EVAL"
+$L train --config default-wide-smooth --init "$D/runs/livehps_pp_part13/checkpoint.pt" --out "$D/runs/livehps_pp_part14" \
+  --data "$ETRAIN" --val "$EVAL"
+VALS="$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5"
+$L eval --no-refine --checkpoint "part 12=$D/runs/livehps_pp_part12/checkpoint.pt,part 11=$D/part11.pt" --data "$VALS" \
+  --out "$D/table_part12_val"
+$L eval --no-refine --checkpoint "part 13=$D/runs/livehps_pp_part13/checkpoint.pt,part 12=$D/runs/livehps_pp_part12/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part13_val"
+$L eval --no-refine --checkpoint "part 14=$D/runs/livehps_pp_part14/checkpoint.pt,part 13=$D/runs/livehps_pp_part13/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part14_val"
+$L curves "part 12=$D/runs/livehps_pp_part12,part 13=$D/runs/livehps_pp_part13,part 14=$D/runs/livehps_pp_part14" \
+  --out docs/results/learning_curves_part14.png
+ship "$D/runs/livehps_pp_part14/checkpoint.pt"  # the shipped file now
+$L eval --no-refine --checkpoint "part 14=src/livehps/models/weights/livehps_pp_small.pt,part 11=$D/part11.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part14"
+$L eval --refine --checkpoint "part 14=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part14_refine"
+$L eval --no-refine --mirror --checkpoint "part 14 --mirror=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part14_mirror"

@@ -451,3 +451,32 @@ def test_infer_for_some_frames_equals_those_frames_of_the_full_run(model, archit
             assert part[key].shape[1] == len(range(model.config.window)[frames])
             torch.testing.assert_close(part[key], full[key][:, frames], atol=2e-5, rtol=0)
         torch.testing.assert_close(part["betas"], full["betas"], atol=2e-5, rtol=0)
+
+
+def test_mirror_averaging_is_mirror_equivariant_and_off_by_default(model, frames):
+    """--mirror blends each window with its run on the scene mirrored across the sensor's x = 0
+    plane, mirrored back: the blended answer for the mirrored scene is then exactly the mirror of
+    the answer for the scene (left and right swapped, x reflected), which the network alone is not."""
+    from livehps.body.skeleton import MIRROR
+    from livehps.capture import load_model
+    from livehps.models.windowing import REFLECT, run_windows
+    from livehps.preprocess import normalise_frame
+
+    centred = [normalise_frame(frame.astype(np.float64), 256) for frame in frames[:40]]
+    points = np.stack([c[0] for c in centred]).astype(np.float32)
+    loc = np.stack([c[1] for c in centred])
+    flip = np.array([-1.0, 1.0, 1.0])
+    mirrored_points, mirrored_loc = (points * flip).astype(np.float32), loc * flip
+
+    def mirrored_back(out: dict) -> tuple[np.ndarray, np.ndarray]:
+        return REFLECT @ out["rotmat"][:, list(MIRROR)] @ REFLECT, out["pelvis"] * flip
+
+    for averaged, tolerance in ((True, 1e-5), (False, None)):
+        plain = run_windows(model, points, loc, mirror=averaged)
+        rotmat, pelvis = mirrored_back(run_windows(model, mirrored_points, mirrored_loc, mirror=averaged))
+        gap = max(np.abs(rotmat - plain["rotmat"]).max(), np.abs(pelvis - plain["pelvis"]).max())
+        if tolerance is None:
+            assert gap > 1e-3, gap  # the network alone answers a mirrored scene otherwise
+        else:
+            assert gap < tolerance, gap
+    assert load_model().mirror is False

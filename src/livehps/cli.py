@@ -11,6 +11,7 @@ import typer
 from livehps.body.io import ENV_VAR
 from livehps.models.refine import REFINE_BY_DEFAULT
 from livehps.models.segmenter import SEGMENT_BY_DEFAULT
+from livehps.models.windowing import MIRROR_BY_DEFAULT
 
 app = typer.Typer(help="LiveHPS++: LiDAR human motion capture.", no_args_is_help=True, add_completion=False)
 body_app = typer.Typer(help="The SMPL-format body model.", no_args_is_help=True)
@@ -35,6 +36,14 @@ RefineOption = Annotated[
         help="Test-time refinement: fit pose, shape and translation of the whole sequence to the "
         "network's joints and the points (models/refine.py; more accurate and smoother on average, "
         "~5x slower, and not smooth in its input: off by default)."
+    ),  # fmt: skip
+]
+
+MirrorOption = Annotated[
+    bool,
+    typer.Option(
+        help="Also run every window on the scene mirrored left-right and average the two answers "
+        "(models/windowing.py; more accurate, twice the network's work: off by default)."
     ),  # fmt: skip
 ]
 
@@ -413,6 +422,7 @@ def eval_command(
         ),
     ] = "",
     refine: RefineOption = REFINE_BY_DEFAULT,
+    mirror: MirrorOption = MIRROR_BY_DEFAULT,
     segment: SegmentOption = SEGMENT_BY_DEFAULT,
     segmenter: SegmenterOption = None,
     render: Annotated[
@@ -447,6 +457,8 @@ def eval_command(
 
         for model in methods.values():
             model.refinement = Refinement()
+    for model in methods.values():
+        model.mirror = mirror
     if segment or segmenter:
         from livehps.models.segmenter import load_segmenter
 
@@ -576,6 +588,7 @@ def capture_command(
     meshes: Annotated[str | None, typer.Option(help="Also write per-frame meshes: ply or obj.")] = None,
     stride: Annotated[int | None, typer.Option(min=1, help="Frames between overlapping windows (default L/2).")] = None,
     refine: RefineOption = REFINE_BY_DEFAULT,
+    mirror: MirrorOption = MIRROR_BY_DEFAULT,
     segment: SegmentOption = SEGMENT_BY_DEFAULT,
     segmenter: SegmenterOption = None,
     topic: TopicOption = None,
@@ -592,7 +605,7 @@ def capture_command(
     body = _load_body(body_model)
     check_outputs(out, tuple(f for f in formats.split(",") if f), meshes, overwrite)
     sequence = read_input(source, fps, topic, meta, sensor_height)
-    model = load_model(checkpoint, body, refine, segmenter or segment)
+    model = load_model(checkpoint, body, refine, segmenter or segment, mirror)
     parts = people_and_segments(sequence, crop)
     typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(parts)} part(s) to capture "
                f"({', '.join(stem for stem, _ in parts)})")  # fmt: skip

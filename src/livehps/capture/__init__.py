@@ -8,6 +8,7 @@ from livehps.capture.io import CaptureInputError, PointSequence, read_input
 from livehps.capture.pipeline import CaptureResult, capture_sequence, split_at_gaps
 from livehps.models.refine import REFINE_BY_DEFAULT
 from livehps.models.segmenter import SEGMENT_BY_DEFAULT
+from livehps.models.windowing import MIRROR_BY_DEFAULT
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "weights" / "livehps_pp_small.pt"
 
@@ -16,7 +17,7 @@ __all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "lo
 
 
 def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = REFINE_BY_DEFAULT,
-               segment: bool | str | Path = SEGMENT_BY_DEFAULT):  # fmt: skip
+               segment: bool | str | Path = SEGMENT_BY_DEFAULT, mirror: bool = MIRROR_BY_DEFAULT):  # fmt: skip
     """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode;
     ``refine``: with test-time refinement of each captured sequence (``models/refine.py``; off by
     default, streaming does without it); ``segment``:
@@ -34,6 +35,7 @@ def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = R
         )
     model = model_from_checkpoint(path, body or BodyModel())
     model.refinement = Refinement() if refine else None
+    model.mirror = mirror
     model.use_segmenter(load_segmenter(None if segment is True else segment) if segment else None)
     return model
 

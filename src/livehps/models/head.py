@@ -75,6 +75,7 @@ class BodyModelHead(nn.Module):
     partial_forward: bool = False
     output_frames: bool = False  # forward(..., only_frames=...) poses only those frames (``infer`` slices otherwise)
     refinement = None  # models/refine.Refinement, set by capture.load_model(refine=True); run_windows applies it
+    mirror = False  # run_windows also runs each window mirrored and blends it in (--mirror)
     segmenter = None  # models/segmenter.HumanSegmenter, set by ``use_segmenter``
 
     @property

@@ -15,7 +15,13 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from livehps.body.skeleton import MIRROR
+
 NO_VERTICES = torch.zeros(0, dtype=torch.long)  # the blending needs rotations and joints only
+REFLECT = np.diag([-1.0, 1.0, 1.0])  # --mirror: the sensor frame's x = 0 plane
+# off: more accurate (docs/model.md "Mirror averaging") at twice the network's work, which takes
+# offline capture under its 300 frames/s target on this CPU
+MIRROR_BY_DEFAULT = False
 
 
 def default_stride(length: int) -> int:
@@ -50,11 +56,14 @@ def project_to_rotation(matrices: np.ndarray) -> np.ndarray:
 @torch.no_grad()
 def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None = None, batch: int = 16,
                 blend: str = "hann", extra: Callable[[list[int]], dict] | None = None,
-                ) -> dict[str, np.ndarray]:  # fmt: skip
+                mirror: bool | None = None) -> dict[str, np.ndarray]:  # fmt: skip
     """Blend the model over overlapping windows of points (T, P, 3) centred per frame and loc (T, 3):
     rotation matrices (T, 24, 3, 3), translation (T, 3) of the pelvis, betas (10,), per-frame
     agreement spread between windows (T,) metres. ``extra(starts)``: a model's extra inputs for
-    the windows starting at ``starts`` (LIP: ``imu`` (B, L, 4, 12))."""
+    the windows starting at ``starts`` (LIP: ``imu`` (B, L, 4, 12)). ``mirror`` (default: the
+    model's ``mirror``, ``--mirror``): every window also runs on the scene mirrored across the
+    sensor's x = 0 plane, its answer mirrored back (left and right swapped) and blended in with the
+    same weight: twice the network's work (docs/model.md "Mirror averaging")."""
     length = model.config.window
     stride = stride or default_stride(length)
     n_frames = len(points)
@@ -64,6 +73,11 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
         loc = np.concatenate([loc, np.repeat(loc[-1:], pad, 0)])
     total = len(points)
     starts = window_starts(total, length, stride)
+    flips = [False] * len(starts)
+    if getattr(model, "mirror", False) if mirror is None else mirror:
+        if extra is not None:
+            raise ValueError("--mirror needs a model whose only inputs are the points (LIP's IMUs are not mirrored)")
+        starts, flips = starts + starts, flips + [True] * len(starts)
     weight = window_weights(length, blend)
     rot_sum = np.zeros((total, 24, 3, 3))
     pelvis_sum = np.zeros((total, 3))
@@ -74,12 +88,20 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
     betas_sum = np.zeros(model.body.n_betas)
     for first in range(0, len(starts), batch):
         chunk = starts[first : first + batch]
-        window_points = torch.as_tensor(np.stack([points[s : s + length] for s in chunk]))
-        window_loc = torch.as_tensor(np.stack([loc[s : s + length] for s in chunk]), dtype=torch.float32)
+        flipped = np.array(flips[first : first + batch])
+        sign = np.where(flipped[:, None], REFLECT.diagonal(), 1.0)  # (W, 3)
+        window_points = np.stack([points[s : s + length] for s in chunk]) * sign[:, None, None].astype(np.float32)
+        window_points = torch.as_tensor(window_points)
+        window_loc = np.stack([loc[s : s + length] for s in chunk]) * sign[:, None]
+        window_loc = torch.as_tensor(window_loc, dtype=torch.float32)
         out = model.infer(window_points, window_loc, NO_VERTICES, **(extra(chunk) if extra else {}))
         rotmat = out["rotmat"].double().numpy()
-        pelvis = out["translation"].double().numpy()
+        pelvis = out["translation"].double().numpy() * sign[:, None]
         target = out["joints_kpo"].double().numpy() if refining else None
+        if flipped.any():  # back from the mirrored scene: left and right swapped, x reflected (motion/ops.mirror)
+            rotmat[flipped] = REFLECT @ rotmat[flipped][:, :, list(MIRROR)] @ REFLECT
+            if refining:
+                target[flipped] = target[flipped][:, :, list(MIRROR)] * REFLECT.diagonal()
         for k, start in enumerate(chunk):
             span = slice(start, start + length)
             rot_sum[span] += weight[:, None, None, None] * rotmat[k]
