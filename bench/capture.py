@@ -1,14 +1,14 @@
-"""Capture speed: offline frames/s (target >= 300 for small, the default ``--no-refine``; >= 30 with
-``--refine``; ``--mirror`` reported) and streaming latency per frame at 20 Hz over UDP on localhost
-with 1 and 2 torch threads (target p99 <= 50 ms for small; streaming does not refine), small and
-paper configs.
+"""Capture speed: offline frames/s, the best of 3 runs (target >= 300 for small with capture's
+defaults: the shipped segmenter and ``--mirror`` as ``MIRROR_BY_DEFAULT`` says, ``--no-refine``; >= 30
+with ``--refine``; the other ``--mirror`` setting and ``--no-segment`` reported) and streaming latency
+per frame at 20 Hz over UDP on localhost with 1 and 2 torch threads (target p99 <= 50 ms for small;
+streaming neither mirrors nor refines), small and paper configs.
 
 Weights do not change the cost: the networks are freshly initialised unless the shipped
-checkpoint exists (then small uses it, with the shipped human segmenter as capture does by
-default, and offline also without it). Input: a 320-frame synthesised walker among objects.
-``python bench/capture.py [CHECKPOINT ...]``: those checkpoints in place of the shipped one, one
-after another in this process (a ratio between models: this machine's speed swings between runs).
-"""
+checkpoint exists (then small uses it as capture does by default). Input: a 320-frame synthesised
+walker among objects. ``python bench/capture.py [CHECKPOINT ...]``: those checkpoints in place of
+the shipped one, one after another in this process (a ratio between models: this machine's speed
+swings between runs)."""
 
 from __future__ import annotations
 
@@ -43,12 +43,17 @@ def walker_frames(body: BodyModel, n_frames: int) -> list[np.ndarray]:
     return [record["raw_points"][offsets[k] : offsets[k + 1]].astype(np.float64) for k in range(n_frames)]
 
 
-def offline(model, frames: list[np.ndarray]) -> float:
+def offline(model, frames: list[np.ndarray], repeats: int = 3) -> float:
+    """Frames/s of ``capture_sequence``, the best of ``repeats`` runs: this machine's speed swings
+    by up to 2x within minutes (other tenants), and the best run is the one least disturbed."""
     sequence = PointSequence(frames, np.arange(len(frames)) / 10.0, [str(k) for k in range(len(frames))], 10.0)
     capture_sequence(model, PointSequence(frames[:40], sequence.timestamps[:40], sequence.sources[:40], 10.0))
-    start = time.perf_counter()
-    result = capture_sequence(model, sequence)
-    return result.n_frames / (time.perf_counter() - start)
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = capture_sequence(model, sequence)
+        best = min(best, time.perf_counter() - start)
+    return result.n_frames / best
 
 
 def streaming(model, frames: list[np.ndarray], port: int = 47_811, fps: float = 20.0,
@@ -105,18 +110,19 @@ def run(name: str, body: BodyModel, frames: list[np.ndarray]) -> None:
         name = "small"
     else:
         model, label = build_model("livehps++", model_config(name), body=body).eval(), name
-    rate = offline(model, frames)
+    options = f"{' --segment' if model.segmenter else ''}{' --mirror' if model.mirror else ''} --no-refine"
     target = " (target >= 300)" if name == "small" else ""
-    print(f"{label}{' --segment' if model.segmenter else ''} --no-refine: offline {rate:7.1f} frames/s{target}")
-    if name == "small" and model.segmenter is not None:
-        segmenter = model.segmenter
-        model.use_segmenter(None)
-        print(f"{label} --no-segment --no-refine: offline {offline(model, frames):7.1f} frames/s")
-        model.use_segmenter(segmenter)
+    print(f"{label}{options}: offline {offline(model, frames):7.1f} frames/s{target}")
     if name == "small":
-        model.mirror = True
-        print(f"{label} --mirror: offline {offline(model, frames):7.1f} frames/s")
-        model.mirror = False
+        mirror = model.mirror
+        model.mirror = not mirror
+        print(f"{label} {'--no-mirror' if mirror else '--mirror'}: offline {offline(model, frames):7.1f} frames/s")
+        model.mirror = mirror
+        if model.segmenter is not None:
+            segmenter = model.segmenter
+            model.use_segmenter(None)
+            print(f"{label} --no-segment: offline {offline(model, frames):7.1f} frames/s")
+            model.use_segmenter(segmenter)
         model.refinement = Refinement()
         print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
         model.refinement = None

@@ -186,3 +186,71 @@ def test_a_segmenter_with_motion_features_streams_the_newest_frame_as_the_whole_
         newest = segmenter(points, loc, frames=slice(-1, None))
     assert newest.shape == (2, 1, 32) and torch.allclose(newest, whole[:, -1:], atol=1e-6)
     assert segmenter.pointnet.point_layers[0][0].weight.shape[1] == 5  # xyz + the two distances
+
+
+def _small_motion_segmenter() -> HumanSegmenter:
+    torch.manual_seed(0)
+    segmenter = HumanSegmenter(SegmenterConfig(point_dims=(8, 16), feature_dim=16, trajectory_dim=4, hidden=8,
+                                               head_dim=8, window=8, motion_features=True))  # fmt: skip
+    with torch.no_grad():  # BatchNorm statistics that are not the identity, so folding them matters
+        for module in segmenter.modules():
+            if isinstance(module, torch.nn.BatchNorm1d):
+                module.running_mean.uniform_(-0.5, 0.5)
+                module.running_var.uniform_(0.5, 2.0)
+                module.weight.uniform_(0.5, 1.5)
+                module.bias.uniform_(-0.2, 0.2)
+    return segmenter
+
+
+@pytest.mark.parametrize("training", [True, False])
+def test_the_segmenter_head_equals_its_layer_on_the_concatenated_features(training):
+    """``head_hidden`` splits the head's Linear into a per-point and a per-frame product; it must give
+    what Linear + BatchNorm + ReLU give on [point feature, context] repeated for every point."""
+    segmenter = _small_motion_segmenter().train(training)
+    per_point = torch.randn(2, 8, 32, 16)
+    context = torch.randn(2, 8, 16)
+    joined = torch.cat([per_point, context[:, :, None].expand(-1, -1, 32, -1)], -1)
+    expected = segmenter.head(joined.reshape(-1, 32)).view(2, 8, 32, -1)
+    torch.testing.assert_close(segmenter.head_hidden(per_point, context), expected, atol=1e-5, rtol=1e-5)
+
+
+def test_human_probability_with_each_frame_pair_once_equals_window_by_window():
+    """``human_probability`` computes every frame pair's distances once for the sequence; each
+    window's motion features (its ends borrowing their one neighbour) must equal ``frame_motion``
+    of that window alone, so the probabilities equal the per-window network's."""
+    from livehps.models.segmenter import human_probability
+    from livehps.models.windowing import window_starts, window_weights
+
+    segmenter = _small_motion_segmenter().eval()
+    rng = np.random.default_rng(1)
+    n_frames = 21  # windows at 0, 4, 8, 12 and 13: the last overlaps unevenly
+    loc = np.cumsum(rng.normal(scale=0.05, size=(n_frames, 3)), 0) + [6.0, 1.0, 0.9]
+    points = (rng.normal(size=(n_frames, 32, 3)) * 0.3).astype(np.float32)
+    starts = window_starts(n_frames, 8, 4)
+    weight = window_weights(8)
+    total, weight_sum = np.zeros((n_frames, 32)), np.zeros(n_frames)
+    with torch.no_grad():
+        for start in starts:
+            logits = segmenter(torch.as_tensor(points[None, start : start + 8]),
+                               torch.as_tensor(loc[None, start : start + 8], dtype=torch.float32))  # fmt: skip
+            total[start : start + 8] += weight[:, None] * torch.sigmoid(logits[0]).double().numpy()
+            weight_sum[start : start + 8] += weight
+    np.testing.assert_allclose(human_probability(segmenter, points, loc, batch=3), total / weight_sum[:, None],
+                               atol=1e-6)  # fmt: skip
+
+
+def test_first_occurrences_marks_what_np_unique_keeps_in_every_frame():
+    from livehps.models.segmenter import first_occurrences
+
+    rng = np.random.default_rng(2)
+    frames = []
+    for count in (1, 5, 31, 32, 40):
+        base = rng.normal(size=(count, 3)).astype(np.float32)
+        base[rng.integers(0, count, 2)] = base[0]  # repeated positions inside a frame
+        frames.append(base[np.resize(np.arange(count), 32)])  # tiled as preprocess tiles
+    points = np.stack(frames)
+    points[4, 7] = points[3, 0]  # the same position in two frames: distinct per frame
+    mask = first_occurrences(points)
+    for frame, row in enumerate(points):
+        _, first = np.unique(row, axis=0, return_index=True)
+        assert np.flatnonzero(mask[frame]).tolist() == sorted(first.tolist())

@@ -24,11 +24,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from livehps.config import CONFIG_ROOT, from_dict, load_config, named_yaml
 from livehps.models.frames import rotate_points, sensor_yaw, yaw_matrix
-from livehps.models.layers import PointNet, apply_pointwise, mlp, pointwise
+from livehps.models.layers import PointNet, folded_batch_norm, mlp, pointwise
 from livehps.models.windowing import default_stride, window_starts, window_weights
 from livehps.preprocess import fill_missing_loc, normalise_frame
 
@@ -66,27 +67,42 @@ class HumanSegmenter(nn.Module):
         self.head = pointwise(self.pointnet.point_dim + 2 * config.hidden, config.head_dim)
         self.logit = nn.Linear(config.head_dim, 1)
 
-    def forward(self, points: torch.Tensor, loc: torch.Tensor, frames: slice | None = None) -> torch.Tensor:
+    def forward(self, points: torch.Tensor, loc: torch.Tensor, frames: slice | None = None,
+                motion: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
         """points (B, L, P, 3) centred per frame, loc (B, L, 3) world metres -> logits (B, L, P);
-        ``frames``: those frames' logits only (B, L', P) (every frame still informs the context)."""
+        ``frames``: those frames' logits only (B, L', P) (every frame still informs the context);
+        ``motion``: ``frame_motion(points, loc)`` computed beforehand (``human_probability``)."""
         batch, length, n_points, _ = points.shape
         rotation = yaw_matrix(-sensor_yaw(loc))
         inputs = rotate_points(points, rotation)
         if self.config.motion_features:
-            inputs = torch.cat([inputs, frame_motion(points, loc)], -1)
+            inputs = torch.cat([inputs, frame_motion(points, loc) if motion is None else motion], -1)
         trajectory = rotate_points(loc - loc[:, :1], rotation)
         per_point, frame_feature = self.pointnet(inputs.reshape(batch * length, n_points, -1))
         context, _ = self.temporal(torch.cat([frame_feature.view(batch, length, -1), self.trajectory(trajectory)], -1))
         per_point = per_point.view(batch, length, n_points, -1)
         if frames is not None:
             per_point, context = per_point[:, frames], context[:, frames]
-        context = context[:, :, None].expand(-1, -1, n_points, -1)
-        hidden = apply_pointwise(self.head, torch.cat([per_point, context], -1))
-        return self.logit(hidden)[..., 0]
+        return self.logit(self.head_hidden(per_point, context))[..., 0]
+
+    def head_hidden(self, per_point: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
+        """The head's layer on [point feature, window context] (B, L, P, C + 2H) without building
+        that tensor: its Linear splits into a per-point and a per-frame product (the context is one
+        vector per frame), 3x fewer per-point multiply-adds and no (B, L, P, C + 2H) copy."""
+        linear, norm, activation = self.head
+        if self.training:
+            weight, bias = linear.weight, linear.bias
+        else:  # BatchNorm folded into the Linear (``layers.apply_pointwise``)
+            weight, bias = folded_batch_norm(linear, norm)
+        point_dim = per_point.shape[-1]
+        hidden = F.linear(per_point, weight[:, :point_dim], bias) + F.linear(context, weight[:, point_dim:])[:, :, None]
+        if self.training:
+            hidden = norm(hidden.reshape(-1, hidden.shape[-1])).view(hidden.shape)
+        return activation(hidden)
 
 
 MOTION_CLAMP_M = 0.5  # farther than this counts as "moved"; the features are scaled to [0, 1]
-MOTION_CHUNK = 64  # frame pairs per cdist: 64 x 256 x 256 distances, 16 MB
+MOTION_CHUNK = 64  # frame pairs at once: 64 x 256 x 256 distances, 16 MB
 
 
 @torch.no_grad()
@@ -100,20 +116,36 @@ def frame_motion(points: torch.Tensor, loc: torch.Tensor) -> torch.Tensor:
     batch, length, n_points, _ = points.shape
     if length == 1:
         return points.new_zeros(batch, 1, n_points, 2)
-    # the earlier frame moved into the later one's centred frame: small coordinates keep cdist's
-    # matrix-product form within ~0.5 mm (world coordinates 20 m out cost it ~7 mm in float32)
+    return motion_from_pairs(*pair_distances(points, loc))
+
+
+def pair_distances(points: torch.Tensor, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """points (B, L, P, 3) centred per frame, loc (B, L, 3) -> (to_previous, to_next), each
+    (B, L - 1, P) metres: frame t + 1's points to their nearest point of frame t, and frame t's
+    to their nearest of frame t + 1."""
+    batch, length, n_points, _ = points.shape
+    # the earlier frame moved into the later one's centred frame: small coordinates keep the
+    # matrix-product form of the distances within ~0.5 mm (world coordinates 20 m out: ~7 mm)
     shift = (loc[:, :-1] - loc[:, 1:])[:, :, None]
     later = points[:, 1:].reshape(-1, n_points, 3)
     earlier = (points[:, :-1] + shift).reshape(-1, n_points, 3)
     to_previous, to_next = [], []
-    for first in range(0, len(later), MOTION_CHUNK):  # a batch's (B (L - 1), P, P) distances at once: 130 MB
-        distance = torch.cdist(later[first : first + MOTION_CHUNK], earlier[first : first + MOTION_CHUNK])
-        to_previous.append(distance.amin(-1))  # each later point to the earlier frame
-        to_next.append(distance.amin(-2))  # each earlier point to the later frame
-    to_previous = torch.cat(to_previous).view(batch, length - 1, n_points)  # frames 1 .. L-1
-    to_next = torch.cat(to_next).view(batch, length - 1, n_points)  # frames 0 .. L-2
-    previous = torch.cat([to_next[:, :1], to_previous], 1)
-    following = torch.cat([to_next, to_previous[:, -1:]], 1)
+    for first in range(0, len(later), MOTION_CHUNK):
+        a, b = later[first : first + MOTION_CHUNK], earlier[first : first + MOTION_CHUNK]
+        # squared distances |a|^2 + |b|^2 - 2 a.b (what cdist computes), square root taken only of
+        # the minima: two passes over the (n, P, P) matrix instead of cdist's four
+        squared = torch.baddbmm((a * a).sum(-1)[:, :, None], a, b.transpose(1, 2), alpha=-2.0)
+        squared += (b * b).sum(-1)[:, None, :]
+        to_previous.append(squared.amin(-1))  # each later point to the earlier frame
+        to_next.append(squared.amin(-2))  # each earlier point to the later frame
+    shape = (batch, length - 1, n_points)
+    return tuple(torch.cat(part).clamp_min(0.0).sqrt().view(shape) for part in (to_previous, to_next))
+
+
+def motion_from_pairs(to_previous: torch.Tensor, to_next: torch.Tensor) -> torch.Tensor:
+    """``pair_distances`` of a window (B, L - 1, P) each -> its ``frame_motion`` (B, L, P, 2)."""
+    previous = torch.cat([to_next[:, :1], to_previous], 1)  # the first frame borrows its next's
+    following = torch.cat([to_next, to_previous[:, -1:]], 1)  # the last its previous'
     return torch.stack([previous, following], -1).clamp(max=MOTION_CLAMP_M) / MOTION_CLAMP_M
 
 
@@ -152,15 +184,36 @@ def human_probability(segmenter: HumanSegmenter, points: np.ndarray, loc: np.nda
     weight = window_weights(length)
     total = np.zeros(points.shape[:2])
     weight_sum = np.zeros(len(points))
+    pairs = None
+    if segmenter.config.motion_features and length > 1:  # each frame pair once, not once per window
+        pairs = pair_distances(torch.as_tensor(points, dtype=torch.float32)[None],
+                               torch.as_tensor(loc, dtype=torch.float32)[None])  # fmt: skip
     for first in range(0, len(starts), batch):
         chunk = starts[first : first + batch]
         window_points = torch.as_tensor(np.stack([points[s : s + length] for s in chunk]), dtype=torch.float32)
         window_loc = torch.as_tensor(np.stack([loc[s : s + length] for s in chunk]), dtype=torch.float32)
-        probability = torch.sigmoid(segmenter(window_points, window_loc)).double().numpy()
+        motion = None
+        if pairs is not None:
+            motion = motion_from_pairs(*(torch.cat([part[:, s : s + length - 1] for s in chunk]) for part in pairs))
+        probability = torch.sigmoid(segmenter(window_points, window_loc, motion=motion)).double().numpy()
         for k, start in enumerate(chunk):
             total[start : start + length] += weight[:, None] * probability[k]
             weight_sum[start : start + length] += weight
     return (total / weight_sum[:, None])[:n_frames]
+
+
+def first_occurrences(points: np.ndarray) -> np.ndarray:
+    """(T, P, 3) -> (T, P) bool: each frame's points that no earlier point of that frame repeats
+    exactly (``np.unique(points[t], axis=0, return_index=True)``, every frame in one sort)."""
+    n_frames, n_points = points.shape[:2]
+    rows = points.reshape(-1, 3)
+    frame = np.repeat(np.arange(n_frames), n_points)
+    order = np.lexsort((np.arange(len(rows)), rows[:, 2], rows[:, 1], rows[:, 0], frame))
+    ordered = rows[order]
+    repeat = (frame[order][1:] == frame[order][:-1]) & (ordered[1:] == ordered[:-1]).all(1)
+    first = np.zeros(len(rows), dtype=bool)
+    first[order[np.concatenate([[True], ~repeat])]] = True
+    return first.reshape(n_frames, n_points)
 
 
 def keep_human(points: np.ndarray, loc: np.ndarray, valid: np.ndarray, probability: np.ndarray,
@@ -175,11 +228,9 @@ def keep_human(points: np.ndarray, loc: np.ndarray, valid: np.ndarray, probabili
     out_loc = np.array(loc, dtype=np.float64, copy=True)
     out_valid = np.zeros(n_frames, dtype=bool)
     kept = np.zeros(n_frames, dtype=np.int64)
+    human_points = first_occurrences(points) & (probability >= threshold)  # tiled frames repeat their points
     for frame in np.flatnonzero(valid):
-        # tiled frames repeat their points: judge each distinct point once
-        _, first = np.unique(points[frame], axis=0, return_index=True)
-        first = np.sort(first)
-        human = first[probability[frame, first] >= threshold]
+        human = np.flatnonzero(human_points[frame])
         kept[frame] = len(human)
         if len(human):
             world = points[frame, human].astype(np.float64) + loc[frame]
