@@ -186,6 +186,7 @@ def test_kpo_matches_explicit_candidates(body32):
 def test_inference_shortcuts_match_the_training_computation(body32):
     """Eval-mode PointNet (BatchNorm folded into its Linear, max-pool by amax) and the solver's
     per-frame share of ``spatial_in`` give the numbers of the modules as written."""
+    from livehps.models import layers
     from livehps.models.layers import PointNet
 
     torch.manual_seed(0)
@@ -216,6 +217,11 @@ def test_inference_shortcuts_match_the_training_computation(body32):
         expected_points, expected_pooled = reference(points)
         assert torch.allclose(per_point, expected_points, atol=1e-4)
         assert torch.allclose(pooled, expected_pooled, atol=1e-4)
+        # without a gradient each Linear (+ ReLU) runs as oneDNN's fused linear (layers.linear)
+        assert layers.FUSED_LINEAR  # the pinned CPU build has it
+        fused_points, fused_pooled = net(points)
+        assert torch.allclose(fused_points, expected_points, atol=1e-4)
+        assert torch.allclose(fused_pooled, expected_pooled, atol=1e-4)
     assert net(points)[1].grad_fn is not None  # the gradient path still runs (max, not the folded rows)
     block = build_model("livehps++", small(), body=body32).rotation
     embed, feature_dim = small().joint_embed, small().feature_dim

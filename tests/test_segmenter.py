@@ -212,6 +212,8 @@ def test_the_segmenter_head_equals_its_layer_on_the_concatenated_features(traini
     joined = torch.cat([per_point, context[:, :, None].expand(-1, -1, 32, -1)], -1)
     expected = segmenter.head(joined.reshape(-1, 32)).view(2, 8, 32, -1)
     torch.testing.assert_close(segmenter.head_hidden(per_point, context), expected, atol=1e-5, rtol=1e-5)
+    with torch.no_grad():  # inference: the per-point product through oneDNN's fused linear
+        torch.testing.assert_close(segmenter.head_hidden(per_point, context), expected, atol=1e-5, rtol=1e-5)
 
 
 def test_human_probability_with_each_frame_pair_once_equals_window_by_window():

@@ -18,7 +18,7 @@ import torch
 
 from livehps.capture.io import PointSequence, nominal_fps
 from livehps.models.segmenter import segment_sequence
-from livehps.models.windowing import default_stride, run_windows, window_starts
+from livehps.models.windowing import NO_VERTICES, default_stride, run_windows, window_starts
 from livehps.preprocess import fill_missing_loc, normalise_frame
 from livehps.rotations import matrix_to_axis_angle
 
@@ -26,7 +26,7 @@ FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)
 FLAG_EMPTY = 2  # an input frame with no point
 FLAG_SPARSE = 4  # fewer than SPARSE_POINTS points: the pose there is a guess from its neighbours
 SPARSE_POINTS = 16
-POSE_CHUNK = 256  # frames posed on the body model at once
+POSE_CHUNK = 256  # frames posed on the body model at once (bounded memory for long sequences)
 DEGENERATE_EXTENT_M = 0.01  # a frame whose points all lie within 1 cm counts as one point
 
 
@@ -143,10 +143,10 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
         trans = blended["pelvis"] - pelvis_rest
         rotmat = torch.as_tensor(blended["rotmat"], dtype=torch.float32)
         translation = torch.as_tensor(trans, dtype=torch.float32)
-        # posed in chunks: skinning a whole long sequence at once would hold ~1 MB per frame
+        # joints only (no vertex skinned: 0.4 ms a frame here), posed in chunks
         chunks = [slice(start, start + POSE_CHUNK) for start in range(0, n_slots, POSE_CHUNK)]
-        joints = np.concatenate([body(rotmat[part], betas[None].expand(len(rotmat[part]), -1),
-                                      translation[part]).joints.double().numpy() for part in chunks])  # fmt: skip
+        joints = np.concatenate([body(rotmat[part], betas[None].expand(len(rotmat[part]), -1), translation[part],
+                                      NO_VERTICES).joints.double().numpy() for part in chunks])  # fmt: skip
         poses = matrix_to_axis_angle(rotmat).double().numpy()
     # confidence: observed frames with enough points, lowered where the windows disagree
     observed = np.clip(informative / 64.0, 0.0, 1.0)

@@ -39,7 +39,8 @@ def pointwise(in_dim: int, out_dim: int, activation: bool = True) -> nn.Sequenti
 def apply_pointwise(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
     """(N, P, C_in) -> (N, P, C_out): BatchNorm statistics over all N x P points. In eval mode each
     BatchNorm is folded into the Linear before it (one matmul instead of a matmul and a normalisation
-    pass: ~8 ms of a paper-sized bf16 window), the same numbers up to rounding."""
+    pass: ~8 ms of a paper-sized bf16 window), the same numbers up to rounding, and a ReLU after it
+    joins the matmul (``linear``)."""
     rows = x.reshape(-1, x.shape[-1])
     if layers.training:
         return layers(rows).view(*x.shape[:-1], -1)
@@ -47,14 +48,35 @@ def apply_pointwise(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
     index = 0
     while index < len(modules):
         module = modules[index]
-        following = modules[index + 1] if index + 1 < len(modules) else None
-        if isinstance(module, nn.Linear) and isinstance(following, nn.BatchNorm1d):
-            rows = F.linear(rows, *folded_batch_norm(module, following))
-            index += 2
-        else:
+        index += 1
+        if not isinstance(module, nn.Linear):
             rows = module(rows)
+            continue
+        weight, bias = module.weight, module.bias
+        if index < len(modules) and isinstance(modules[index], nn.BatchNorm1d):
+            weight, bias = folded_batch_norm(module, modules[index])
             index += 1
+        relu = index < len(modules) and isinstance(modules[index], nn.ReLU)
+        index += relu
+        rows = linear(rows, weight, bias, relu)
     return rows.view(*x.shape[:-1], -1)
+
+
+FUSED_LINEAR = torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_linear_pointwise")
+
+
+def linear(rows: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, relu: bool = False) -> torch.Tensor:
+    """(M, C_in) rows -> (M, C_out), ``F.linear`` (then ReLU). Without a gradient, on float32 CPU
+    tensors, oneDNN's linear with the bias and the ReLU as post-ops: the output is written once,
+    where ``F.linear`` first copies the bias into it and the ReLU reads and writes it again (2-5x
+    faster on (131072, 48-96) rows here, docs/model.md; the same numbers up to rounding)."""
+    needs_grad = torch.is_grad_enabled() and (rows.requires_grad or weight.requires_grad)
+    if FUSED_LINEAR and not needs_grad and len(rows) and rows.device.type == "cpu" \
+            and rows.dtype == weight.dtype == torch.float32:  # fmt: skip
+        post_op = "relu" if relu else "none"
+        return torch.ops.mkldnn._linear_pointwise(rows.contiguous(), weight.contiguous(), bias, post_op, [], "")
+    out = F.linear(rows, weight, bias)
+    return out.relu_() if relu else out
 
 
 def folded_batch_norm(linear: nn.Linear, norm: nn.BatchNorm1d) -> tuple[torch.Tensor, torch.Tensor]:

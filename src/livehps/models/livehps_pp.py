@@ -19,7 +19,7 @@ from livehps.models import frames
 from livehps.models.blocks import BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead, ModelOutput
-from livehps.models.layers import fast_attention, mlp, sinusoidal_encoding
+from livehps.models.layers import fast_attention, linear, mlp, sinusoidal_encoding
 from livehps.models.registry import register
 from livehps.preprocess import trajectory as trajectory_of
 from livehps.preprocess import translation_offset
@@ -50,9 +50,12 @@ class VelocityPredictor(nn.Module):
         batch, length, tokens, _ = positions.shape
         queries = self.query(torch.cat([positions, feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
         queries = queries + self.token[:tokens]
-        keys = self.key(torch.cat([points, point_features], -1))
+        # key(cat[point, feature]) with its weight split: no (B, L, P, 3 + C) copy of the features
+        weight, n_points = self.key.weight, points.shape[2]
+        keys = linear(point_features.reshape(-1, point_features.shape[-1]), weight[:, 3:], self.key.bias)
+        keys = keys.addmm_(points.reshape(-1, 3), weight[:, :3].T)  # in place: the 3 coordinates' share
         queries = queries.reshape(batch * length, tokens, -1)
-        keys = keys.reshape(batch * length, points.shape[2], -1)
+        keys = keys.view(batch * length, n_points, -1)
         attended, _ = self.cross(queries, keys, keys, need_weights=False)
         attended = (
             (queries + attended).view(batch, length, tokens, -1).transpose(1, 2).reshape(batch * tokens, length, -1)
@@ -109,11 +112,11 @@ class PoseOptimizer(nn.Module):
         w_position, w_step = first.weight[:, :3], first.weight[:, 3]
         offsets = torch.arange(length, device=positions.device, dtype=positions.dtype)
         steps = (offsets[None, :] - offsets[:, None]) / length  # (L_j, L_i)
-        hidden = (
-            (start @ w_position.T)[:, None]  # (B, 1, 25, L_i, d)
-            + ((integrated - positions) @ w_position.T + first.bias)[:, :, :, None]  # (B, L_j, 25, 1, d)
-            + (steps[..., None] * w_step)[None, :, None]  # (1, L_j, 1, L_i, d)
-        ).relu_()
+        hidden = torch.add(
+            (start @ w_position.T)[:, None],  # (B, 1, 25, L_i, d)
+            ((integrated - positions) @ w_position.T + first.bias)[:, :, :, None],  # (B, L_j, 25, 1, d)
+        )
+        hidden = hidden.add_((steps[..., None] * w_step)[None, :, None]).relu_()  # + (1, L_j, 1, L_i, d), in place
         query = self.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
         query = query + self.token[:tokens]  # (B, L_j, 25, d)
         scale = second.weight.shape[0] ** -0.5

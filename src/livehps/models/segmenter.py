@@ -29,7 +29,7 @@ from torch import nn
 
 from livehps.config import CONFIG_ROOT, from_dict, load_config, named_yaml
 from livehps.models.frames import rotate_points, sensor_yaw, yaw_matrix
-from livehps.models.layers import PointNet, folded_batch_norm, mlp, pointwise
+from livehps.models.layers import PointNet, folded_batch_norm, linear, mlp, pointwise
 from livehps.models.windowing import default_stride, window_starts, window_weights
 from livehps.preprocess import fill_missing_loc, normalise_frame
 
@@ -89,13 +89,15 @@ class HumanSegmenter(nn.Module):
         """The head's layer on [point feature, window context] (B, L, P, C + 2H) without building
         that tensor: its Linear splits into a per-point and a per-frame product (the context is one
         vector per frame), 3x fewer per-point multiply-adds and no (B, L, P, C + 2H) copy."""
-        linear, norm, activation = self.head
+        layer, norm, activation = self.head
         if self.training:
-            weight, bias = linear.weight, linear.bias
+            weight, bias = layer.weight, layer.bias
         else:  # BatchNorm folded into the Linear (``layers.apply_pointwise``)
-            weight, bias = folded_batch_norm(linear, norm)
+            weight, bias = folded_batch_norm(layer, norm)
         point_dim = per_point.shape[-1]
-        hidden = F.linear(per_point, weight[:, :point_dim], bias) + F.linear(context, weight[:, point_dim:])[:, :, None]
+        rows = per_point.reshape(-1, point_dim)
+        hidden = linear(rows, weight[:, :point_dim], bias).view(*per_point.shape[:-1], -1)
+        hidden = hidden + F.linear(context, weight[:, point_dim:])[:, :, None]
         if self.training:
             hidden = norm(hidden.reshape(-1, hidden.shape[-1])).view(hidden.shape)
         return activation(hidden)
