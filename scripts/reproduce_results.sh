@@ -40,8 +40,8 @@ $L train --config lip-baseline --out "$D/runs/lip" --data "$TRAIN" --val "$VAL" 
 CK="LiveHPS++=$D/runs/livehps_pp/checkpoint.pt,LiveHPS=$D/runs/livehps/checkpoint.pt,LiDARCap=$D/runs/lidarcap/checkpoint.pt,LIP=$D/runs/lip/checkpoint.pt"
 TEST="$D/noisemotion/test.h5,$D/clean/test.h5,$D/noisemotion/ood.h5,$D/clean/ood.h5"
 # (--no-segment: the paper's setting, every point to the network; these tables predate the segmenter)
-$L eval --no-refine --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --render 0,5,10 --out "$D/table1" --no-segment
-$L eval --no-refine --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible --out "$D/table1_paper" --no-segment
+$L eval --no-mirror --no-refine --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --render 0,5,10 --out "$D/table1" --no-segment
+$L eval --no-mirror --no-refine --checkpoint "$CK" --data "$TEST" --trivial "$TRAIN" --paper-compatible --out "$D/table1_paper" --no-segment
 $L curves "LiveHPS++=$D/runs/livehps_pp,LiveHPS=$D/runs/livehps,LiDARCap=$D/runs/lidarcap,LIP=$D/runs/lip" \
   --out docs/results/learning_curves.png
 # 4. the shipped weights: the default run without optimiser state or guidance network
@@ -76,7 +76,7 @@ git show 20e771a:src/livehps/models/weights/livehps_pp_small.pt > "$D/part2.pt"
 $L train --config default --init "$D/part2.pt" --out "$D/runs/livehps_pp_everyday" \
   --data "$ETRAIN" --val "$EVAL"
 ship "$D/runs/livehps_pp_everyday/checkpoint.pt"  # the shipped file then
-$L eval --no-refine --checkpoint "LiveHPS++ part 3=$D/runs/livehps_pp_everyday/checkpoint.pt,LiveHPS++ part 2=$D/part2.pt" \
+$L eval --no-mirror --no-refine --checkpoint "LiveHPS++ part 3=$D/runs/livehps_pp_everyday/checkpoint.pt,LiveHPS++ part 2=$D/part2.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,5,9,10 --out "$D/table_everyday" \
   --no-segment
 $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library "$CMU"  # with the CMU takes
@@ -93,7 +93,7 @@ $L train --config default-segmented --init "$D/runs/livehps_pp_everyday/checkpoi
 $L train --config default-segmented --init "$D/runs/livehps_pp_segmented/checkpoint.pt" --out "$D/runs/livehps_pp_part5" \
   --data "$ETRAIN" --val "$EVAL"
 ship "$D/runs/livehps_pp_part5/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 5 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 4=$D/runs/livehps_pp_segmented/checkpoint.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 5 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 4=$D/runs/livehps_pp_segmented/checkpoint.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_segmented"
 
 # 10. the shipped default's parts 6 and 7 (docs/model.md "A wider tracker", "Joint loss";
@@ -108,7 +108,7 @@ $L train --config default-wide-euclidean --init "$D/runs/livehps_pp_part6/checkp
 $L train --config default-wide-euclidean-more --init "$D/runs/livehps_pp_part7/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part8" --data "$ETRAIN" --val "$EVAL"  # 30 min: part 8
 ship "$D/runs/livehps_pp_part8/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 8 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 7=$D/runs/livehps_pp_part7/checkpoint.pt,part 5=$D/part5.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 8 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 7=$D/runs/livehps_pp_part7/checkpoint.pt,part 5=$D/part5.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part8"
 
 # (steps 1-10 evaluate with --no-refine: their tables were measured before the refinement was the default)
@@ -118,9 +118,9 @@ $L eval --no-refine --checkpoint "part 8 (shipped)=src/livehps/models/weights/li
 $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part8/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part9" --data "$ETRAIN" --val "$EVAL"
 ship "$D/runs/livehps_pp_part9/checkpoint.pt"  # the shipped file now
-$L eval --refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
+$L eval --no-mirror --refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9"
-$L eval --no-refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 9 (shipped)=src/livehps/models/weights/livehps_pp_small.pt,part 8=$D/runs/livehps_pp_part8/checkpoint.pt" \
   --data "$ETEST" --out "$D/table_part9_no_refine"
 
 # 12. the second and third segmenters (docs/model.md "The second and third segmenters"): the first
@@ -133,9 +133,9 @@ $L synth --config noisemotion --everyday 120 --clips "$CMU" --sequences val=64 -
 $L train-segmenter --config segmenter-long --out "$D/runs/segmenter2" --data "$ETRAIN" --val "$EVAL"
 $L train-segmenter --config segmenter-motion --out "$D/runs/segmenter3" --data "$ETRAIN" --val "$EVAL"
 for S in 2 3; do
-  $L eval --no-refine --segmenter "$D/runs/segmenter$S/segmenter.pt" --checkpoint "part 9 + segmenter $S=src/livehps/models/weights/livehps_pp_small.pt" \
+  $L eval --no-mirror --no-refine --segmenter "$D/runs/segmenter$S/segmenter.pt" --checkpoint "part 9 + segmenter $S=src/livehps/models/weights/livehps_pp_small.pt" \
     --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_segmenter${S}_val"
-  $L eval --no-refine --segmenter "$D/runs/segmenter$S/segmenter.pt" --checkpoint "part 9 + segmenter $S=src/livehps/models/weights/livehps_pp_small.pt" \
+  $L eval --no-mirror --no-refine --segmenter "$D/runs/segmenter$S/segmenter.pt" --checkpoint "part 9 + segmenter $S=src/livehps/models/weights/livehps_pp_small.pt" \
     --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part9_segmenter$S"
 done
 cp "$D/runs/segmenter3/segmenter.pt" src/livehps/models/weights/segmenter_small.pt
@@ -147,12 +147,12 @@ cp "$D/runs/segmenter3/segmenter.pt.sha256" src/livehps/models/weights/segmenter
 #     (~1 min), then the test splits (~3 min).
 cp src/livehps/models/weights/livehps_pp_small.pt "$D/part9.pt"
 $L train --config default-wide-smooth --init "$D/part9.pt" --out "$D/runs/livehps_pp_part10" --data "$ETRAIN" --val "$EVAL"
-$L eval --no-refine --checkpoint "part 10=$D/runs/livehps_pp_part10/checkpoint.pt,part 9=$D/part9.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 10=$D/runs/livehps_pp_part10/checkpoint.pt,part 9=$D/part9.pt" \
   --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part10_val"
 ship "$D/runs/livehps_pp_part10/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt,part 9=$D/part9.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt,part 9=$D/part9.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part10"
-$L eval --refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt" \
+$L eval --no-mirror --refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part10_refine"
 
 # 14. LiveHPS++ vs LiveHPS at an equal budget (docs/results.md "... 76,800 windows each"): both
@@ -160,7 +160,7 @@ $L eval --refine --checkpoint "part 10=src/livehps/models/weights/livehps_pp_sma
 #     behind the shipped segmenter (~1 min).
 $L train --config default-scratch --out "$D/runs/equal_livehps_pp" --data "$ETRAIN" --val "$EVAL"
 $L train --config livehps-baseline --out "$D/runs/equal_livehps" --data "$ETRAIN" --val "$EVAL"
-$L eval --no-refine --checkpoint "LiveHPS++ (76800 windows)=$D/runs/equal_livehps_pp/checkpoint.pt,LiveHPS (76800 windows)=$D/runs/equal_livehps/checkpoint.pt" \
+$L eval --no-mirror --no-refine --checkpoint "LiveHPS++ (76800 windows)=$D/runs/equal_livehps_pp/checkpoint.pt,LiveHPS (76800 windows)=$D/runs/equal_livehps/checkpoint.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --out "$D/table_equal_budget"
 $L curves "LiveHPS++ (76800 windows)=$D/runs/equal_livehps_pp,LiveHPS (76800 windows)=$D/runs/equal_livehps" \
   --out docs/results/learning_curves_equal_budget.png
@@ -175,12 +175,12 @@ $L train --config default-wide-smooth --init "$D/part10.pt" --out "$D/runs/liveh
 $L train --config default-wide-g256-fresh --init "$D/part10.pt" --out "$D/runs/part11_g256_fresh" --data "$ETRAIN" --val "$EVAL"
 $L train --config default-wide-g256 --init "$D/part10.pt" --out "$D/runs/part11_g256_copy" --data "$ETRAIN" --val "$EVAL" --stop-after 600
 $L train --config default-wide-g256-refresh --init "$D/part10.pt" --out "$D/runs/part11_g256_refresh" --data "$ETRAIN" --val "$EVAL" --stop-after 1500
-$L eval --no-refine --checkpoint "part 11=$D/runs/livehps_pp_part11/checkpoint.pt,part 11 g256 fresh=$D/runs/part11_g256_fresh/checkpoint.pt,part 10=$D/part10.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 11=$D/runs/livehps_pp_part11/checkpoint.pt,part 11 g256 fresh=$D/runs/part11_g256_fresh/checkpoint.pt,part 10=$D/part10.pt" \
   --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part11_val"
 $L curves "part 11=$D/runs/livehps_pp_part11,g256 fresh=$D/runs/part11_g256_fresh,g256 copies=$D/runs/part11_g256_copy,g256 refresh=$D/runs/part11_g256_refresh" \
   --out docs/results/learning_curves_part11.png
 ship "$D/runs/livehps_pp_part11/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 11=src/livehps/models/weights/livehps_pp_small.pt,part 10=$D/part10.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 11=src/livehps/models/weights/livehps_pp_small.pt,part 10=$D/part10.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part11"
 
 # 16. parts 12-14 (docs/results.md "part 14"): part 11 trained on with its own recipe three more
@@ -193,18 +193,18 @@ $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part12/checkpoi
 $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part13/checkpoint.pt" --out "$D/runs/livehps_pp_part14" \
   --data "$ETRAIN" --val "$EVAL"
 VALS="$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5"
-$L eval --no-refine --checkpoint "part 12=$D/runs/livehps_pp_part12/checkpoint.pt,part 11=$D/part11.pt" --data "$VALS" \
+$L eval --no-mirror --no-refine --checkpoint "part 12=$D/runs/livehps_pp_part12/checkpoint.pt,part 11=$D/part11.pt" --data "$VALS" \
   --out "$D/table_part12_val"
-$L eval --no-refine --checkpoint "part 13=$D/runs/livehps_pp_part13/checkpoint.pt,part 12=$D/runs/livehps_pp_part12/checkpoint.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 13=$D/runs/livehps_pp_part13/checkpoint.pt,part 12=$D/runs/livehps_pp_part12/checkpoint.pt" \
   --data "$VALS" --out "$D/table_part13_val"
-$L eval --no-refine --checkpoint "part 14=$D/runs/livehps_pp_part14/checkpoint.pt,part 13=$D/runs/livehps_pp_part13/checkpoint.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 14=$D/runs/livehps_pp_part14/checkpoint.pt,part 13=$D/runs/livehps_pp_part13/checkpoint.pt" \
   --data "$VALS" --out "$D/table_part14_val"
 $L curves "part 12=$D/runs/livehps_pp_part12,part 13=$D/runs/livehps_pp_part13,part 14=$D/runs/livehps_pp_part14" \
   --out docs/results/learning_curves_part14.png
 ship "$D/runs/livehps_pp_part14/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 14=src/livehps/models/weights/livehps_pp_small.pt,part 11=$D/part11.pt" \
+$L eval --no-mirror --no-refine --checkpoint "part 14=src/livehps/models/weights/livehps_pp_small.pt,part 11=$D/part11.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part14"
-$L eval --refine --checkpoint "part 14=src/livehps/models/weights/livehps_pp_small.pt" \
+$L eval --no-mirror --refine --checkpoint "part 14=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part14_refine"
 $L eval --no-refine --mirror --checkpoint "part 14 --mirror=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$ETEST" --out "$D/table_part14_mirror"

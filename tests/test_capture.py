@@ -453,7 +453,7 @@ def test_infer_for_some_frames_equals_those_frames_of_the_full_run(model, archit
         torch.testing.assert_close(part["betas"], full["betas"], atol=2e-5, rtol=0)
 
 
-def test_mirror_averaging_is_mirror_equivariant_and_off_by_default(model, frames):
+def test_mirror_averaging_is_mirror_equivariant_and_on_by_default(model, frames):
     """--mirror blends each window with its run on the scene mirrored across the sensor's x = 0
     plane, mirrored back: the blended answer for the mirrored scene is then exactly the mirror of
     the answer for the scene (left and right swapped, x reflected), which the network alone is not."""
@@ -479,4 +479,4 @@ def test_mirror_averaging_is_mirror_equivariant_and_off_by_default(model, frames
             assert gap > 1e-3, gap  # the network alone answers a mirrored scene otherwise
         else:
             assert gap < tolerance, gap
-    assert load_model().mirror is False
+    assert load_model().mirror is True and load_model(mirror=False).mirror is False

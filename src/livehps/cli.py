@@ -43,7 +43,8 @@ MirrorOption = Annotated[
     bool,
     typer.Option(
         help="Also run every window on the scene mirrored left-right and average the two answers "
-        "(models/windowing.py; more accurate, twice the network's work: off by default)."
+        "(models/windowing.py; more accurate, twice the network's work; on by default, not for "
+        "models with IMU inputs)."
     ),  # fmt: skip
 ]
 
@@ -457,8 +458,10 @@ def eval_command(
 
         for model in methods.values():
             model.refinement = Refinement()
-    for model in methods.values():
-        model.mirror = mirror
+    for name, model in methods.items():
+        model.mirror = mirror and not model.uses_imu
+        if mirror and model.uses_imu:  # LIP's IMU readings have no mirror image here
+            print(f"{name}: not mirrored (--mirror needs a model whose only inputs are the points)")
     if segment or segmenter:
         from livehps.models.segmenter import load_segmenter
 

@@ -22,7 +22,9 @@ def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = R
     ``refine``: with test-time refinement of each captured sequence (``models/refine.py``; off by
     default, streaming does without it); ``segment``:
     only the points that a human segmenter keeps reach the network (``models/segmenter.py``;
-    True: the shipped segmenter, or a segmenter checkpoint's path)."""
+    True: the shipped segmenter, or a segmenter checkpoint's path); ``mirror``: every window also
+    runs on the mirrored scene, blended in (``models/windowing.py``; on by default, never for a
+    model with IMU inputs; streaming does without it)."""
     from livehps.body import BodyModel
     from livehps.models.checkpoint import model_from_checkpoint
     from livehps.models.refine import Refinement
@@ -35,7 +37,7 @@ def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = R
         )
     model = model_from_checkpoint(path, body or BodyModel())
     model.refinement = Refinement() if refine else None
-    model.mirror = mirror
+    model.mirror = mirror and not model.uses_imu
     model.use_segmenter(load_segmenter(None if segment is True else segment) if segment else None)
     return model
 

@@ -19,9 +19,9 @@ from livehps.body.skeleton import MIRROR
 
 NO_VERTICES = torch.zeros(0, dtype=torch.long)  # the blending needs rotations and joints only
 REFLECT = np.diag([-1.0, 1.0, 1.0])  # --mirror: the sensor frame's x = 0 plane
-# off: more accurate (docs/model.md "Mirror averaging") at twice the network's work, which takes
-# offline capture under its 300 frames/s target on this CPU
-MIRROR_BY_DEFAULT = False
+# on: more accurate on every validation split (docs/model.md "Mirror averaging") at twice the
+# network's work, which the faster segmenter (2026-12-18) keeps above 300 frames/s offline here
+MIRROR_BY_DEFAULT = True
 
 
 def default_stride(length: int) -> int:
