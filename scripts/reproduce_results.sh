@@ -208,3 +208,27 @@ $L eval --no-mirror --refine --checkpoint "part 14=src/livehps/models/weights/li
   --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part14_refine"
 $L eval --no-refine --mirror --checkpoint "part 14 --mirror=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$ETEST" --out "$D/table_part14_mirror"
+
+# 17. parts 15-16 and the defaults of 2026-12-18 (docs/results.md "part 16"): part 14 trained on
+#     with its own recipe twice more (~38-50 min each here), each chosen over the one before on the
+#     validation splits (unmirrored, as before); then the test splits with capture's new defaults
+#     (segmenter and mirror averaging), the network alone (--no-mirror) and --refine (~15 min).
+$L train --config default-wide-smooth --init "$D/runs/livehps_pp_part14/checkpoint.pt" --out "$D/runs/livehps_pp_part15" \
+  --data "$ETRAIN" --val "$EVAL"
+$L train --config default-wide-smooth --init "$D/runs/livehps_pp_part15/checkpoint.pt" --out "$D/runs/livehps_pp_part16" \
+  --data "$ETRAIN" --val "$EVAL"
+$L eval --no-mirror --no-refine --checkpoint "part 15=$D/runs/livehps_pp_part15/checkpoint.pt,part 14=$D/runs/livehps_pp_part14/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part15_val"
+$L eval --no-mirror --no-refine --checkpoint "part 16=$D/runs/livehps_pp_part16/checkpoint.pt,part 15=$D/runs/livehps_pp_part15/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part16_val"
+$L curves "part 14=$D/runs/livehps_pp_part14,part 15=$D/runs/livehps_pp_part15,part 16=$D/runs/livehps_pp_part16" \
+  --out docs/results/learning_curves_part16.png
+ship "$D/runs/livehps_pp_part16/checkpoint.pt"  # the shipped file now
+$L eval --no-refine --checkpoint "part 16=src/livehps/models/weights/livehps_pp_small.pt,part 14=$D/runs/livehps_pp_part14/checkpoint.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part16"
+$L eval --no-refine --no-mirror --checkpoint "part 16 --no-mirror=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part16_nomirror"
+$L eval --refine --checkpoint "part 16 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part16_refine"
+$L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
+.venv/bin/python bench/capture.py
