@@ -225,6 +225,7 @@ def test_saved_predictions_recompute_and_equal_capture(tmp_path):
     from livehps.lidar.sensor import load_sensor
     from livehps.models import build_model
     from livehps.models.segmenter import SEGMENT_BY_DEFAULT, load_segmenter
+    from livehps.models.windowing import MIRROR_BY_DEFAULT
     from livehps.motion.procedural import locomotion
     from livehps.scene.config import SynthConfig
     from livehps.synth.compose import generate_sequence
@@ -281,6 +282,7 @@ def test_saved_predictions_recompute_and_equal_capture(tmp_path):
     raw = [split.raw_frame(0, k)[0].astype(np.float64) for k in range(n_frames)]
     sequence = PointSequence(raw, np.arange(n_frames) / fps, [f"frame {k}" for k in range(n_frames)], fps)
     model.use_segmenter(load_segmenter() if SEGMENT_BY_DEFAULT else None)  # as eval ran it
+    model.mirror = MIRROR_BY_DEFAULT
     captured = capture_sequence(model, sequence).joints
     np.testing.assert_allclose(captured, pj, atol=1e-4)
     captured_pst = np.mean([np.linalg.norm(captured[t] - gj[t], axis=1).mean() for t in frames]) * 1000

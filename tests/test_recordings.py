@@ -19,6 +19,7 @@ from livehps.lidar import packets
 from livehps.lidar.raycast import HUMAN, MeshInstance
 from livehps.lidar.sensor import load_sensor
 from livehps.models import build_model
+from livehps.models.windowing import MIRROR_BY_DEFAULT
 from livehps.motion.procedural import locomotion
 from livehps.scene.config import SynthConfig
 from livehps.synth.compose import generate_sequence, place_motion, pose_frames
@@ -235,7 +236,11 @@ def test_bag_capture_matches_npy_and_cli(model, clouds, tmp_path):
     assert result.exit_code == 0, result.output
     assert f"{len(clouds)} frames" in result.output and "header.stamp" in result.output
     saved = np.load(tmp_path / "out" / "motion.npz")
-    np.testing.assert_allclose(saved["joints"], reference, atol=1e-3)
+    model.mirror = MIRROR_BY_DEFAULT  # the CLI runs capture's defaults
+    try:
+        np.testing.assert_allclose(saved["joints"], captured_joints(model, read_input(tmp_path / "npy")), atol=1e-3)
+    finally:
+        del model.mirror  # back to the class's (the shared fixture's) setting
 
 
 def test_pcd_every_encoding_through_pypcd4(clouds, tmp_path):
