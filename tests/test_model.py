@@ -506,6 +506,39 @@ def test_training_windows_come_from_memory_with_the_stored_values(tmp_path, sequ
         assert with_imu[item]["imu"].shape == (8, 4, 12)
 
 
+def test_mirror_augmentation_adds_the_mirrored_scene_with_matching_targets(tmp_path, sequences, body32):
+    """``mirror=True`` doubles the windows; the second half is the first mirrored across the
+    sensor's x = 0 plane: inputs reflected, and the mirrored pose and translation pose the body
+    model onto the reflected, left-right swapped joints (to 1 mm; the ground truth in the split is
+    posed to 1e-6). Mirroring twice gives the window back."""
+    from livehps.body import posed
+    from livehps.body.skeleton import MIRROR
+    from livehps.train.data import WindowDataset, mirror_window
+
+    path = make_split(tmp_path, sequences)
+    plain = WindowDataset([str(path)], window=8, stride=4, with_imu=False)
+    doubled = WindowDataset([str(path)], window=8, stride=4, with_imu=False, mirror=True)
+    assert len(doubled) == 2 * len(plain)
+    sign = torch.tensor([-1.0, 1.0, 1.0])
+    for item in (0, len(plain) - 1):
+        original, mirrored = plain[item], doubled[len(plain) + item]
+        assert torch.equal(doubled[item]["points"], original["points"])
+        for key in ("points", "loc", "human_points", "human_loc", "translation"):
+            assert torch.allclose(mirrored[key], original[key] * sign, atol=1e-6), key
+        assert torch.equal(mirrored["has_human"], original["has_human"])
+        assert torch.equal(mirrored["betas"], original["betas"])
+        assert not torch.allclose(mirrored["poses"], original["poses"])
+        betas = np.repeat(mirrored["betas"].double().numpy()[None], 8, 0)
+        body = posed(body32, mirrored["poses"].double().numpy(), betas, mirrored["smpl_trans"].double().numpy())
+        reflected = original["joints"][:, list(MIRROR)] * sign
+        assert np.abs(body["joints"] - reflected.double().numpy()).max() < 1e-3
+        assert torch.allclose(mirrored["joints"], reflected)
+    _, sequence, start = plain.index[0]
+    raw = {key: values[start : start + 8] for key, values in plain.arrays[0].items()}
+    twice = mirror_window(mirror_window(raw))
+    assert all(np.allclose(twice[key], raw[key], atol=1e-6) for key in raw)
+
+
 def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
     """The FLOP counter agrees with the analytic count of a Linear layer (forward 2NIO, backward
     twice that); a training run writes FLOPs per window, GFLOP/s and utilisation per stage."""

@@ -57,6 +57,9 @@ class TrainConfig:
     # beyond the paper: the KPO and solver joint terms also score acceleration, at this share of
     # their weight (losses.LossWeights.acceleration; 0: the paper)
     accel_loss: float = 0.0
+    # beyond the paper: every training window also mirrored across the sensor's x = 0 plane
+    # (train/data.mirror_window), twice the distinct windows; False: the paper (no augmentation)
+    mirror_augment: bool = False
     vertex_stride: int = 1  # vertex loss on every k-th vertex (1 = all, the paper; >1 a cheaper CPU estimate)
     # frozen modules' outputs (the teacher's feature, the solver's inputs) computed once per stage
     # for every training window instead of at every step (train/loop.frozen_outputs)

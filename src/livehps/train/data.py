@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from livehps.body.skeleton import MIRROR
 from livehps.data.imu import simulate_imus
 from livehps.models.segmenter import segment_sequence
 from livehps.preprocess import fill_missing_loc
@@ -17,7 +18,9 @@ KEYS = ("points", "loc", "human_points", "n_human", "valid", "poses", "betas", "
 
 class WindowDataset(Dataset):
     """Every ``window``-frame stretch (``stride`` apart) of every sequence of one or more splits,
-    except stretches where no frame holds a point (the person hidden throughout).
+    except stretches where no frame holds a point (the person hidden throughout); with ``mirror``
+    (beyond the paper: ``TrainConfig.mirror_augment``) every window a second time, mirrored
+    (``mirror_window``): items ``len // 2`` and on are the mirrored copies of the first half.
 
     Items: points (L, 256, 3), loc (L, 3), human_points (L, 256, 3) centred on human_loc (L, 3),
     joints (L, 24, 3) global, translation (L, 3) = the GT pelvis, rot6d (L, 24, 6), poses (L, 24, 3),
@@ -25,7 +28,7 @@ class WindowDataset(Dataset):
     """
 
     def __init__(self, paths: list[str], window: int = 32, stride: int | None = None, with_imu: bool = True,
-                 segmenter=None):  # fmt: skip
+                 segmenter=None, mirror: bool = False):  # fmt: skip
         self.splits = [SynthSplit(path) for path in paths]
         self.window, self.with_imu = window, with_imu
         # decoded once: a window is then a slice of memory, not nine HDF5 reads (~3x faster batches)
@@ -42,17 +45,39 @@ class WindowDataset(Dataset):
                     self.index.append((k, sequence, start))
         if not self.index:
             raise ValueError(f"{paths}: no window of {window} frames holds a point (sequences too short, or empty)")
+        self.mirror = mirror
 
     def __len__(self) -> int:
-        return len(self.index)
+        return len(self.index) * (2 if self.mirror else 1)
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
+        mirrored, item = divmod(item, len(self.index))
         split, sequence, start = self.index[item]
         first = int(self.splits[split].seq_offsets[sequence]) + start
         raw = {key: values[first : first + self.window] for key, values in self.arrays[split].items()}
+        if mirrored:
+            raw = mirror_window(raw)
         raw["fps"] = float(self.splits[split].seq_fps[sequence])
         imu_seed = (split * 100_003 + sequence) * 10_007 + start if self.with_imu else None
         return window_tensors(raw, imu_seed=imu_seed)
+
+
+def mirror_window(raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A window's stored arrays (world frame: the sensor at x = y = 0) mirrored across the plane
+    x = 0, as if the scene had been captured mirrored: points, Loc and the human hits reflected;
+    joints reflected with left and right swapped; each local rotation R -> M R M (axis-angle
+    (x, -y, -z), left and right swapped, as ``motion/ops.mirror``); the SMPL translation moved so
+    that the pelvis lands on the reflected one (the body is left-right symmetric: the mirrored
+    pose puts its joints on the reflected joints to ~0.1 mm, a test). Betas are kept."""
+    sign = np.array([-1.0, 1.0, 1.0])
+    out = dict(raw)
+    for key in ("points", "human_points", "loc"):
+        out[key] = raw[key] * sign.astype(raw[key].dtype)
+    out["joints"] = raw["joints"][:, list(MIRROR)] * sign.astype(raw["joints"].dtype)
+    out["poses"] = raw["poses"][:, list(MIRROR)] * np.array([1.0, -1.0, -1.0], dtype=raw["poses"].dtype)
+    pelvis = raw["joints"][:, 0]
+    out["trans"] = raw["trans"] + (pelvis * sign - pelvis).astype(raw["trans"].dtype)
+    return out
 
 
 def segment_split(segmenter, arrays: dict[str, np.ndarray], seq_offsets: np.ndarray) -> None:

@@ -322,7 +322,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     if config.segmenter:
         segmenter = load_segmenter(None if config.segmenter == "shipped" else config.segmenter)
     dataset = WindowDataset(config.train_data, window, stride=max(1, window // 4), with_imu=with_imu,
-                            segmenter=segmenter)  # fmt: skip
+                            segmenter=segmenter, mirror=config.mirror_augment)  # fmt: skip
     val_dataset = None
     if config.val_data:
         val_dataset = WindowDataset(config.val_data, window, with_imu=with_imu, segmenter=segmenter)
