@@ -307,3 +307,23 @@ def test_readme_set_up_synthesises_the_same_clips_and_manifest_as_the_dev_enviro
         ):
             for key in ("poses", "trans", "points"):
                 assert np.array_equal(dev[key][:], readme[key][:]), (split, key)
+
+
+def test_synth_sequences_generates_exactly_the_splits_it_names(tmp_path):
+    """`--sequences val=1` writes val.h5 and no other split (issue 16: it used to generate the
+    config's train, test and ood too); an unknown split name is an error that names it."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from livehps.cli import app
+
+    out = tmp_path / "only_val"
+    result = CliRunner().invoke(app, ["synth", "--config", "clean", "--sequences", "val=1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert sorted(path.name for path in out.glob("*.h5")) == ["val.h5"]
+    assert sorted(path.name for path in (out / "parts").iterdir()) == ["val"]
+    assert json.loads((out / "manifest.json").read_text())["config"]["sequences"] == {
+        "train": 0, "val": 1, "test": 0, "ood": 0}  # fmt: skip
+    bad = CliRunner().invoke(app, ["synth", "--config", "clean", "--sequences", "vla=1", "--out", str(tmp_path / "x")])
+    assert bad.exit_code != 0 and "vla" in bad.output

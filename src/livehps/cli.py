@@ -248,7 +248,9 @@ def synth(
     out: Annotated[Path | None, typer.Option(help="Output folder (parts/, <split>.h5, manifest.json).")] = None,
     workers: Annotated[int, typer.Option(help="Worker processes (one core each).")] = 1,
     shard: Annotated[str, typer.Option(help="i/n: generate only this slice of the sequences.")] = "0/1",
-    sequences: Annotated[str, typer.Option(help="Override sequence counts, e.g. train=8,val=2,test=2.")] = "",
+    sequences: Annotated[
+        str, typer.Option(help="Sequence counts of the splits to generate, e.g. train=8,val=2 (others: none).")
+    ] = "",
     clips: Annotated[
         list[str] | None,
         typer.Option(
@@ -274,8 +276,14 @@ def synth(
     from livehps.synth.run import load_synth_config, run
 
     overrides = {}
-    if sequences:
-        overrides["sequences"] = {k: int(v) for k, v in (item.split("=") for item in sequences.split(","))}
+    if sequences:  # exactly the splits named: the config's other splits are not generated
+        from livehps.synth.run import SPLITS
+
+        counts = {k: int(v) for k, v in (item.split("=") for item in sequences.split(","))}
+        if set(counts) - set(SPLITS):
+            raise typer.BadParameter(f"unknown split(s) {sorted(set(counts) - set(SPLITS))}; known: {list(SPLITS)}",
+                                     param_hint="--sequences")  # fmt: skip
+        overrides["sequences"] = dict.fromkeys(SPLITS, 0) | counts
     if everyday is not None:
         overrides["everyday_clips"] = everyday
     index, count = (int(v) for v in shard.split("/"))
