@@ -537,6 +537,16 @@ def test_mirror_augmentation_adds_the_mirrored_scene_with_matching_targets(tmp_p
     raw = {key: values[start : start + 8] for key, values in plain.arrays[0].items()}
     twice = mirror_window(mirror_window(raw))
     assert all(np.allclose(twice[key], raw[key], atol=1e-6) for key in raw)
+    # the train config's switch reaches the training windows: the same seed draws other batches
+    from livehps.train.loop import train, train_config
+
+    config = train_config(tiny_train_yaml(tmp_path, path, steps=(1, 1)))
+    trained = {}
+    for mirror in (False, True):
+        config.mirror_augment = mirror
+        train(config, tmp_path / f"mirror_{mirror}", progress=False)
+        trained[mirror] = torch.load(tmp_path / f"mirror_{mirror}" / "checkpoint.pt", weights_only=True)["model"]
+    assert any(not torch.equal(value, trained[True][key]) for key, value in trained[False].items())
 
 
 def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
