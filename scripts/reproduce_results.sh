@@ -232,3 +232,26 @@ $L eval --refine --checkpoint "part 16 --refine=src/livehps/models/weights/liveh
   --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part16_refine"
 $L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
 .venv/bin/python bench/capture.py
+
+# 18. parts 17-18 (docs/model.md "Mirror augmentation and three times the scenes", docs/results.md
+#     "part 18"): three times the training scenes (a sequence depends on its split and index only:
+#     the first 1,000 / 320 are the ones above, their parts linked, not regenerated; ~18 min here) and
+#     every training window also mirrored (default-wide-mirror), from part 16, twice (~32-40 min each
+#     here), each chosen over the one before on the validation splits (unmirrored); then the test splits
+#     with capture's defaults, the network alone and --refine.
+for S in noisemotion clean; do
+  [ -d "$D/scenes3/$S/parts/train" ] || { mkdir -p "$D/scenes3/$S/parts" && cp -al "$D/everyday/$S/parts/train" "$D/scenes3/$S/parts/"; }
+done
+$L synth --config noisemotion --everyday 120 --out "$D/scenes3/noisemotion" --workers 2 --sequences train=3000 --clips "$CMU"
+$L synth --config clean --everyday 120 --out "$D/scenes3/clean" --workers 2 --sequences train=960 --clips "$CMU"
+STRAIN="$D/scenes3/noisemotion/train.h5,$D/scenes3/clean/train.h5"
+$L train --config default-wide-mirror --init "$D/runs/livehps_pp_part16/checkpoint.pt" --out "$D/runs/livehps_pp_part17" \
+  --data "$STRAIN" --val "$EVAL"
+$L train --config default-wide-mirror --init "$D/runs/livehps_pp_part17/checkpoint.pt" --out "$D/runs/livehps_pp_part18" \
+  --data "$STRAIN" --val "$EVAL"
+$L eval --no-mirror --no-refine --checkpoint "part 17=$D/runs/livehps_pp_part17/checkpoint.pt,part 16=$D/runs/livehps_pp_part16/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part17_val"
+$L eval --no-mirror --no-refine --checkpoint "part 18=$D/runs/livehps_pp_part18/checkpoint.pt,part 17=$D/runs/livehps_pp_part17/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part18_val"
+$L curves "part 16=$D/runs/livehps_pp_part16,part 17=$D/runs/livehps_pp_part17,part 18=$D/runs/livehps_pp_part18" \
+  --out docs/results/learning_curves_part18.png
