@@ -255,3 +255,12 @@ $L eval --no-mirror --no-refine --checkpoint "part 18=$D/runs/livehps_pp_part18/
   --data "$VALS" --out "$D/table_part18_val"
 $L curves "part 16=$D/runs/livehps_pp_part16,part 17=$D/runs/livehps_pp_part17,part 18=$D/runs/livehps_pp_part18" \
   --out docs/results/learning_curves_part18.png
+ship "$D/runs/livehps_pp_part18/checkpoint.pt"  # the shipped file now
+$L eval --no-refine --checkpoint "part 18=src/livehps/models/weights/livehps_pp_small.pt,part 16=$D/runs/livehps_pp_part16/checkpoint.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part18"
+$L eval --no-refine --no-mirror --checkpoint "part 18 --no-mirror=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part18_nomirror"
+$L eval --refine --checkpoint "part 18 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part18_refine"
+$L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
+.venv/bin/python bench/capture.py
