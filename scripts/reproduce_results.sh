@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
-# On the 2-core CPU of this project: synthesis ~8 min, the default model ~3 h (76,800 windows from
-# scratch, then 73,600 continued), each baseline ~2 h, evaluation ~5 min, the ablations ~2 h (at
-# the earlier 12,800-window budget).
+# On the 2-core CPU of this project: synthesis ~8 min (steps 1-2; ~30 min more in later steps), the
+# shipped default ~15 h (18 parts: 76,800 windows from scratch, then continued, 1,128,000 in all),
+# each baseline ~2 h, evaluation ~5 min a table, the ablations ~2 h (at the earlier 12,800-window budget).
 set -euo pipefail
 D=${1:-runs/results}
 L=.venv/bin/livehps
