@@ -533,8 +533,9 @@ def test_mirror_augmentation_adds_the_mirrored_scene_with_matching_targets(tmp_p
         reflected = original["joints"][:, list(MIRROR)] * sign
         assert np.abs(body["joints"] - reflected.double().numpy()).max() < 1e-3
         assert torch.allclose(mirrored["joints"], reflected)
-    _, sequence, start = plain.index[0]
-    raw = {key: values[start : start + 8] for key, values in plain.arrays[0].items()}
+    _, sequence, start = plain.index[-1]
+    first = int(plain.splits[0].seq_offsets[sequence]) + start
+    raw = {key: values[first : first + 8] for key, values in plain.arrays[0].items()}
     twice = mirror_window(mirror_window(raw))
     assert all(np.allclose(twice[key], raw[key], atol=1e-6) for key in raw)
     # the train config's switch reaches the training windows: the same seed draws other batches

@@ -325,5 +325,7 @@ def test_synth_sequences_generates_exactly_the_splits_it_names(tmp_path):
     assert sorted(path.name for path in (out / "parts").iterdir()) == ["val"]
     assert json.loads((out / "manifest.json").read_text())["config"]["sequences"] == {
         "train": 0, "val": 1, "test": 0, "ood": 0}  # fmt: skip
-    bad = CliRunner().invoke(app, ["synth", "--config", "clean", "--sequences", "vla=1", "--out", str(tmp_path / "x")])
-    assert bad.exit_code != 0 and "vla" in bad.output
+    for given, named in (("vla=1", "vla"), ("train=many", "train=many"), ("train", "SPLIT=COUNT")):
+        arguments = ["synth", "--config", "clean", "--sequences", given, "--out", str(tmp_path / "x")]
+        bad = CliRunner().invoke(app, arguments)
+        assert bad.exit_code == 2 and named in bad.output and "Traceback" not in bad.output, given

@@ -279,7 +279,11 @@ def synth(
     if sequences:  # exactly the splits named: the config's other splits are not generated
         from livehps.synth.run import SPLITS
 
-        counts = {k: int(v) for k, v in (item.split("=") for item in sequences.split(","))}
+        try:
+            counts = {k.strip(): int(v) for k, v in (item.split("=") for item in sequences.split(","))}
+        except ValueError:
+            raise typer.BadParameter(f"{sequences!r}: expected SPLIT=COUNT[,SPLIT=COUNT...], e.g. train=8,val=2",
+                                     param_hint="--sequences") from None  # fmt: skip
         if set(counts) - set(SPLITS):
             raise typer.BadParameter(f"unknown split(s) {sorted(set(counts) - set(SPLITS))}; known: {list(SPLITS)}",
                                      param_hint="--sequences")  # fmt: skip
