@@ -255,6 +255,11 @@ $L eval --no-mirror --no-refine --checkpoint "part 18=$D/runs/livehps_pp_part18/
   --data "$VALS" --out "$D/table_part18_val"
 $L curves "part 16=$D/runs/livehps_pp_part16,part 17=$D/runs/livehps_pp_part17,part 18=$D/runs/livehps_pp_part18" \
   --out docs/results/learning_curves_part18.png
+# the ablation: part 17's data without its mirror augmentation (docs/model.md "Which change pays how much")
+$L train --config default-wide-smooth --init "$D/runs/livehps_pp_part16/checkpoint.pt" --out "$D/runs/livehps_pp_part17_nomirror" \
+  --data "$STRAIN" --val "$EVAL"
+$L eval --no-mirror --no-refine --checkpoint "part 17 without mirror augmentation=$D/runs/livehps_pp_part17_nomirror/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part17_nomirror_val"
 ship "$D/runs/livehps_pp_part18/checkpoint.pt"  # the shipped file now
 $L eval --no-refine --checkpoint "part 18=src/livehps/models/weights/livehps_pp_small.pt,part 16=$D/runs/livehps_pp_part16/checkpoint.pt" \
   --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part18"
