@@ -230,6 +230,39 @@ def test_inference_shortcuts_match_the_training_computation(body32):
     assert torch.allclose(block.spatial_tokens(per_joint, joints, feature), expected, atol=1e-5)
 
 
+def test_pooled_batch_norm_equals_batch_norm_then_max_in_training():
+    """The PointNet's frame feature in training (``layers.pooled_pointwise``: max of the Linear's
+    output, then BatchNorm's affine map) gives BatchNorm-then-max's output, gradients and running
+    statistics, channels with a negative BatchNorm scale included (their min is taken)."""
+    import copy
+
+    from livehps.models.layers import apply_pointwise, batch_statistics, max_pool, pointwise, pooled_pointwise
+
+    torch.manual_seed(0)
+    layer = pointwise(6, 5, activation=False).double()
+    with torch.no_grad():
+        layer[1].weight.copy_(torch.tensor([1.0, -0.5, 2.0, -1.5, 0.3]))
+        layer[1].bias.normal_()
+    reference = copy.deepcopy(layer)
+    points = torch.randn(4, 7, 6, dtype=torch.float64, requires_grad=True)
+    points_reference = points.detach().clone().requires_grad_()
+    upstream = torch.randn(4, 5, dtype=torch.float64)
+    for _ in range(2):  # the second step starts from the first's running statistics
+        ours, theirs = pooled_pointwise(layer, points), max_pool(apply_pointwise(reference, points_reference))
+        assert torch.allclose(ours, theirs, atol=1e-12)
+        (ours * upstream).sum().backward()
+        (theirs * upstream).sum().backward()
+    assert torch.allclose(points.grad, points_reference.grad, atol=1e-12)
+    for name, parameter in layer.named_parameters():
+        assert torch.allclose(parameter.grad, dict(reference.named_parameters())[name].grad, atol=1e-12), name
+    for name, buffer in layer.named_buffers():
+        assert torch.equal(buffer, dict(reference.named_buffers())[name]) if buffer.dtype == torch.long \
+            else torch.allclose(buffer, dict(reference.named_buffers())[name], atol=1e-12), name  # fmt: skip
+    rows = torch.randn(1000, 3) * 2 + 5  # the CPU statistics kernel returns the mean and the biased variance
+    mean, var = batch_statistics(rows)
+    assert torch.allclose(mean, rows.mean(0), atol=1e-5) and torch.allclose(var, rows.var(0, unbiased=False), atol=1e-4)
+
+
 def test_translation_variants_replace_only_the_translation(body32, sequences):
     """Table 2's translation rows: the same pose path, another translation estimator."""
     batch = windows(sequences, 8)

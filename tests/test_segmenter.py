@@ -1,5 +1,7 @@
 """The human segmenter ahead of the network: labels, training, resume, and its place in capture/eval."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -88,6 +90,20 @@ def test_segmenter_learns_which_points_are_human_and_resumes_exactly(tmp_path, s
     resumed = load_segmenter(tmp_path / "cut" / "segmenter.pt")
     for key, value in whole.state_dict().items():
         assert torch.equal(value, resumed.state_dict()[key]), key
+
+
+def test_a_segmenter_run_can_start_from_trained_weights(tmp_path, split_path):
+    first = _config(tmp_path, split_path, steps=20)
+    train_segmenter(first, tmp_path / "first", progress=False)
+    trained = load_segmenter(tmp_path / "first" / "segmenter.pt")
+    # zero further steps from the trained weights writes them back unchanged
+    train_segmenter(replace(first, steps=0, init=str(tmp_path / "first" / "segmenter.pt")), tmp_path / "again",
+                    progress=False)  # fmt: skip
+    again = load_segmenter(tmp_path / "again" / "segmenter.pt")
+    for key, value in trained.state_dict().items():
+        assert torch.equal(value, again.state_dict()[key]), key
+    with pytest.raises(ValueError, match="another config"):  # the shipped one is another size
+        train_segmenter(replace(first, steps=0, init="shipped"), tmp_path / "mismatch", progress=False)
 
 
 def _constant_segmenter(logit: float) -> HumanSegmenter:

@@ -394,11 +394,14 @@ def train_segmenter_command(
     val: Annotated[str, typer.Option(help="Validation splits, comma-separated.")] = "",
     config: Annotated[str, typer.Option(help="Train config name (configs/train) or YAML path.")] = "segmenter",
     resume: Annotated[bool, typer.Option(help="Continue from OUT/checkpoint.pt.")] = False,
+    init: Annotated[str, typer.Option(help="Start from this segmenter's weights ('shipped' or a segmenter.pt).")] = "",
 ) -> None:
     """Train the human segmenter that drops non-human points before the network (``--segment``)."""
     from livehps.train.segmenter import segmenter_train_config, train_segmenter
 
     overrides = {"train_data": [p for p in data.split(",") if p], "val_data": [p for p in val.split(",") if p]}
+    if init:
+        overrides["init"] = init
     result = train_segmenter(segmenter_train_config(config, overrides), out, resume=resume)
     typer.echo(" ".join(f"{key}={value:.4g}" for key, value in result.items()))
 

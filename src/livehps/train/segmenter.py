@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from livehps.config import CONFIG_ROOT, load_config, named_yaml
 from livehps.lidar.raycast import HUMAN
 from livehps.models.checkpoint import read_checkpoint, write_atomic
-from livehps.models.segmenter import HumanSegmenter, save_segmenter, segmenter_config
+from livehps.models.segmenter import HumanSegmenter, load_segmenter, save_segmenter, segmenter_config
 from livehps.preprocess import fill_missing_loc, sample_indices
 from livehps.runtime import keep_freed_memory
 from livehps.synth.storage import SynthSplit
@@ -44,6 +44,9 @@ class SegmenterTrainConfig:
     checkpoint_every: int = 250
     seed: int = 0
     threads: int = 0  # 0: PyTorch's default
+    # start from a trained segmenter's weights ("shipped" or a segmenter.pt; "": from scratch); its
+    # model config is then the one trained, ``model`` must name the same
+    init: str = ""
 
 
 @dataclass
@@ -145,6 +148,11 @@ def train_segmenter(config: SegmenterTrainConfig, out: Path, resume: bool = Fals
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     segmenter = HumanSegmenter(segmenter_config(config.model))
+    if config.init:
+        start = load_segmenter(None if config.init == "shipped" else config.init)
+        if start.config != segmenter.config:
+            raise ValueError(f"init {config.init}: a segmenter of another config than {config.model!r}")
+        segmenter.load_state_dict(start.state_dict())
     optimizer = torch.optim.AdamW(segmenter.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "checkpoint.pt"
