@@ -154,8 +154,9 @@ def pooled_pointwise(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
     updated as BatchNorm updates them; tested): the PointNet's widest per-point tensor is then
     written once, by the Linear, and read twice (statistics, max)."""
     linear_layer, norm = layers[0], layers[-1]
-    if not (layers.training and len(layers) == 2 and isinstance(norm, nn.BatchNorm1d) and norm.affine
-            and norm.track_running_stats and x.dim() == 3):  # fmt: skip
+    batch_norm = isinstance(norm, nn.BatchNorm1d) and norm.affine and norm.track_running_stats
+    if not (layers.training and len(layers) == 2 and isinstance(linear_layer, nn.Linear) and batch_norm
+            and x.dim() == 3):  # fmt: skip
         return max_pool(apply_pointwise(layers, x))
     rows = x.reshape(-1, x.shape[-1])
     z = F.linear(rows, linear_layer.weight, linear_layer.bias).view(*x.shape[:-1], -1)
