@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
-# On the 2-core CPU of this project: synthesis ~8 min (steps 1-2; ~30 min more in later steps), the
-# shipped default ~15 h (18 parts: 76,800 windows from scratch, then continued, 1,128,000 in all),
+# On the 2-core CPU of this project: synthesis ~8 min (steps 1-2; ~55 min more in later steps), the
+# shipped default ~16 h (20 parts: 76,800 windows from scratch, then continued, 1,249,600 in all),
 # each baseline ~2 h, evaluation ~5 min a table, the ablations ~2 h (at the earlier 12,800-window budget).
 set -euo pipefail
 D=${1:-runs/results}
@@ -267,5 +267,39 @@ $L eval --no-refine --no-mirror --checkpoint "part 18 --no-mirror=src/livehps/mo
   --data "$ETEST" --out "$D/table_part18_nomirror"
 $L eval --refine --checkpoint "part 18 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part18_refine"
+$L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
+.venv/bin/python bench/capture.py
+
+# 19. parts 19-20 (docs/model.md "Six times the scenes", docs/results.md "part 20"): twice part 18's
+#     training scenes again (sequences 3,000-5,999 / 960-1,919 new, the earlier ones linked; ~23 min
+#     here), the same recipe, from part 18, twice (~37 min each here, ~6 min of it segmenting the
+#     training windows at load), each chosen over the one before on the validation splits; then the
+#     test splits as in step 18. The fourth segmenter, tried and not kept (docs/model.md "Human segmenter").
+for S in noisemotion clean; do
+  [ -d "$D/scenes6/$S/parts/train" ] || { mkdir -p "$D/scenes6/$S/parts" && cp -al "$D/scenes3/$S/parts/train" "$D/scenes6/$S/parts/"; }
+done
+$L synth --config noisemotion --everyday 120 --out "$D/scenes6/noisemotion" --workers 2 --sequences train=6000 --clips "$CMU"
+$L synth --config clean --everyday 120 --out "$D/scenes6/clean" --workers 2 --sequences train=1920 --clips "$CMU"
+S6TRAIN="$D/scenes6/noisemotion/train.h5,$D/scenes6/clean/train.h5"
+$L train-segmenter --config segmenter-motion-scenes --out "$D/runs/segmenter4" --data "$S6TRAIN" --val "$D/val64/val.h5"
+$L eval --no-mirror --no-refine --checkpoint "part 18 behind the fourth segmenter=$D/runs/livehps_pp_part18/checkpoint.pt" \
+  --segmenter "$D/runs/segmenter4/segmenter.pt" --data "$D/val64/val.h5,$EVAL" --out "$D/table_part18_segmenter4_val"
+$L train --config default-wide-mirror --init "$D/runs/livehps_pp_part18/checkpoint.pt" --out "$D/runs/livehps_pp_part19" \
+  --data "$S6TRAIN" --val "$EVAL"
+$L train --config default-wide-mirror --init "$D/runs/livehps_pp_part19/checkpoint.pt" --out "$D/runs/livehps_pp_part20" \
+  --data "$S6TRAIN" --val "$EVAL"
+$L eval --no-mirror --no-refine --checkpoint "part 19=$D/runs/livehps_pp_part19/checkpoint.pt,part 18=$D/runs/livehps_pp_part18/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part19_val"
+$L eval --no-mirror --no-refine --checkpoint "part 20=$D/runs/livehps_pp_part20/checkpoint.pt,part 19=$D/runs/livehps_pp_part19/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part20_val"
+$L curves "part 18=$D/runs/livehps_pp_part18,part 19=$D/runs/livehps_pp_part19,part 20=$D/runs/livehps_pp_part20" \
+  --out docs/results/learning_curves_part20.png
+ship "$D/runs/livehps_pp_part20/checkpoint.pt"  # the shipped file now
+$L eval --no-refine --checkpoint "part 20=src/livehps/models/weights/livehps_pp_small.pt,part 18=$D/runs/livehps_pp_part18/checkpoint.pt" \
+  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part20"
+$L eval --no-refine --no-mirror --checkpoint "part 20 --no-mirror=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part20_nomirror"
+$L eval --refine --checkpoint "part 20 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part20_refine"
 $L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
 .venv/bin/python bench/capture.py
