@@ -1,5 +1,5 @@
 # The shipped segmenter (segmenter-motion's) trained on from its weights on six times the scenes it
-# was trained on (docs/model.md "The fourth segmenter"): it had seen each of its 1,320 training
+# was trained on (docs/model.md "Human segmenter", "A fourth, tried and not kept"): it had seen each of its 1,320 training
 # sequences ~85 times, and longer training alone did not carry over to unseen scenes.
 model: segmenter-small-motion
 init: shipped
