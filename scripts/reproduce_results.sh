@@ -14,6 +14,19 @@ from livehps.models.checkpoint import model_from_checkpoint, save_model; \
 save_model(Path(sys.argv[2]), model_from_checkpoint(sys.argv[1]), 'livehps++', BodyModel())" \
     "$1" src/livehps/models/weights/livehps_pp_small.pt
 }
+# ship part "$1" (from its run folder), then the test splits with capture's defaults beside part "$2", the
+# network alone (--no-mirror) and --refine, the heading diagnosis and the capture bench (steps 17-19)
+ship_and_test() {
+  local weights=src/livehps/models/weights/livehps_pp_small.pt
+  ship "$D/runs/livehps_pp_part$1/checkpoint.pt"
+  $L eval --no-refine --checkpoint "part $1=$weights,part $2=$D/runs/livehps_pp_part$2/checkpoint.pt" \
+    --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part$1"
+  $L eval --no-refine --no-mirror --checkpoint "part $1 --no-mirror=$weights" --data "$ETEST" --out "$D/table_part${1}_nomirror"
+  $L eval --refine --checkpoint "part $1 --refine=$weights" \
+    --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part${1}_refine"
+  $L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
+  .venv/bin/python bench/capture.py
+}
 # 1. data: NoiseMotion-style and clean splits with the CMU clips (../shared/mocap/cmu: 89 takes,
 #    subject 01 absent; --clips adds them to the library, split by clip apart from the library's own
 #    clips, so the library's split stays as it was); crawl, roll, flips and get-ups form the ood split
@@ -223,15 +236,7 @@ $L eval --no-mirror --no-refine --checkpoint "part 16=$D/runs/livehps_pp_part16/
   --data "$VALS" --out "$D/table_part16_val"
 $L curves "part 14=$D/runs/livehps_pp_part14,part 15=$D/runs/livehps_pp_part15,part 16=$D/runs/livehps_pp_part16" \
   --out docs/results/learning_curves_part16.png
-ship "$D/runs/livehps_pp_part16/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 16=src/livehps/models/weights/livehps_pp_small.pt,part 14=$D/runs/livehps_pp_part14/checkpoint.pt" \
-  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part16"
-$L eval --no-refine --no-mirror --checkpoint "part 16 --no-mirror=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$ETEST" --out "$D/table_part16_nomirror"
-$L eval --refine --checkpoint "part 16 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part16_refine"
-$L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
-.venv/bin/python bench/capture.py
+ship_and_test 16 14
 
 # 18. parts 17-18 (docs/model.md "Mirror augmentation and three times the scenes", docs/results.md
 #     "part 18"): three times the training scenes (a sequence depends on its split and index only:
@@ -260,15 +265,7 @@ $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part16/checkpoi
   --data "$STRAIN" --val "$EVAL"
 $L eval --no-mirror --no-refine --checkpoint "part 17 without mirror augmentation=$D/runs/livehps_pp_part17_nomirror/checkpoint.pt" \
   --data "$VALS" --out "$D/table_part17_nomirror_val"
-ship "$D/runs/livehps_pp_part18/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 18=src/livehps/models/weights/livehps_pp_small.pt,part 16=$D/runs/livehps_pp_part16/checkpoint.pt" \
-  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part18"
-$L eval --no-refine --no-mirror --checkpoint "part 18 --no-mirror=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$ETEST" --out "$D/table_part18_nomirror"
-$L eval --refine --checkpoint "part 18 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part18_refine"
-$L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
-.venv/bin/python bench/capture.py
+ship_and_test 18 16
 
 # 19. parts 19-20 (docs/model.md "Six times the scenes", docs/results.md "part 20"): twice part 18's
 #     training scenes again (sequences 3,000-5,999 / 960-1,919 new, the earlier ones linked; ~23 min
@@ -294,12 +291,4 @@ $L eval --no-mirror --no-refine --checkpoint "part 20=$D/runs/livehps_pp_part20/
   --data "$VALS" --out "$D/table_part20_val"
 $L curves "part 18=$D/runs/livehps_pp_part18,part 19=$D/runs/livehps_pp_part19,part 20=$D/runs/livehps_pp_part20" \
   --out docs/results/learning_curves_part20.png
-ship "$D/runs/livehps_pp_part20/checkpoint.pt"  # the shipped file now
-$L eval --no-refine --checkpoint "part 20=src/livehps/models/weights/livehps_pp_small.pt,part 18=$D/runs/livehps_pp_part18/checkpoint.pt" \
-  --data "$ETEST" --trivial "$ETRAIN" --render 0,9,10 --out "$D/table_part20"
-$L eval --no-refine --no-mirror --checkpoint "part 20 --no-mirror=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$ETEST" --out "$D/table_part20_nomirror"
-$L eval --refine --checkpoint "part 20 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
-  --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5" --out "$D/table_part20_refine"
-$L diagnose --data "$D/everyday/noisemotion/test.h5,$D/everyday/clean/test.h5"
-.venv/bin/python bench/capture.py
+ship_and_test 20 18
