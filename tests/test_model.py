@@ -954,3 +954,30 @@ def test_pose_optimizer_equals_eq10_evaluated_candidate_by_candidate(mode):
     assert (fast - direct).abs().max() < 1e-10
     # and it moves the positions: the check is not of an identity
     assert (direct - positions).abs().mean() > 1e-2
+
+
+def test_every_shipped_train_config_loads_with_its_model_and_stages():
+    """A typo in a shipped schedule (a module, a loss group, a model name, a field) fails here, not
+    half an hour into a run."""
+    from types import SimpleNamespace
+
+    from livehps.config import CONFIG_ROOT
+    from livehps.models.registry import _REGISTRY
+    from livehps.train.loop import check_stages, train_config
+    from livehps.train.segmenter import segmenter_train_config
+
+    names = sorted(path.stem for path in (CONFIG_ROOT / "train").glob("*.yaml"))
+    assert "default-wide-mirror-finetune" in names and len(names) > 20
+    for name in names:
+        if name.startswith("segmenter"):
+            assert segmenter_train_config(name).steps > 0, name
+            continue
+        config = train_config(name)
+        model = model_config(config.model, config.model_overrides, config.architecture)
+        assert model.window > 0 and config.stages, name
+        check_stages(SimpleNamespace(trainable=_REGISTRY[config.architecture].trainable), config.stages,
+                     config.architecture)  # fmt: skip
+    broken = train_config("default-wide-mirror-finetune")
+    broken.stages[0].train = ["tracker", "optimiser"]
+    with pytest.raises(ValueError, match="optimiser"):
+        check_stages(SimpleNamespace(trainable=_REGISTRY["livehps++"].trainable), broken.stages, "livehps++")
