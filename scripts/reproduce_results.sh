@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The exact commands behind docs/results.md and the shipped default model (docs/model_card.md).
 # On the 2-core CPU of this project: synthesis ~8 min (steps 1-2; ~55 min more in later steps), the
-# shipped default ~17 h (22 parts: 76,800 windows from scratch, then continued, 1,326,400 in all),
+# shipped default ~18 h (23 parts: 76,800 windows from scratch, then continued, 1,364,800 in all),
 # each baseline ~2 h, evaluation ~5 min a table, the ablations ~2 h (at the earlier 12,800-window budget).
 set -euo pipefail
 D=${1:-runs/results}
@@ -293,10 +293,10 @@ $L curves "part 18=$D/runs/livehps_pp_part18,part 19=$D/runs/livehps_pp_part19,p
   --out docs/results/learning_curves_part20.png
 ship_and_test 20 18
 
-# 20. parts 21-22 (docs/model.md "Fine-tuning alone", docs/results.md "part 22"): the end-to-end
-#     stage alone from the part before (38,400 windows each, ~34 min of training here, plus the
-#     segmenting at load), on step 19's scenes; each chosen over the one before on the validation
-#     splits, then the test splits as in step 18.
+# 20. parts 21-23 (docs/model.md "Fine-tuning alone", docs/results.md "part 23"): the end-to-end
+#     stage alone from the part before (38,400 windows each, 29-34 min of training here, plus the
+#     segmenting at load), on step 19's scenes, part 23 at half the learning rate; each chosen over
+#     the one before on the validation splits, then the test splits as in step 18.
 $L train --config default-wide-mirror-finetune --init "$D/runs/livehps_pp_part20/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part21" --data "$S6TRAIN" --val "$EVAL"
 $L train --config default-wide-mirror-finetune --init "$D/runs/livehps_pp_part21/checkpoint.pt" \
@@ -308,3 +308,10 @@ $L eval --no-mirror --no-refine --checkpoint "part 22=$D/runs/livehps_pp_part22/
 $L curves "part 20=$D/runs/livehps_pp_part20,part 21=$D/runs/livehps_pp_part21,part 22=$D/runs/livehps_pp_part22" \
   --out docs/results/learning_curves_part22.png
 ship_and_test 22 20
+$L train --config default-wide-mirror-finetune-low --init "$D/runs/livehps_pp_part22/checkpoint.pt" \
+  --out "$D/runs/livehps_pp_part23" --data "$S6TRAIN" --val "$EVAL"
+$L eval --no-mirror --no-refine --checkpoint "part 23=$D/runs/livehps_pp_part23/checkpoint.pt,part 22=$D/runs/livehps_pp_part22/checkpoint.pt" \
+  --data "$VALS" --out "$D/table_part23_val"
+$L curves "part 21=$D/runs/livehps_pp_part21,part 22=$D/runs/livehps_pp_part22,part 23=$D/runs/livehps_pp_part23" \
+  --out docs/results/learning_curves_part23.png
+ship_and_test 23 22
