@@ -7,6 +7,11 @@ set -euo pipefail
 D=${1:-runs/results}
 L=.venv/bin/livehps
 mkdir -p "$D/runs"
+# part "$1" against the part before it, "$2", on the validation splits, unmirrored, as every part is chosen
+choose_on_val() {
+  $L eval --no-mirror --no-refine --checkpoint "part $1=$D/runs/livehps_pp_part$1/checkpoint.pt,part $2=$D/runs/livehps_pp_part$2/checkpoint.pt" \
+    --data "$VALS" --out "$D/table_part$1_val"
+}
 # the shipped weights from a training checkpoint: no optimiser state, no guidance network
 ship() {
   .venv/bin/python -c "import sys; from pathlib import Path; from livehps.body import BodyModel; \
@@ -208,10 +213,8 @@ $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part13/checkpoi
 VALS="$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5"
 $L eval --no-mirror --no-refine --checkpoint "part 12=$D/runs/livehps_pp_part12/checkpoint.pt,part 11=$D/part11.pt" --data "$VALS" \
   --out "$D/table_part12_val"
-$L eval --no-mirror --no-refine --checkpoint "part 13=$D/runs/livehps_pp_part13/checkpoint.pt,part 12=$D/runs/livehps_pp_part12/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part13_val"
-$L eval --no-mirror --no-refine --checkpoint "part 14=$D/runs/livehps_pp_part14/checkpoint.pt,part 13=$D/runs/livehps_pp_part13/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part14_val"
+choose_on_val 13 12
+choose_on_val 14 13
 $L curves "part 12=$D/runs/livehps_pp_part12,part 13=$D/runs/livehps_pp_part13,part 14=$D/runs/livehps_pp_part14" \
   --out docs/results/learning_curves_part14.png
 ship "$D/runs/livehps_pp_part14/checkpoint.pt"  # the shipped file now
@@ -230,10 +233,8 @@ $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part14/checkpoi
   --data "$ETRAIN" --val "$EVAL"
 $L train --config default-wide-smooth --init "$D/runs/livehps_pp_part15/checkpoint.pt" --out "$D/runs/livehps_pp_part16" \
   --data "$ETRAIN" --val "$EVAL"
-$L eval --no-mirror --no-refine --checkpoint "part 15=$D/runs/livehps_pp_part15/checkpoint.pt,part 14=$D/runs/livehps_pp_part14/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part15_val"
-$L eval --no-mirror --no-refine --checkpoint "part 16=$D/runs/livehps_pp_part16/checkpoint.pt,part 15=$D/runs/livehps_pp_part15/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part16_val"
+choose_on_val 15 14
+choose_on_val 16 15
 $L curves "part 14=$D/runs/livehps_pp_part14,part 15=$D/runs/livehps_pp_part15,part 16=$D/runs/livehps_pp_part16" \
   --out docs/results/learning_curves_part16.png
 ship_and_test 16 14
@@ -254,10 +255,8 @@ $L train --config default-wide-mirror --init "$D/runs/livehps_pp_part16/checkpoi
   --data "$STRAIN" --val "$EVAL"
 $L train --config default-wide-mirror --init "$D/runs/livehps_pp_part17/checkpoint.pt" --out "$D/runs/livehps_pp_part18" \
   --data "$STRAIN" --val "$EVAL"
-$L eval --no-mirror --no-refine --checkpoint "part 17=$D/runs/livehps_pp_part17/checkpoint.pt,part 16=$D/runs/livehps_pp_part16/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part17_val"
-$L eval --no-mirror --no-refine --checkpoint "part 18=$D/runs/livehps_pp_part18/checkpoint.pt,part 17=$D/runs/livehps_pp_part17/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part18_val"
+choose_on_val 17 16
+choose_on_val 18 17
 $L curves "part 16=$D/runs/livehps_pp_part16,part 17=$D/runs/livehps_pp_part17,part 18=$D/runs/livehps_pp_part18" \
   --out docs/results/learning_curves_part18.png
 # the ablation: part 17's data without its mirror augmentation (docs/model.md "Which change pays how much")
@@ -285,10 +284,8 @@ $L train --config default-wide-mirror --init "$D/runs/livehps_pp_part18/checkpoi
   --data "$S6TRAIN" --val "$EVAL"
 $L train --config default-wide-mirror --init "$D/runs/livehps_pp_part19/checkpoint.pt" --out "$D/runs/livehps_pp_part20" \
   --data "$S6TRAIN" --val "$EVAL"
-$L eval --no-mirror --no-refine --checkpoint "part 19=$D/runs/livehps_pp_part19/checkpoint.pt,part 18=$D/runs/livehps_pp_part18/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part19_val"
-$L eval --no-mirror --no-refine --checkpoint "part 20=$D/runs/livehps_pp_part20/checkpoint.pt,part 19=$D/runs/livehps_pp_part19/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part20_val"
+choose_on_val 19 18
+choose_on_val 20 19
 $L curves "part 18=$D/runs/livehps_pp_part18,part 19=$D/runs/livehps_pp_part19,part 20=$D/runs/livehps_pp_part20" \
   --out docs/results/learning_curves_part20.png
 ship_and_test 20 18
@@ -301,17 +298,14 @@ $L train --config default-wide-mirror-finetune --init "$D/runs/livehps_pp_part20
   --out "$D/runs/livehps_pp_part21" --data "$S6TRAIN" --val "$EVAL"
 $L train --config default-wide-mirror-finetune --init "$D/runs/livehps_pp_part21/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part22" --data "$S6TRAIN" --val "$EVAL"
-$L eval --no-mirror --no-refine --checkpoint "part 21=$D/runs/livehps_pp_part21/checkpoint.pt,part 20=$D/runs/livehps_pp_part20/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part21_val"
-$L eval --no-mirror --no-refine --checkpoint "part 22=$D/runs/livehps_pp_part22/checkpoint.pt,part 21=$D/runs/livehps_pp_part21/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part22_val"
+choose_on_val 21 20
+choose_on_val 22 21
 $L curves "part 20=$D/runs/livehps_pp_part20,part 21=$D/runs/livehps_pp_part21,part 22=$D/runs/livehps_pp_part22" \
   --out docs/results/learning_curves_part22.png
 ship_and_test 22 20
 $L train --config default-wide-mirror-finetune-low --init "$D/runs/livehps_pp_part22/checkpoint.pt" \
   --out "$D/runs/livehps_pp_part23" --data "$S6TRAIN" --val "$EVAL"
-$L eval --no-mirror --no-refine --checkpoint "part 23=$D/runs/livehps_pp_part23/checkpoint.pt,part 22=$D/runs/livehps_pp_part22/checkpoint.pt" \
-  --data "$VALS" --out "$D/table_part23_val"
+choose_on_val 23 22
 $L curves "part 21=$D/runs/livehps_pp_part21,part 22=$D/runs/livehps_pp_part22,part 23=$D/runs/livehps_pp_part23" \
   --out docs/results/learning_curves_part23.png
 ship_and_test 23 22
