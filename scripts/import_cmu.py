@@ -26,7 +26,15 @@ from livehps.motion.bvh import detect_mapping, import_bvh, load_mapping, parse_b
 from livehps.motion.clip import save_clip
 from livehps.motion.limits import violations
 from livehps.motion.quality import measure
-from livehps.motion.retarget import MAIN_CHILD, calibrate_feet, driven_joints, foot_contacts, sole_heights
+from livehps.motion.retarget import (
+    IMPORT_OPTIONS,
+    LATEST_IMPORT,
+    MAIN_CHILD,
+    calibrate_feet,
+    driven_joints,
+    foot_contacts,
+    sole_heights,
+)
 
 LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu), free for research and commercial use, "
            "not to be resold; created with funding from NSF EIA-0196217")  # fmt: skip
@@ -63,6 +71,7 @@ def main() -> None:
     parser.add_argument("--cmu", type=Path, default=Path("../shared/mocap/cmu"))
     parser.add_argument("--out", type=Path, default=Path("runs/cmu"))
     parser.add_argument("--fps", type=float, default=10.0)
+    parser.add_argument("--import-version", type=int, default=LATEST_IMPORT, help="retarget.IMPORT_OPTIONS")
     args = parser.parse_args()
     body = BodyModel()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -76,14 +85,15 @@ def main() -> None:
         mapping = {j: n for j, n in load_mapping(rig).items() if n in names}
         source_fps = 1.0 / parse_bvh(path)[2]
         step = max(1, round(source_fps / args.fps))
-        clip = import_bvh(path, body, rig, fps=args.fps)
+        clip = import_bvh(path, body, rig, fps=args.fps, import_version=args.import_version)
         clip.licence, clip.source = LICENCE, f"CMU {path.stem} ({described.get(f'{path.parent.name}/{path.name}', '')})"
         save_clip(clip, args.out / f"{path.stem}.npz")
         source, index = source_motion(path)
         errors = bone_errors(source, index, clip, body, mapping, step)
         positions = source.positions()
         points = {j: positions[:, index[mapping[j]]] for j in driven_joints(source, mapping)}
-        _, corrections = calibrate_feet(points, body.J_template.double().numpy(), source.fps)
+        reference = IMPORT_OPTIONS[args.import_version].foot_reference
+        _, corrections = calibrate_feet(points, body.J_template.double().numpy(), source.fps, reference=reference)
         outside = violations(clip.poses)
         for joint in range(1, 24):
             per_joint[(rig, JOINT_NAMES[joint])].append(outside[:, joint])

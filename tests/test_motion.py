@@ -368,7 +368,7 @@ def test_bvh_with_every_limb_along_one_axis_imports_without_twist(tmp_path, body
 def test_slightly_hyperextended_elbows_import_as_such_not_as_half_turn_twists(tmp_path, body32):
     """An arm 8 degrees past straight: its elbow points forward, the opposite of a bent arm's. The
     importer reads it as a hyperextension (as CMU's near-straight arms are), not as the shoulder
-    twisted half a turn with the elbow bent forwards (05_11's arms before IMPORT_VERSION 4)."""
+    twisted half a turn with the elbow bent forwards (05_11's arms before import version 4)."""
     walk = locomotion(1, body32, seconds=1.0, fps=30.0)
     walk.poses[:, 22:] = 0.0
     walk.poses[:, 18] = [0.0, np.radians(8.0), 0.0]  # the left elbow bends with negative y
@@ -382,6 +382,63 @@ def test_slightly_hyperextended_elbows_import_as_such_not_as_half_turn_twists(tm
         bend = sign * np.degrees(Rotation.from_rotvec(solved.poses[:, elbow]).as_euler("XYZ")[:, 1])
         assert np.all(np.abs(bend - 8.0) < 2.0), bend  # hyperextended by 8 degrees
     assert violations(solved.poses)[:, [18, 19]].mean() == 0.0  # the limits allow 10 degrees
+
+
+def test_an_elbow_folded_shut_behind_the_head_imports_bent_forwards(tmp_path, body32):
+    """The arm overhead, its elbow pointing forward and folded 165 degrees (the hand behind the
+    head): a limb folded nearly shut lies as close to its line as a straight one. Import version 5
+    bends it as captured; version 4 read it as hyperextended and bent it ~165 degrees backwards."""
+    walk = locomotion(1, body32, seconds=1.0, fps=30.0)
+    walk.poses[:, 1:] = 0.0
+    # the left arm up (T-pose x -> y) with its elbow pointing forward (the T-pose's back, -z, -> +z)
+    overhead = Rotation.from_matrix(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))
+    walk.poses[:, 16] = overhead.as_rotvec()
+    walk.poses[:, 18] = [0.0, -np.radians(165.0), 0.0]  # the left elbow bends with negative y
+    path = tmp_path / "folded.bvh"
+    write_one_axis_bvh(path, body32, walk)
+    errors = {}  # (shoulder, elbow) rotation errors, degrees
+    for version in (4, 5):
+        clip = import_bvh(path, body32, "smpl", import_version=version)
+        truth, solved = Rotation.from_rotvec(walk.poses[:, [16, 18]]), Rotation.from_rotvec(clip.poses[:, [16, 18]])
+        errors[version] = np.degrees((truth.inv() * solved).magnitude()).T  # (2 joints, T)
+    assert errors[5][0].max() < 10.0 and errors[5][1].max() < 10.0, errors[5]
+    # bent backwards by as much, the upper arm turned half a turn (the forearm lands where it was)
+    assert errors[4][0].min() > 150.0 and errors[4][1].min() > 25.0, errors[4]
+    with pytest.raises(MotionFileError, match="unknown import version 3"):
+        import_bvh(path, body32, "smpl", import_version=3)
+
+
+def test_feet_calibrate_flat_on_the_floor_whatever_the_shin_does(body32):
+    """A rig whose toe joint sits level with the ankle, standing in a plie (shins leaning 25
+    degrees forward) throughout: ``floor`` turns the flat foot to SMPL's rest pitch, as it would an
+    upright stance; ``shin`` matches the shin-foot angle instead, so the lean points the toes down."""
+    from livehps.motion.retarget import Y_UP_TO_Z_UP, calibrate_feet
+
+    smpl_rest = body32.J_template.double().numpy()
+    rest_foot = smpl_rest[10] - smpl_rest[7]
+    rest_pitch = np.degrees(np.arcsin(-rest_foot[1] / np.linalg.norm(rest_foot)))
+    rest = smpl_rest @ Y_UP_TO_Z_UP.T  # Z up, facing -y
+    n_frames = 30
+
+    def pitch(points: dict, toe: int, ankle: int) -> float:
+        foot = points[toe][0] - points[ankle][0]
+        return float(np.degrees(np.arcsin(-foot[2] / np.linalg.norm(foot))))
+
+    shin_pitches = []
+    for lean in (0.0, 25.0):
+        points = {j: np.repeat(rest[j][None], n_frames, 0) for j in range(24)}
+        for knee, ankle, toe in ((4, 7, 10), (5, 8, 11)):
+            shin = np.linalg.norm(rest[knee] - rest[ankle])
+            points[knee] = points[ankle] + shin * np.array([0.0, -np.sin(np.radians(lean)), np.cos(np.radians(lean))])
+            points[toe] = points[ankle] + np.array([0.0, -0.12, 0.0])  # level with the ankle
+        floor, _ = calibrate_feet(points, smpl_rest, fps=10.0, reference="floor")
+        shin_matched, _ = calibrate_feet(points, smpl_rest, fps=10.0, reference="shin")
+        assert pitch(floor, 10, 7) == pytest.approx(rest_pitch, abs=0.5)
+        shin_pitches.append(pitch(shin_matched, 10, 7))
+    assert shin_pitches[1] - shin_pitches[0] == pytest.approx(25.0, abs=1.0)  # the lean points the toes down
+    assert rest_pitch > 15.0  # SMPL's toes sit below its ankle
+    with pytest.raises(ValueError, match="unknown foot reference"):
+        calibrate_feet(points, smpl_rest, fps=10.0, reference="heel")
 
 
 def test_clamping_keeps_elbows_bent_past_a_right_angle():
@@ -438,7 +495,9 @@ CMU = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "mo
                                             ("60/60_10.bvh", "cmu-daz")])  # fmt: skip
 def test_real_cmu_clips_of_every_rig_import(body32, clip_name, rig):
     """One real file of each rig: the name table is found by itself, every bone (the spine as
-    one segment) within 5 degrees, the joint limits kept on (almost) every frame."""
+    one segment) within 5 degrees, the joint limits kept on (almost) every frame, and where the rig
+    has toes the feet stand flat (heel and toes within 8 mm of each other's height at contact; the
+    shin-matched calibration of import version 4 left the heels 12-17 mm up on these two)."""
     from livehps.motion.bvh import detect_mapping, load_mapping, parse_bvh, source_motion
     from livehps.motion.retarget import driven_joints
 
@@ -454,9 +513,17 @@ def test_real_cmu_clips_of_every_rig_import(body32, clip_name, rig):
     mapping = {j: n for j, n in mapping.items() if j in driven_joints(source, mapping)}
     assert bone_angle_error_deg(clip, body32, source, mapping, feet=False) <= 5.0
     assert violations(clip.poses).mean() < 0.05
-    # the feet are calibrated to SMPL's neutral foot: the ankles' flexion is neutral on the median frame
-    flexion = Rotation.from_rotvec(clip.poses[:, [7, 8]].reshape(-1, 3)).as_euler("XYZ", degrees=True)[:, 0]
-    assert abs(np.median(flexion)) < 10.0
+    if {10, 11} <= set(mapping):  # the feet calibrated flat on the floor: heel and toes down together at contact
+        from livehps.motion.retarget import FOOT_JOINTS, foot_contacts, posed_heights, sole_heights
+
+        heights, _ = posed_heights(clip, body32)
+        soles, speed, _ = sole_heights(clip, body32)
+        contact = foot_contacts(soles, speed)
+        owner = body32.weights.argmax(1).numpy()
+        for side, (ankle, toe) in enumerate(FOOT_JOINTS):
+            heel_above_toes = heights[:, owner == ankle].min(1) - heights[:, owner == toe].min(1)
+            heel = np.median(heel_above_toes[contact[:, side]])
+            assert abs(heel) < 0.008, heel
     assert not (CMU / "01").exists()  # subject 01 is reserved for evaluation
 
 
@@ -541,8 +608,8 @@ def test_contact_grounding_keeps_the_feet_on_the_floor_despite_a_low_frame(body3
 
 def test_foot_calibration_turns_a_rigs_foot_to_smpls_neutral_angle(body32):
     """A rig whose toe joint sits level with the ankle (as the iClone and 3dsMax CMU rigs): the
-    standing foot's angle to the shin becomes SMPL's rest angle; a foot built at SMPL's own angle
-    is left as it is."""
+    standing foot's angle to the shin becomes SMPL's rest angle (import version 4's ``shin``
+    reference); a foot built at SMPL's own angle is left as it is."""
     from livehps.motion.retarget import _angle_deg, calibrate_feet
 
     rest = body32.J_template.double().numpy() @ np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]]).T  # Y up -> Z up
@@ -551,14 +618,14 @@ def test_foot_calibration_turns_a_rigs_foot_to_smpls_neutral_angle(body32):
     points = {j: np.repeat(rest[j][None], n_frames, 0) for j in range(24)}
     level = points[7] + np.array([0.0, -0.12, 0.0])  # the toe straight ahead of the ankle, at its height
     points_level = points | {10: level, 11: points[8] + np.array([0.0, -0.12, 0.0])}
-    calibrated, corrections = calibrate_feet(points_level, body32.J_template.double().numpy(), fps=10.0)
+    calibrated, corrections = calibrate_feet(points_level, body32.J_template.double().numpy(), 10.0, reference="shin")
     level_angle = _angle_deg(points_level[4] - points_level[7], level - points_level[7])[0]
     assert 85.0 < level_angle < 100.0 < smpl_angle - 10.0
     assert _angle_deg(calibrated[4] - calibrated[7], calibrated[10] - calibrated[7]) == pytest.approx(
         smpl_angle, abs=0.1
     )
     assert corrections[7] == pytest.approx(smpl_angle - level_angle, abs=0.01)
-    unchanged, corrections = calibrate_feet(points, body32.J_template.double().numpy(), fps=10.0)
+    unchanged, corrections = calibrate_feet(points, body32.J_template.double().numpy(), 10.0, reference="shin")
     assert np.allclose(unchanged[10], points[10], atol=1e-6) and abs(corrections[7]) < 0.01
 
 

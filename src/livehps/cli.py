@@ -145,13 +145,21 @@ def motion_import(
             "smpl (our export), or a YAML file of SMPL joint -> BVH joint names."
         ),
     ] = "auto",
+    import_version: Annotated[
+        int | None,
+        typer.Option(
+            help="BVH retargeting of that version (docs/motion.md); default the latest, 4 made the shipped "
+            "model's training motion."
+        ),
+    ] = None,
     body_model: BodyModelOption = None,
 ) -> None:
     """Import a BVH, DeepMimic .txt, AMASS .npz or SURREAL .mat file as a clip on the body model."""
     from livehps.motion import save_clip
     from livehps.motion.catalogue import import_motion
+    from livehps.motion.retarget import LATEST_IMPORT
 
-    clip = import_motion(source, _load_body(body_model), mapping)
+    clip = import_motion(source, _load_body(body_model), mapping, import_version=import_version or LATEST_IMPORT)
     typer.echo(f"wrote {save_clip(clip, out)}: {clip.n_frames} frames at {clip.fps:g} Hz")
 
 

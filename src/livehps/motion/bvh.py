@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from livehps.body import BodyModel
 from livehps.body.skeleton import JOINT_NAMES
 from livehps.motion.clip import MotionClip, MotionFileError
-from livehps.motion.retarget import Y_UP_TO_Z_UP, SourceMotion, retarget
+from livehps.motion.retarget import IMPORT_OPTIONS, LATEST_IMPORT, Y_UP_TO_Z_UP, SourceMotion, retarget
 
 CMU_MAPPING = {0: "Hips", 1: "LeftUpLeg", 2: "RightUpLeg", 3: "LowerBack", 4: "LeftLeg", 5: "RightLeg",
                6: "Spine", 7: "LeftFoot", 8: "RightFoot", 9: "Spine1", 10: "LeftToeBase", 11: "RightToeBase",
@@ -220,11 +220,14 @@ def detect_mapping(names: list[str]) -> str:
 
 def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int, str] = "auto",
                scale: float | None = None, fps: float | None = None,
-               method: str = "positions") -> MotionClip:  # fmt: skip
+               method: str = "positions", import_version: int = LATEST_IMPORT) -> MotionClip:  # fmt: skip
     """A BVH clip retargeted onto ``body``; ``mapping``: 'auto' (the built-in table that fits the
     file's joint names), a built-in name ('cmu', 'mixamo', 'iclone', ...), a YAML path, or
     {SMPL joint: BVH name}. ``fps``: keep every k-th frame for about that rate (before the
-    retargeting, which costs per frame)."""
+    retargeting, which costs per frame). ``import_version``: the position solver's choices of
+    that version (``retarget.IMPORT_OPTIONS``; 4 made the shipped model's training motion)."""
+    if import_version not in IMPORT_OPTIONS:
+        raise MotionFileError(f"unknown import version {import_version}: one of {sorted(IMPORT_OPTIONS)}")
     path = Path(path)
     source, index = source_motion(path, scale)
     if fps is not None and fps < source.fps:
@@ -257,6 +260,7 @@ def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int
             "as the BVH file's licence",
             method,
             grounding="contacts",
+            options=IMPORT_OPTIONS[import_version],
         )
     except ValueError as error:
         raise MotionFileError(f"{path}: {error}") from error

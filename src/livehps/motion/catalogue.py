@@ -14,11 +14,12 @@ from livehps.body import BodyModel
 from livehps.motion import deepmimic, procedural
 from livehps.motion.clip import MotionClip, MotionFileError, load_clip, save_clip
 from livehps.motion.ops import mirror, resample
+from livehps.motion.retarget import LATEST_IMPORT
 
 MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
-# in the cache key: bump when an importer's output changes (2: BVH grounded on foot contacts, 3: feet calibrated,
-# 4: near-straight knees and elbows may hyperextend instead of twisting half a turn)
-IMPORT_VERSION = "4"
+# in the cache key (``import_version``): 2, BVH grounded on foot contacts; 3, feet calibrated; 4, near-straight
+# knees and elbows may hyperextend instead of twisting half a turn; 5 (``retarget.IMPORT_OPTIONS``), folded limbs,
+# ankle twist from the source, feet calibrated flat on the floor. Earlier versions than 4 are not kept.
 
 
 def clip_cache() -> Path:
@@ -28,18 +29,19 @@ def clip_cache() -> Path:
 
 
 def import_motion(
-    path: str | os.PathLike, body: BodyModel, mapping: str = "auto", fps: float | None = None
-) -> MotionClip:
-    """One motion file as a clip on ``body``, by suffix: ``.bvh`` (retargeted; ``mapping`` as in
-    ``import_bvh``; ``fps``: decimated to about that rate first), DeepMimic ``.txt``, SURREAL
-    ``.mat``, AMASS or our ``.npz``."""
+    path: str | os.PathLike, body: BodyModel, mapping: str = "auto", fps: float | None = None,
+    import_version: int = LATEST_IMPORT,
+) -> MotionClip:  # fmt: skip
+    """One motion file as a clip on ``body``, by suffix: ``.bvh`` (retargeted; ``mapping`` and
+    ``import_version`` as in ``import_bvh``; ``fps``: decimated to about that rate first), DeepMimic
+    ``.txt``, SURREAL ``.mat``, AMASS or our ``.npz``."""
     from livehps.motion.amass import import_surreal
     from livehps.motion.bvh import import_bvh
 
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".bvh":
-        return import_bvh(path, body, mapping, fps=fps)
+        return import_bvh(path, body, mapping, fps=fps, import_version=import_version)
     if suffix == ".txt":
         return deepmimic.import_deepmimic(path, body)
     if suffix == ".mat":
@@ -91,11 +93,11 @@ def cached_clip(path: Path, make: Callable[[], MotionClip]) -> MotionClip:
 
 
 def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirrors: bool = True,
-               cache: Path | None = None) -> list[MotionClip]:  # fmt: skip
+               cache: Path | None = None, import_version: int = LATEST_IMPORT) -> list[MotionClip]:  # fmt: skip
     """Every motion file that ``specs`` name (``motion_files``), imported onto ``body`` (BVH
-    decimated to about ``fps`` before retargeting), with its mirror. Imports are cached by file
-    digest in ``cache`` (default ``clip_cache()``). Two files with one name are refused (their
-    splits would be one clip group)."""
+    decimated to about ``fps`` before retargeting, by ``import_version``), with its mirror. Imports
+    are cached by file digest, body, rate and import version in ``cache`` (default ``clip_cache()``).
+    Two files with one name are refused (their splits would be one clip group)."""
     cache = cache or clip_cache()
     files = motion_files(specs)
     names = [name for _, name in files]
@@ -105,8 +107,9 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
             raise MotionFileError(f"two motion files make the clip name {name!r}: {twins}; rename one")
     clips: list[MotionClip] = []
     for path, name in files:
-        key = hashlib.sha256(f"{file_digest(path)}|{body.digest}|{fps}|{IMPORT_VERSION}".encode()).hexdigest()[:20]
-        clip = cached_clip(cache / f"{key}.npz", lambda path=path: import_motion(path, body, fps=fps))
+        key = hashlib.sha256(f"{file_digest(path)}|{body.digest}|{fps}|{import_version}".encode()).hexdigest()[:20]
+        make = functools.partial(import_motion, path, body, fps=fps, import_version=import_version)
+        clip = cached_clip(cache / f"{key}.npz", make)
         clip.name = name
         clips += [clip, mirror(clip, body)] if with_mirrors else [clip]
     return clips
@@ -129,12 +132,12 @@ def everyday_clips(count: int, body: BodyModel, seed: int = 0) -> list[MotionCli
 
 def library_clips(
     body: BodyModel, n_procedural: int = 12, seed: int = 0, with_mirrors: bool = True, clips: list[str] = (),
-    n_everyday: int = 0,
+    n_everyday: int = 0, import_version: int = LATEST_IMPORT,
 ) -> list[MotionClip]:  # fmt: skip
     """Every shipped real clip (and its mirror) plus ``n_procedural`` seeded procedural clips
     (walk, run and random joint motion in turn), at their native rates, ``n_everyday`` generated
     everyday-activity clips (``everyday_clips``), plus the motion files and folders ``clips``
-    names (``user_clips``)."""
+    names (``user_clips``, by ``import_version``)."""
     library: list[MotionClip] = []
     if not deepmimic.pybullet_available():  # a source that silently vanished would change every split
         raise RuntimeError("the DeepMimic clips come from the pybullet package, which is not installed "
@@ -151,7 +154,7 @@ def library_clips(
         else:
             library.append(procedural.random_joint_motion(clip_seed, body))
     library += everyday_clips(n_everyday, body, seed)
-    return library + user_clips(list(clips), body, with_mirrors=with_mirrors)
+    return library + user_clips(list(clips), body, with_mirrors=with_mirrors, import_version=import_version)
 
 
 def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 24, seed: int = 0,

@@ -30,6 +30,44 @@ REQUIRED_POSITIONS = (0, 1, 2, 4, 5, 7, 8, 12)  # what the position-based solver
 Y_UP_TO_Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()
 
 
+@dataclass(frozen=True)
+class ImportOptions:
+    """The position solver's choices that changed between import versions (``IMPORT_OPTIONS``).
+
+    folded_limbs: a knee or elbow counts as hyperextended (bent backwards) only where its child
+    bone continues the limb (the two bones less than 90 degrees apart); before version 5 a limb
+    folded nearly shut (the hand at the shoulder, sin of its angle as small as a straight limb's)
+    could be read as hyperextended and bent ~160 degrees backwards.
+    source_twist: the joints (``hip``, ``shoulder``, ``ankle``) that, where their bend plane is
+    undefined (a straight knee or elbow, a foot pointed along the shin), take their twist from the
+    source joint's own rotation, carrying the pole that the clip's well-bent frames show in that
+    joint's frame (a calibration on the same clip), instead of a fixed guess (the foot, the back,
+    the shin). Version 5 does it for the ankles only: over the 89 CMU takes the hips and shoulders
+    came out worse this way (the iClone ballet's shoulders 35 -> 146 joint-frames over 30 degrees
+    past the limits), the ankles better (a foot pointed along the shin had an arbitrary twist).
+    foot_reference: what ``calibrate_feet`` makes match SMPL's neutral foot: ``floor``, the foot's
+    pitch where it stands flat (heel and toe down), which no plie or releve biases; ``shin`` (before
+    version 5), the angle between shin and foot wherever the toe is down, which a dancer's plies
+    and releves moved by up to 50 degrees per clip.
+    """
+
+    folded_limbs: bool = True
+    source_twist: tuple[str, ...] = ("ankle",)
+    foot_reference: str = "floor"
+
+    def __post_init__(self) -> None:
+        if not set(self.source_twist) <= set(TWIST_JOINTS.values()):
+            raise ValueError(f"source_twist {self.source_twist}: of {sorted(set(TWIST_JOINTS.values()))}")
+        if self.foot_reference not in ("floor", "shin"):
+            raise ValueError(f"unknown foot reference {self.foot_reference!r}: floor or shin")
+
+
+# the joints that ImportOptions.source_twist names
+TWIST_JOINTS = {1: "hip", 2: "hip", 16: "shoulder", 17: "shoulder", 7: "ankle", 8: "ankle"}
+IMPORT_OPTIONS = {4: ImportOptions(False, (), "shin"), 5: ImportOptions()}  # by import version
+LATEST_IMPORT = max(IMPORT_OPTIONS)
+
+
 @dataclass
 class SourceMotion:
     """A source skeleton and its motion in W (Z up, metres).
@@ -130,25 +168,52 @@ def _pole(preferred: np.ndarray, fallback: np.ndarray, bone: np.ndarray, min_sha
 HYPEREXTENSION_SHARE = 0.13  # sin(7.5 deg): a knee or elbow within 15 degrees of straight may bend backwards
 
 
-def _limb_pole(bend: np.ndarray, fallback: np.ndarray, bone: np.ndarray, min_share: float = 0.2) -> np.ndarray:
-    """The direction a knee or elbow points: ``bend`` (T, 3), the joint's offset from the line
-    between its neighbours, where the limb is bent (its share of the ``bone`` length >=
-    ``min_share``, ~23 degrees of bend), blended into ``fallback`` as it straightens. A limb within
-    15 degrees of straight whose bend points away from ``fallback`` is hyperextended (bent
-    backwards), not twisted by half a turn: its bend direction is flipped."""
+def _perpendicular(v: np.ndarray, unit: np.ndarray) -> np.ndarray:
+    """(T, 3) unit part of ``v`` perpendicular to the (T, 3) unit vectors ``unit``."""
+    v = v - (v * unit).sum(-1, keepdims=True) * unit
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _bend(bend: np.ndarray, bone: np.ndarray, min_share: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A knee's or elbow's bend: (T, 3) unit direction it points (``bend``, its offset from the line
+    between its neighbours, made perpendicular to ``bone``), (T,) weight in [0, 1] (its share of
+    the bone length over ``min_share``, ~23 degrees of bend: 1) and (T,) share."""
     unit = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
-
-    def perpendicular(v: np.ndarray) -> np.ndarray:
-        v = v - (v * unit).sum(-1, keepdims=True) * unit
-        return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
-
     offset = bend - (bend * unit).sum(-1, keepdims=True) * unit
     share = np.linalg.norm(offset, axis=-1) / np.maximum(np.linalg.norm(bone, axis=-1), 1e-12)
-    towards, fallback = perpendicular(bend), perpendicular(fallback)
+    return _perpendicular(bend, unit), np.clip(share / min_share, 0.0, 1.0), share
+
+
+def _limb_pole(bend: np.ndarray, fallback: np.ndarray, bone: np.ndarray, child: np.ndarray | None = None,
+               min_share: float = 0.2) -> np.ndarray:  # fmt: skip
+    """The direction a knee or elbow points: ``bend`` (T, 3), the joint's offset from the line
+    between its neighbours, where the limb is bent (``_bend``), blended into ``fallback`` as it
+    straightens. A limb within 15 degrees of straight whose bend points away from ``fallback`` is
+    hyperextended (bent backwards), not twisted by half a turn: its bend direction is flipped.
+    With ``child`` (T, 3), the next bone (shin, forearm), only where that continues ``bone``: a
+    limb folded nearly shut is as close to its line as a straight one (``ImportOptions.folded_limbs``)."""
+    unit = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
+    towards, weight, share = _bend(bend, bone, min_share)
+    fallback = _perpendicular(fallback, unit)
     backwards = (share < HYPEREXTENSION_SHARE) & ((towards * fallback).sum(-1) < 0)
+    if child is not None:
+        backwards &= (child * bone).sum(-1) > 0
     towards = np.where(backwards[:, None], -towards, towards)
-    weight = np.clip(share / min_share, 0.0, 1.0)[:, None]
-    return perpendicular(weight * towards + (1 - weight) * fallback)
+    return _perpendicular(weight[:, None] * towards + (1 - weight[:, None]) * fallback, unit)
+
+
+def _carried_pole(
+    observed: np.ndarray, weight: np.ndarray, frame: np.ndarray, min_weight: float = 3.0
+) -> np.ndarray | None:
+    """The pole a source joint's own rotation carries: the weighted mean of the ``observed`` (T, 3)
+    unit poles (where ``weight`` (T,) says they are defined) in the joint's frame ``frame`` (T, 3, 3),
+    turned back by each frame's rotation; None where fewer than ``min_weight`` frames' worth define it."""
+    if weight.sum() < min_weight:
+        return None
+    local = (weight[:, None] * np.einsum("tji,tj->ti", frame, observed)).sum(0)
+    if np.linalg.norm(local) < 0.5 * weight.sum():  # the observed poles disagree in the joint's frame
+        return None
+    return frame @ (local / np.linalg.norm(local))
 
 
 def _swing(rest_bone: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -156,7 +221,9 @@ def _swing(rest_bone: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.stack([_minimal_rotation(rest_bone, t) for t in target])
 
 
-def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.ndarray) -> np.ndarray:
+def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.ndarray,
+                                   source_frames: dict[int, np.ndarray] | None = None,
+                                   options: ImportOptions = ImportOptions()) -> np.ndarray:  # fmt: skip
     """SMPL local rotations (T, 24, 3, 3) that put SMPL's bones along the source's, with every
     twist chosen anatomically (the pole-vector method of IK rigs) rather than inherited from the
     source's joint axes: the pelvis and spine from the hip and shoulder lines, each upper limb
@@ -166,8 +233,16 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
     ``points`` maps SMPL joint -> (T, 3) source joint positions in the Z-up world; SMPL's rest
     (``smpl_rest``, (24, 3), canonical Y up, Z forward, X left) gives the rest bones and poles.
     Joints without a position keep the identity local rotation (the spine shares with its
-    neighbours by taking the nearest driven bone).
+    neighbours by taking the nearest driven bone). ``source_frames`` maps SMPL joint -> (T, 3, 3)
+    global rotation of the source joint that drives it, for ``options.source_twist``.
     """
+    frames_of = {j: f for j, f in (source_frames or {}).items() if TWIST_JOINTS.get(j) in options.source_twist}
+
+    def carried(joint: int, observed: np.ndarray, weight: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+        """``fallback``, or the pole the source joint's rotation carries where the clip defines one."""
+        pole = _carried_pole(observed, weight, frames_of[joint]) if joint in frames_of else None
+        return fallback if pole is None else pole
+
     n_frames = len(points[0])
     world = np.zeros((n_frames, 24, 3, 3))
     local = np.tile(np.eye(3), (n_frames, 24, 1, 1))
@@ -222,11 +297,22 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
     for hip, knee, ankle, toe in ((1, 4, 7, 10), (2, 5, 8, 11)):
         knee_points = points[knee] - 0.5 * (points[hip] + points[ankle])
         foot = points[toe] - points[ankle] if toe in have else forward
-        thigh = points[knee] - points[hip]
-        aligned(hip, knee, forward_rest, _limb_pole(knee_points, _pole(foot, forward, thigh), thigh))
+        thigh, shin = points[knee] - points[hip], points[ankle] - points[knee]
+        child = shin if options.folded_limbs else None
+        fallback = _pole(foot, forward, thigh)
+        if hip in frames_of:
+            towards, weight, _ = _bend(knee_points, thigh)
+            fallback = carried(hip, towards, weight >= 1, fallback)
+        aligned(hip, knee, forward_rest, _limb_pole(knee_points, fallback, thigh, child))
         swung(knee, ankle)
         if toe in have:
-            aligned(ankle, toe, up_rest, points[knee] - points[ankle])
+            up_shin = points[knee] - points[ankle]
+            if ankle in frames_of:  # a foot pointed along the shin has no shin-foot plane
+                unit = foot / np.linalg.norm(foot, axis=-1, keepdims=True)
+                sine = np.linalg.norm(np.cross(unit, up_shin), axis=-1) / np.linalg.norm(up_shin, axis=-1)
+                observed = _perpendicular(up_shin, unit)
+                up_shin = _pole(up_shin, carried(ankle, observed, sine >= 0.5, up_shin), foot)
+            aligned(ankle, toe, up_rest, up_shin)
         else:
             inherit(ankle)
         inherit(toe)
@@ -236,8 +322,13 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
         else:  # a rig without collars (or with them on the chest): the shoulder takes the whole swing
             inherit(collar)
         elbow_points = points[elbow] - 0.5 * (points[shoulder] + points[wrist])
-        upper_arm = points[elbow] - points[shoulder]  # a straight arm's elbow points back, or down where the arm does
-        aligned(shoulder, elbow, -forward_rest, _limb_pole(elbow_points, _pole(-forward, -up, upper_arm), upper_arm))
+        upper_arm, forearm = points[elbow] - points[shoulder], points[wrist] - points[elbow]
+        fallback = _pole(-forward, -up, upper_arm)  # a straight arm's elbow points back, or down where the arm does
+        if shoulder in frames_of:
+            towards, weight, _ = _bend(elbow_points, upper_arm)
+            fallback = carried(shoulder, towards, weight >= 1, fallback)
+        child = forearm if options.folded_limbs else None
+        aligned(shoulder, elbow, -forward_rest, _limb_pole(elbow_points, fallback, upper_arm, child))
         swung(elbow, wrist)
         inherit(wrist)
     for hand in (22, 23):
@@ -251,19 +342,24 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def calibrate_feet(
-    points: dict[int, np.ndarray], smpl_rest: np.ndarray, fps: float, max_speed: float = 0.3, height: float = 0.05
-) -> tuple[dict[int, np.ndarray], dict[int, float]]:
+    points: dict[int, np.ndarray], smpl_rest: np.ndarray, fps: float, max_speed: float = 0.3, height: float = 0.05,
+    reference: str = "floor",
+) -> tuple[dict[int, np.ndarray], dict[int, float]]:  # fmt: skip
     """Source toe positions turned so that the foot's neutral pitch matches SMPL's.
 
     Rigs put their toe joint anywhere on the foot (the iClone and cgspeed 3dsMax CMU rigs: about
     level with the ankle; SMPL: at the ball of the foot, below it), so copying the ankle -> toe
     direction gives a constant plantar- or dorsiflexion (24-28 degrees on those rigs, past the
-    ankle's limits on up to a third of the frames). Per foot, the neutral angle between shin and
-    foot is the median over the frames where the foot stands (ankle slower than ``max_speed`` m/s
-    horizontally, toe within ``height`` m of its 5th-percentile height; all frames if under 10 %
-    qualify); every frame's toe is turned about the ankle, in the shin-foot plane, by SMPL's rest
-    angle minus that (a calibration, as IK rigs take one; the foot's twist is left as captured).
-    Returns the points and the correction per ankle (degrees)."""
+    ankle's limits on up to a third of the frames). Per foot, every frame's toe is turned about the
+    ankle, in the shin-foot plane, by one angle (a calibration, as IK rigs take one; the foot's twist
+    is left as captured). ``reference`` (``ImportOptions.foot_reference``): ``floor`` matches the
+    foot's pitch below the horizontal where it stands flat (ankle slower than ``max_speed`` m/s
+    horizontally, toe within ``height`` m of its 5th-percentile height and the ankle within
+    ``height`` / 2 of its own: heel and toe down) to SMPL's rest pitch; ``shin`` matches the median
+    angle between shin and foot where the foot stands (the toe down) to SMPL's rest angle. Either
+    uses every frame where under 10 % qualify. Returns the points and the correction per ankle (degrees)."""
+    if reference not in ("floor", "shin"):
+        raise ValueError(f"unknown foot reference {reference!r}: floor or shin")
     corrected, corrections = dict(points), {}
     for ankle, toe in FOOT_JOINTS:
         knee = PARENTS[ankle]
@@ -272,12 +368,19 @@ def calibrate_feet(
         shin, foot = points[knee] - points[ankle], points[toe] - points[ankle]
         speed = np.zeros(len(foot))
         speed[1:] = np.linalg.norm(np.diff(points[ankle][:, :2], axis=0), axis=-1) * fps
-        toe_height = points[toe][:, 2]
+        toe_height, ankle_height = points[toe][:, 2], points[ankle][:, 2]
         standing = (speed < max_speed) & (toe_height < np.percentile(toe_height, 5) + height)
-        angles = _angle_deg(shin, foot)
-        neutral = float(np.median(angles[standing] if standing.mean() >= 0.1 else angles))
-        delta = float(_angle_deg(smpl_rest[knee] - smpl_rest[ankle], smpl_rest[toe] - smpl_rest[ankle])) - neutral
-        axis = np.cross(shin, foot)  # turning the foot about shin x foot opens the angle
+        if reference == "floor":
+            standing &= ankle_height < np.percentile(ankle_height, 5) + height / 2
+            pitch = np.degrees(np.arcsin(np.clip(-foot[:, 2] / np.linalg.norm(foot, axis=-1), -1.0, 1.0)))
+            rest_foot = smpl_rest[toe] - smpl_rest[ankle]  # canonical: Y up
+            rest_pitch = float(np.degrees(np.arcsin(-rest_foot[1] / np.linalg.norm(rest_foot))))
+            delta = rest_pitch - float(np.median(pitch[standing] if standing.mean() >= 0.1 else pitch))
+        else:
+            angles = _angle_deg(shin, foot)
+            neutral = float(np.median(angles[standing] if standing.mean() >= 0.1 else angles))
+            delta = float(_angle_deg(smpl_rest[knee] - smpl_rest[ankle], smpl_rest[toe] - smpl_rest[ankle])) - neutral
+        axis = np.cross(shin, foot)  # turning the foot about shin x foot opens the angle (lowers the toes)
         axis /= np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
         corrected[toe] = points[ankle] + Rotation.from_rotvec(axis * np.radians(delta)).apply(foot)
         corrections[ankle] = delta
@@ -305,7 +408,7 @@ def driven_joints(source: SourceMotion, mapping: dict[int, str]) -> list[int]:
 
 def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, name: str, source_label: str,
              licence: str, method: str = "rotations", grounding: str = "lowest",
-             calibrate: bool = True) -> MotionClip:  # fmt: skip
+             calibrate: bool = True, options: ImportOptions = ImportOptions()) -> MotionClip:  # fmt: skip
     """Source motion -> SMPL clip on ``body`` (betas 0), grounded (``ground``: ``lowest`` vertex
     at z = 0, or the feet's ``contacts`` on it).
 
@@ -313,7 +416,8 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
     rigs whose rest pose is near a T-pose: DeepMimic, cgspeed); ``positions`` solves every joint
     from the source's joint positions with anatomical twists (``local_rotations_from_positions``:
     for rigs whose rest pose has every limb along one axis, where inherited twists are arbitrary;
-    with ``calibrate`` the feet are turned to SMPL's neutral foot angle first, ``calibrate_feet``)."""
+    with ``calibrate`` the feet are turned to SMPL's neutral foot angle first, ``calibrate_feet``;
+    ``options``: the position solver's choices, ``IMPORT_OPTIONS`` by import version)."""
     index = {n: i for i, n in enumerate(source.names)}
     smpl_rest = body.J_template.detach().double().numpy()
     if method == "positions":
@@ -321,8 +425,9 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
         points = {joint: positions[:, index[name]] for joint, name in mapping.items()}
         points = {joint: points[joint] for joint in driven_joints(source, mapping)}
         if calibrate:
-            points, _ = calibrate_feet(points, smpl_rest, source.fps)
-        local = local_rotations_from_positions(points, smpl_rest)
+            points, _ = calibrate_feet(points, smpl_rest, source.fps, reference=options.foot_reference)
+        frames = {joint: source.rotations[:, index[mapping[joint]]] for joint in points}
+        local = local_rotations_from_positions(points, smpl_rest, frames, options)
         n_frames = len(local)
         poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)
         return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence, grounding)

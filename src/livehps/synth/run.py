@@ -42,14 +42,16 @@ def config_of(out: Path) -> SynthConfig:
     manifest = out / "manifest.json"
     if not manifest.exists():
         raise ValueError(f"{out}: no manifest.json (not a synth output folder)")
-    return from_dict(SynthConfig, json.loads(manifest.read_text())["config"], str(manifest))
+    config = json.loads(manifest.read_text())["config"]
+    config.setdefault("import_version", 4)  # written before the key existed: imported by version 4
+    return from_dict(SynthConfig, config, str(manifest))
 
 
 def motion_library(config: SynthConfig, body: BodyModel) -> list[MotionClip]:
     """Every shipped real clip (and its mirror), ``procedural_clips`` seeded procedural ones,
     ``everyday_clips`` generated ones, and the user's motion files (``clips`` and ``clips_test``)."""
     return library_clips(body, config.procedural_clips, config.split_seed, clips=config.clips + config.clips_test,
-                         n_everyday=config.everyday_clips)  # fmt: skip
+                         n_everyday=config.everyday_clips, import_version=config.import_version)  # fmt: skip
 
 
 def clip_group(name: str, same_split: list[str] | tuple[str, ...] = ()) -> str:

@@ -12,3 +12,6 @@ occluder_prob: 0.0
 train_only_clips: ["procedural_joints_*"]
 # CMU subjects 60 and 61 dance salsa together: the same trial of both partners shares a split
 same_split: ["cmu_6[01]_(\\d+)"]
+# BVH retargeting as the shipped model's training motion was made (5 fixes folded limbs and
+# flat feet: docs/motion.md); the next regeneration of the default's data moves to 5
+import_version: 4
