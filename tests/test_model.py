@@ -263,6 +263,43 @@ def test_pooled_batch_norm_equals_batch_norm_then_max_in_training():
     assert torch.allclose(mean, rows.mean(0), atol=1e-5) and torch.allclose(var, rows.var(0, unbiased=False), atol=1e-4)
 
 
+@pytest.mark.parametrize("mode", ["kpo", "short"])
+def test_fused_candidate_scoring_equals_the_formula(body32, mode):
+    """The KPO's candidate scoring one window at a time (``_CandidateAttention``, hidden recomputed
+    in the backward) gives what autograd over the whole (B, L_j, 25, L_i, d) formula gives: refined
+    positions and every gradient (parameters and inputs), masked sources included (a window of 2
+    frames, or the previous frame only)."""
+    from livehps.models.livehps_pp import PoseOptimizer
+
+    torch.manual_seed(0)
+    optimizer = build_model("livehps++", small(optimizer=mode, kpo_window=2), body=body32).optimizer.double()
+    with torch.no_grad():  # a correction head of zeros would hide the context's gradient
+        optimizer.correction[-1].weight.normal_(std=0.1)
+    inputs = [
+        torch.randn(3, 7, 25, 3, dtype=torch.float64),
+        0.05 * torch.randn(3, 7, 25, 3, dtype=torch.float64),
+        torch.randn(3, 7, small().feature_dim, dtype=torch.float64),
+        torch.randn(3, 7, 3, dtype=torch.float64),
+    ]
+    upstream = torch.randn(3, 7, 25, 3, dtype=torch.float64)
+    results = []
+    for fused in (True, False):
+        PoseOptimizer.fused = fused
+        leaves = [tensor.clone().requires_grad_() for tensor in inputs]
+        optimizer.zero_grad()
+        try:
+            refined = optimizer(*leaves)
+        finally:
+            PoseOptimizer.fused = True
+        (refined * upstream).sum().backward()
+        results.append([refined.detach()] + [leaf.grad for leaf in leaves]
+                       + [parameter.grad.clone() for parameter in optimizer.parameters()])  # fmt: skip
+    assert len(results[0]) == 5 + len(list(optimizer.parameters()))
+    for ours, theirs in zip(*results, strict=True):
+        assert torch.allclose(ours, theirs, atol=1e-10), (ours - theirs).abs().max()
+    assert results[0][-1].abs().sum() > 0  # the gradients are not trivially zero
+
+
 def test_translation_variants_replace_only_the_translation(body32, sequences):
     """Table 2's translation rows: the same pose path, another translation estimator."""
     batch = windows(sequences, 8)

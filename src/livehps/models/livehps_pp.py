@@ -65,11 +65,64 @@ class VelocityPredictor(nn.Module):
         return self.head(temporal)
 
 
+class _CandidateAttention(torch.autograd.Function):
+    """The KPO's candidate scoring, one window at a time: hidden = relu(source + target + step)
+    (L_j, 25, L_i, d) per window, logits = (hidden . query_weight + query_bias) * scale, weights =
+    the masked softmax over the sources L_i, pooled = weights @ hidden. Returns (weights (B, L_j,
+    25, L_i), pooled (B, L_j, 25, d)). The (B, L_j, 25, L_i, d) hidden tensor (52 MB for 16 windows
+    of 32 frames) is never stored: each window's 3 MB slice stays in cache and the backward
+    recomputes it, where autograd made ~12 passes over the whole tensor in memory (forward and
+    backward 128-146 -> 71-85 ms at 16 windows, 2 threads). The same numbers as the unfused
+    formula up to rounding (``PoseOptimizer.fused = False``; tested)."""
+
+    @staticmethod
+    def forward(ctx, source, target, step, query_weight, query_bias, mask, scale):  # noqa: ANN001, ANN205
+        """source (B, 1, 25, L_i, d), target (B, L_j, 25, 1, d), step (1, L_j, 1, L_i, d),
+        query_weight (B, L_j, 25, d), query_bias (B, L_j, 25), mask (1, L_j, 1, L_i) bool."""
+        batch, length, tokens = target.shape[:3]
+        weights = source.new_empty(batch, length, tokens, source.shape[3])
+        pooled = source.new_empty(batch, length, tokens, source.shape[4])
+        for window in range(batch):
+            hidden = torch.add(source[window], target[window]).add_(step[0]).relu_()
+            logits = (hidden @ query_weight[window, ..., None])[..., 0].add_(query_bias[window, ..., None])
+            weights[window] = logits.mul_(scale).masked_fill_(~mask[0], float("-inf")).softmax(dim=-1)
+            pooled[window] = (weights[window][..., None, :] @ hidden)[..., 0, :]
+        ctx.save_for_backward(source, target, step, query_weight, weights, mask)
+        ctx.scale = scale
+        return weights, pooled
+
+    @staticmethod
+    def backward(ctx, grad_weights, grad_pooled):  # noqa: ANN001, ANN205
+        source, target, step, query_weight, weights, mask = ctx.saved_tensors
+        grad_source, grad_target = torch.zeros_like(source), torch.zeros_like(target)
+        grad_step = torch.zeros_like(step[0])
+        grad_query_weight = torch.empty_like(query_weight)
+        grad_query_bias = query_weight.new_empty(query_weight.shape[:3])
+        for window in range(target.shape[0]):
+            before = torch.add(source[window], target[window]).add_(step[0])  # (L_j, 25, L_i, d)
+            hidden, weight = before.relu(), weights[window]
+            grad_weight = (hidden @ grad_pooled[window, ..., None])[..., 0]
+            if grad_weights is not None:
+                grad_weight += grad_weights[window]
+            # softmax backward (masked sources have weight 0), then through the scale
+            grad_logits = weight * (grad_weight - (weight * grad_weight).sum(-1, keepdim=True)) * ctx.scale
+            grad_query_bias[window] = grad_logits.sum(-1)
+            grad_query_weight[window] = (grad_logits[..., None, :] @ hidden)[..., 0, :]
+            grad_hidden = weight[..., None] * grad_pooled[window][:, :, None, :]
+            grad_hidden.addcmul_(grad_logits[..., None], query_weight[window][:, :, None, :]).mul_(before > 0)
+            grad_source[window] = grad_hidden.sum(0)
+            grad_target[window] = grad_hidden.sum(2, keepdim=True)
+            grad_step += grad_hidden.sum(1, keepdim=True)
+        return grad_source, grad_target, grad_step[None], grad_query_weight, grad_query_bias, None, None
+
+
 class PoseOptimizer(nn.Module):
     """KPO (Sec. 3.4): candidates of every joint (and the translation) in frame t_j from the other
     frames t_i by integrating predicted velocities (Eq. 10), weighed by attention against the frame's
     own prediction and feature; the refined position is the attention-weighted candidate mean plus a
     small learned correction."""
+
+    fused = True  # the candidate scoring by ``_CandidateAttention``; False: autograd over the formula
 
     def __init__(self, config: ModelConfig):
         super().__init__()
@@ -112,21 +165,24 @@ class PoseOptimizer(nn.Module):
         w_position, w_step = first.weight[:, :3], first.weight[:, 3]
         offsets = torch.arange(length, device=positions.device, dtype=positions.dtype)
         steps = (offsets[None, :] - offsets[:, None]) / length  # (L_j, L_i)
-        hidden = torch.add(
-            (start @ w_position.T)[:, None],  # (B, 1, 25, L_i, d)
-            ((integrated - positions) @ w_position.T + first.bias)[:, :, :, None],  # (B, L_j, 25, 1, d)
-        )
-        hidden = hidden.add_((steps[..., None] * w_step)[None, :, None]).relu_()  # + (1, L_j, 1, L_i, d), in place
+        source = (start @ w_position.T)[:, None]  # (B, 1, 25, L_i, d)
+        target = ((integrated - positions) @ w_position.T + first.bias)[:, :, :, None]  # (B, L_j, 25, 1, d)
+        step = (steps[..., None] * w_step)[None, :, None]  # (1, L_j, 1, L_i, d)
         query = self.query(torch.cat([positions - ref[:, :, None], feature[:, :, None].expand(-1, -1, tokens, -1)], -1))
         query = query + self.token[:tokens]  # (B, L_j, 25, d)
         scale = second.weight.shape[0] ** -0.5
-        logits = (hidden @ (query @ second.weight)[..., None])[..., 0] + (query @ second.bias)[..., None]
+        query_weight, query_bias = query @ second.weight, query @ second.bias
         mask = self.candidate_mask(length, positions.device)[None, :, None, :]
-        weights = (logits * scale).masked_fill(~mask, float("-inf")).softmax(dim=-1)
-        weights = weights[..., None, :]  # (B, L_j, 25, 1, L_i)
+        if self.fused:
+            weights, pooled = _CandidateAttention.apply(source, target, step, query_weight, query_bias, mask, scale)
+        else:
+            hidden = torch.add(source, target).add_(step).relu_()
+            logits = (hidden @ query_weight[..., None])[..., 0] + query_bias[..., None]
+            weights = (logits * scale).masked_fill(~mask, float("-inf")).softmax(dim=-1)
+            pooled = (weights[..., None, :] @ hidden)[..., 0, :]
         # the weights sum to 1: sum_i w_i (start_i + P(t_j)) = sum_i w_i start_i + P(t_j)
-        combined = (weights @ start[:, None])[..., 0, :] + integrated
-        context = second((weights @ hidden)[..., 0, :])
+        combined = (weights[..., None, :] @ start[:, None])[..., 0, :] + integrated
+        context = second(pooled)
         return combined + self.correction(torch.cat([query, context], dim=-1))
 
 
