@@ -72,8 +72,9 @@ class _CandidateAttention(torch.autograd.Function):
     25, L_i), pooled (B, L_j, 25, d)). The (B, L_j, 25, L_i, d) hidden tensor (52 MB for 16 windows
     of 32 frames) is never stored: each window's 3 MB slice stays in cache and the backward
     recomputes it, where autograd made ~12 passes over the whole tensor in memory (forward and
-    backward 128-146 -> 71-85 ms at 16 windows, 2 threads). The same numbers as the unfused
-    formula up to rounding (``PoseOptimizer.fused = False``; tested)."""
+    backward 1.2-1.4x at 16 windows, 2 threads: ``bench/kpo.py``). The same numbers as the
+    unfused formula up to rounding (``PoseOptimizer.fused = False``; tested). Used where a
+    gradient is taken: without one, the formula was as fast."""
 
     @staticmethod
     def forward(ctx, source, target, step, query_weight, query_bias, mask, scale):  # noqa: ANN001, ANN205
@@ -122,7 +123,7 @@ class PoseOptimizer(nn.Module):
     own prediction and feature; the refined position is the attention-weighted candidate mean plus a
     small learned correction."""
 
-    fused = True  # the candidate scoring by ``_CandidateAttention``; False: autograd over the formula
+    fused = True  # in training, the candidate scoring by ``_CandidateAttention``; False: autograd over the formula
 
     def __init__(self, config: ModelConfig):
         super().__init__()
@@ -173,7 +174,7 @@ class PoseOptimizer(nn.Module):
         scale = second.weight.shape[0] ** -0.5
         query_weight, query_bias = query @ second.weight, query @ second.bias
         mask = self.candidate_mask(length, positions.device)[None, :, None, :]
-        if self.fused:
+        if self.fused and torch.is_grad_enabled():  # without a gradient the formula is as fast (bench/kpo.py)
             weights, pooled = _CandidateAttention.apply(source, target, step, query_weight, query_bias, mask, scale)
         else:
             hidden = torch.add(source, target).add_(step).relu_()
