@@ -24,15 +24,17 @@ from livehps.body import BodyModel, posed
 from livehps.body.skeleton import JOINT_NAMES
 from livehps.motion.bvh import detect_mapping, import_bvh, load_mapping, parse_bvh, source_motion
 from livehps.motion.clip import save_clip
-from livehps.motion.limits import violations
+from livehps.motion.limits import excess_deg
 from livehps.motion.quality import measure
 from livehps.motion.retarget import (
+    FOOT_JOINTS,
     IMPORT_OPTIONS,
     LATEST_IMPORT,
     MAIN_CHILD,
     calibrate_feet,
     driven_joints,
     foot_contacts,
+    posed_heights,
     sole_heights,
 )
 
@@ -66,6 +68,15 @@ def bone_errors(source, index: dict[str, int], clip, body: BodyModel, mapping: d
     return np.stack(angles, 1)
 
 
+def heel_above_toes(clip, body: BodyModel) -> np.ndarray:  # noqa: ANN001
+    """(T, 2) height of each foot's lowest heel vertex (skinned mostly to the ankle) above its lowest
+    toe vertex, metres: about 0 where a foot stands flat."""
+    heights, _ = posed_heights(clip, body)
+    owner = body.weights.argmax(1).numpy()
+    feet = [heights[:, owner == ankle].min(1) - heights[:, owner == toe].min(1) for ankle, toe in FOOT_JOINTS]
+    return np.stack(feet, 1)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cmu", type=Path, default=Path("../shared/mocap/cmu"))
@@ -94,16 +105,21 @@ def main() -> None:
         points = {j: positions[:, index[mapping[j]]] for j in driven_joints(source, mapping)}
         reference = IMPORT_OPTIONS[args.import_version].foot_reference
         _, corrections = calibrate_feet(points, body.J_template.double().numpy(), source.fps, reference=reference)
-        outside = violations(clip.poses)
+        excess = excess_deg(clip.poses)
+        outside = excess > 0.0
         for joint in range(1, 24):
             per_joint[(rig, JOINT_NAMES[joint])].append(outside[:, joint])
         quality = measure(clip, body)
         soles, speed, lowest = sole_heights(clip, body)
         contact = foot_contacts(soles, speed)
         at_contact = np.abs(soles[contact]) if contact.any() else np.zeros(1)
+        heels = heel_above_toes(clip, body)
+        heel_at_contact = [1000 * heels[contact[:, side], side] for side in range(2)]
         rows.append({"clip": path.stem, "rig": rig, "frames": clip.n_frames,
                      "bone_median_deg": float(np.median(errors)), "bone_p99_deg": float(np.percentile(errors, 99)),
-                     "limit_violations": float(outside.mean()), "foot_skating": quality.foot_skating,
+                     "limit_violations": float(outside.mean()), "outside_joint_frames": int(outside.sum()),
+                     "outside_by_30_deg": int((excess > 30.0).sum()), "foot_skating": quality.foot_skating,
+                     "heel_above_toes_mm": np.concatenate(heel_at_contact).tolist(),
                      "foot_calibration_deg": float(np.mean([abs(v) for v in corrections.values()] or [0.0])),
                      "contact_sole_p95_mm": 1000 * float(np.percentile(at_contact, 95)),
                      "contact_within_3cm": float((at_contact <= 0.03).mean()),
@@ -135,6 +151,12 @@ def main() -> None:
     print("joint-frames outside the limits per subject: " + ", ".join(
         f"{subject} {100 * np.average([r['limit_violations'] for r in mine], weights=[r['frames'] for r in mine]):.1f} %"  # noqa: E501
         for subject, mine in sorted(subjects.items())))  # fmt: skip
+    print("joint-frames outside the limits (of 23 joints) / more than 30 degrees outside: " + ", ".join(
+        f"{subject} {sum(r['outside_joint_frames'] for r in mine):,} / {sum(r['outside_by_30_deg'] for r in mine)}"
+        for subject, mine in sorted(subjects.items())))  # fmt: skip
+    print("heel above the toes (lowest vertices) where the foot stands, median mm: " + ", ".join(
+        f"{subject} {np.median(sum((r['heel_above_toes_mm'] for r in mine), [])):.1f}"
+        for subject, mine in sorted(subjects.items()) if any(r["heel_above_toes_mm"] for r in mine)))  # fmt: skip
     contact = np.array([row["contact_within_3cm"] for row in rows])
     floats = np.array([row["lowest_grounding_float_mm"] for row in rows])
     print(f"\nfeet at contact within 3 cm of the floor: {100 * contact.mean():.1f} % of contact foot-frames on "

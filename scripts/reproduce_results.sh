@@ -75,6 +75,9 @@ $L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
 .venv/bin/python bench/crop_memory.py --frames 240,480
 .venv/bin/python bench/stream_soak.py --minutes 10
 .venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu"  # subject 01 is never read
+# import version 5 against 4 (docs/motion.md "Import version 5"; ~1.5 min each) and the KPO's fused scoring
+.venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu_v4" --import-version 4
+.venv/bin/python bench/kpo.py
 # 7. issue 15/16 figures of the latest session (docs/model.md "Training speed", docs/motion.md):
 .venv/bin/python bench/train.py --models small,paper --baseline-ref 9e4dce9
 $L train --config default-scratch --out "$D/runs/livehps_pp_scratch_cmu" --data "$TRAIN" --val "$VAL"  # ~1 h here

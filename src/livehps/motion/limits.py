@@ -83,24 +83,31 @@ def other_solution(angles: np.ndarray) -> np.ndarray:
     return (other + 180.0) % 360.0 - 180.0
 
 
-def violations(poses: np.ndarray, margin_deg: float = 0.0) -> np.ndarray:
-    """(T, 24) bool: the joint's local rotation leaves the table by more than ``margin_deg``.
-
-    A rotation has two XYZ Euler solutions, ``(x, y, z)`` with ``|y| <= 90`` (scipy's) and
-    ``other_solution``; it is inside when either is."""
+def excess_deg(poses: np.ndarray) -> np.ndarray:
+    """(T, 24, 3) axis-angle -> (T, 24) degrees by which each local rotation leaves the table (0
+    inside; the root 0). A rotation has two XYZ Euler solutions, ``(x, y, z)`` with ``|y| <= 90``
+    (scipy's) and ``other_solution``: the excess is the smaller of the two solutions' largest
+    per-axis excess; a shoulder takes the smaller of that and its swing-twist excess."""
+    low, high = LIMITS_DEG[None, :, :, 0], LIMITS_DEG[None, :, :, 1]
 
     def outside(angles: np.ndarray) -> np.ndarray:
-        low, high = LIMITS_DEG[None, :, :, 0] - margin_deg, LIMITS_DEG[None, :, :, 1] + margin_deg
-        return ((angles < low) | (angles > high)).any(-1)
+        return np.maximum(np.maximum(low - angles, angles - high), 0.0).max(-1)
 
     angles = euler_xyz(poses)
-    result = outside(angles) & outside(other_solution(angles))
+    excess = np.minimum(outside(angles), outside(other_solution(angles)))
     max_swing, max_twist = SHOULDER_SWING_TWIST_DEG
     for joint, axis in SHOULDER_AXES.items():
         swing, twist = swing_twist_deg(poses[:, joint], axis)
-        result[:, joint] &= (swing > max_swing + margin_deg) | (np.abs(twist) > max_twist + margin_deg)
-    result[:, 0] = False
-    return result
+        swing_twist = np.maximum(np.maximum(swing - max_swing, np.abs(twist) - max_twist), 0.0)
+        excess[:, joint] = np.minimum(excess[:, joint], swing_twist)
+    excess[:, 0] = 0.0
+    return excess
+
+
+def violations(poses: np.ndarray, margin_deg: float = 0.0) -> np.ndarray:
+    """(T, 24) bool: the joint's local rotation leaves the table by more than ``margin_deg``
+    (``excess_deg``; either Euler solution inside, or a shoulder's swing-twist, counts as inside)."""
+    return excess_deg(poses) > margin_deg
 
 
 def clamp_to_limits(poses: np.ndarray) -> np.ndarray:

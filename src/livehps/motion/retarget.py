@@ -43,8 +43,8 @@ class ImportOptions:
     source joint's own rotation, carrying the pole that the clip's well-bent frames show in that
     joint's frame (a calibration on the same clip), instead of a fixed guess (the foot, the back,
     the shin). Version 5 does it for the ankles only: over the 89 CMU takes the hips and shoulders
-    came out worse this way (the iClone ballet's shoulders 35 -> 146 joint-frames over 30 degrees
-    past the limits), the ankles better (a foot pointed along the shin had an arbitrary twist).
+    came out worse this way (shoulder joint-frames over 30 degrees past the Euler table 35 -> 146,
+    the iClone ballet's), the ankles better (a foot pointed along the shin had an arbitrary twist).
     foot_reference: what ``calibrate_feet`` makes match SMPL's neutral foot: ``floor``, the foot's
     pitch where it stands flat (heel and toe down), which no plie or releve biases; ``shin`` (before
     version 5), the angle between shin and foot wherever the toe is down, which a dancer's plies
