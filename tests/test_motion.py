@@ -441,6 +441,26 @@ def test_feet_calibrate_flat_on_the_floor_whatever_the_shin_does(body32):
         calibrate_feet(points, smpl_rest, fps=10.0, reference="heel")
 
 
+def test_excess_over_the_limits_is_measured_in_degrees():
+    """``excess_deg``: 0 inside the table (an elbow bent 120 degrees: only its second Euler solution
+    is inside), the distance past it outside (the left elbow bent 170 against 155; a knee
+    hyperextended 25 against 10), a shoulder inside its swing-twist cone counts as inside, and
+    ``violations`` is the excess over the margin."""
+    from livehps.motion.limits import excess_deg
+
+    poses = np.zeros((4, 24, 3))
+    poses[0, 18] = [0.0, -np.radians(120.0), 0.0]
+    poses[1, 18] = [0.0, -np.radians(170.0), 0.0]
+    poses[2, 4] = [-np.radians(25.0), 0.0, 0.0]
+    # an arm swung back: y 100 is past the Euler box (65), and so is the other solution (x 180 past 100)
+    poses[3, 16] = Rotation.from_euler("XYZ", [0.0, 100.0, -60.0], degrees=True).as_rotvec()
+    excess = excess_deg(poses)
+    assert excess[0].max() == pytest.approx(0.0, abs=1e-6)
+    assert excess[1, 18] == pytest.approx(15.0, abs=1e-6) and excess[2, 4] == pytest.approx(15.0, abs=1e-6)
+    assert excess[3, 16] == 0.0 and excess[:, 0].max() == 0.0
+    assert np.array_equal(violations(poses, 14.0), excess > 14.0) and violations(poses, 14.0)[[1, 2], [18, 4]].all()
+
+
 def test_clamping_keeps_elbows_bent_past_a_right_angle():
     """An elbow bent 120 degrees has only the second XYZ Euler solution inside the table: the clamp
     keeps it as it is (it was clipped to a different rotation in scipy's solution); a knee bent
