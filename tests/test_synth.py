@@ -46,6 +46,24 @@ def test_shipped_configs_load():
         from_dict(SynthConfig, {"sensr": "os1-128"})
 
 
+def test_import_version_of_shipped_configs_and_old_manifests(tmp_path):
+    """The shipped model's synth configs keep BVH import version 4 (their clips are its training
+    motion); a config of one's own gets the latest; a manifest written before the key existed
+    reads as 4, so a resumed or merged old run does not switch importers half-way."""
+    import json
+    from dataclasses import asdict
+
+    from livehps.motion.retarget import LATEST_IMPORT
+    from livehps.synth.run import config_of
+
+    assert load_synth_config("noisemotion").import_version == load_synth_config("clean").import_version == 4
+    assert SynthConfig().import_version == LATEST_IMPORT == 5
+    old = asdict(load_synth_config("noisemotion"))
+    del old["import_version"]
+    (tmp_path / "manifest.json").write_text(json.dumps({"config": old}))
+    assert config_of(tmp_path).import_version == 4
+
+
 def test_sequence_is_deterministic_and_consistent(body32, clips):
     config = tiny_config()
     sensor = load_sensor(config.sensor)

@@ -190,8 +190,9 @@ def _limb_pole(bend: np.ndarray, fallback: np.ndarray, bone: np.ndarray, child: 
     between its neighbours, where the limb is bent (``_bend``), blended into ``fallback`` as it
     straightens. A limb within 15 degrees of straight whose bend points away from ``fallback`` is
     hyperextended (bent backwards), not twisted by half a turn: its bend direction is flipped.
-    With ``child`` (T, 3), the next bone (shin, forearm), only where that continues ``bone``: a
-    limb folded nearly shut is as close to its line as a straight one (``ImportOptions.folded_limbs``)."""
+    With ``child`` (T, 3), the next bone (shin, forearm), the flip applies only where that bone
+    continues ``bone``: a limb folded nearly shut lies as close to its line as a straight one
+    (``ImportOptions.folded_limbs``)."""
     unit = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
     towards, weight, share = _bend(bend, bone, min_share)
     fallback = _perpendicular(fallback, unit)
