@@ -17,11 +17,18 @@ DEMO_ANG_ERR_MAX_DEG = 40.0
 
 
 def test_demo_recording_is_what_the_synthesis_makes(tmp_path):
+    """Rebuilt bit for bit where it can be: counts, labels and the clip's name exactly, the points
+    and the ground truth to 1e-6 (another CPU's vector paths gave two of the 6,912 GT pose
+    components 1.9e-16 apart, near zero; a different clip, frame or pose moves them by far more)."""
     rebuilt = build_demo_sequence(tmp_path / "demo.npz")
     with np.load(DEMO_SEQUENCE) as shipped, np.load(rebuilt) as fresh:
         assert sorted(shipped.files) == sorted(fresh.files)
         for key in shipped.files:
-            assert np.array_equal(shipped[key], fresh[key]), key
+            if np.issubdtype(shipped[key].dtype, np.floating):
+                assert shipped[key].shape == fresh[key].shape, key
+                assert np.allclose(shipped[key], fresh[key], rtol=0.0, atol=1e-6), key
+            else:
+                assert np.array_equal(shipped[key], fresh[key]), key
 
 
 def test_shipped_checkpoint_loads_weights_only():
