@@ -169,7 +169,9 @@ def test_data_check_names_file_key_and_sizes(tmp_path, walk):  # noqa: F811
 def test_crop_of_long_full_sweep_recordings_does_not_hold_the_sweeps(tmp_path, body_s):  # noqa: F811
     """``capture --crop`` of a bag of full sweeps read frame by frame (``LIVEHPS_EAGER_MB=0``, the
     path of recordings above 256 MB) peaks lower than holding every sweep, by most of their size
-    (peak RSS of the capture process measured); ``bench/crop_memory.py`` has the long runs."""
+    (peak RSS of the capture process measured; the lower of two runs per mode, since one run in
+    a few read ~150 MB higher on a 2026-12-20 host whichever the mode); ``bench/crop_memory.py``
+    has the long runs."""
     import os
     import subprocess
     import sys
@@ -180,14 +182,15 @@ def test_crop_of_long_full_sweep_recordings_does_not_hold_the_sweeps(tmp_path, b
     scans, _, _ = two_people_scans(body_s, n_frames=90)
     write_bag(tmp_path / "sweeps.bag", 1, scans, "float32, intensity, padded")
     peaks = {}
-    for mode, eager_mb in (("frame by frame", "0"), ("all in memory", "100000")):
+    for run, (mode, eager_mb) in enumerate((("frame by frame", "0"), ("all in memory", "100000")) * 2):
         command = [sys.executable, "-m", "livehps.cli", "capture", str(tmp_path / "sweeps.bag"), "--crop",
-                   "--out", str(tmp_path / eager_mb), "--formats", "npz"]  # fmt: skip
+                   "--out", str(tmp_path / f"{eager_mb}-{run}"), "--formats", "npz"]  # fmt: skip
         wrapper = "import resource, subprocess, sys; r = subprocess.run(sys.argv[1:]); "
         wrapper += "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(r.returncode)"
         done = subprocess.run([sys.executable, "-c", wrapper, *command], capture_output=True, text=True,
                               env=os.environ | {"LIVEHPS_EAGER_MB": eager_mb})  # fmt: skip
         assert done.returncode == 0, done.stderr[-2000:]
-        peaks[mode] = int(done.stdout.strip().splitlines()[-1]) / 1024
+        peak = int(done.stdout.strip().splitlines()[-1]) / 1024
+        peaks[mode] = min(peaks.get(mode, peak), peak)
     sweeps_mb = sum(s.nbytes for s in scans) / 2**20
     assert peaks["all in memory"] - peaks["frame by frame"] > 0.5 * sweeps_mb, (peaks, sweeps_mb)
