@@ -27,13 +27,13 @@ from livehps.motion.clip import save_clip
 from livehps.motion.limits import excess_deg
 from livehps.motion.quality import measure
 from livehps.motion.retarget import (
-    FOOT_JOINTS,
     IMPORT_OPTIONS,
     LATEST_IMPORT,
     MAIN_CHILD,
     calibrate_feet,
     driven_joints,
     foot_contacts,
+    heel_above_toes,
     posed_heights,
     sole_heights,
 )
@@ -66,15 +66,6 @@ def bone_errors(source, index: dict[str, int], clip, body: BodyModel, mapping: d
         )
         angles.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
     return np.stack(angles, 1)
-
-
-def heel_above_toes(clip, body: BodyModel) -> np.ndarray:  # noqa: ANN001
-    """(T, 2) height of each foot's lowest heel vertex (skinned mostly to the ankle) above its lowest
-    toe vertex, metres: about 0 where a foot stands flat."""
-    heights, _ = posed_heights(clip, body)
-    owner = body.weights.argmax(1).numpy()
-    feet = [heights[:, owner == ankle].min(1) - heights[:, owner == toe].min(1) for ankle, toe in FOOT_JOINTS]
-    return np.stack(feet, 1)
 
 
 def main() -> None:
@@ -110,10 +101,11 @@ def main() -> None:
         for joint in range(1, 24):
             per_joint[(rig, JOINT_NAMES[joint])].append(outside[:, joint])
         quality = measure(clip, body)
-        soles, speed, lowest = sole_heights(clip, body)
+        posed = posed_heights(clip, body)
+        soles, speed, lowest = sole_heights(clip, body, posed=posed)
         contact = foot_contacts(soles, speed)
         at_contact = np.abs(soles[contact]) if contact.any() else np.zeros(1)
-        heels = heel_above_toes(clip, body)
+        heels = heel_above_toes(posed[0], body)
         heel_at_contact = [1000 * heels[contact[:, side], side] for side in range(2)]
         rows.append({"clip": path.stem, "rig": rig, "frames": clip.n_frames,
                      "bone_median_deg": float(np.median(errors)), "bone_p99_deg": float(np.percentile(errors, 99)),

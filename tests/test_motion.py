@@ -534,15 +534,13 @@ def test_real_cmu_clips_of_every_rig_import(body32, clip_name, rig):
     assert bone_angle_error_deg(clip, body32, source, mapping, feet=False) <= 5.0
     assert violations(clip.poses).mean() < 0.05
     if {10, 11} <= set(mapping):  # the feet calibrated flat on the floor: heel and toes down together at contact
-        from livehps.motion.retarget import FOOT_JOINTS, foot_contacts, posed_heights, sole_heights
+        from livehps.motion.retarget import foot_contacts, heel_above_toes, posed_heights, sole_heights
 
-        heights, _ = posed_heights(clip, body32)
-        soles, speed, _ = sole_heights(clip, body32)
-        contact = foot_contacts(soles, speed)
-        owner = body32.weights.argmax(1).numpy()
-        for side, (ankle, toe) in enumerate(FOOT_JOINTS):
-            heel_above_toes = heights[:, owner == ankle].min(1) - heights[:, owner == toe].min(1)
-            heel = np.median(heel_above_toes[contact[:, side]])
+        posed = posed_heights(clip, body32)
+        contact = foot_contacts(*sole_heights(clip, body32, posed=posed)[:2])
+        heels = heel_above_toes(posed[0], body32)
+        for side in range(2):
+            heel = np.median(heels[contact[:, side], side])
             assert abs(heel) < 0.008, heel
     assert not (CMU / "01").exists()  # subject 01 is reserved for evaluation
 

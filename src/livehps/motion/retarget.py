@@ -528,12 +528,23 @@ def posed_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[
     return np.concatenate(heights), np.concatenate(joints)
 
 
-def sole_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sole_heights(clip: MotionClip, body: BodyModel, batch: int = 256, posed: tuple[np.ndarray, np.ndarray] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Per frame: (T, 2) height of each foot's lowest vertex (left, right; ``foot_vertices``),
-    (T, 2) horizontal speed of each ankle (m/s), (T,) lowest vertex height."""
-    heights, joints = posed_heights(clip, body, batch)
+    (T, 2) horizontal speed of each ankle (m/s), (T,) lowest vertex height. ``posed``: the clip's
+    ``posed_heights`` where the caller has them."""
+    heights, joints = posed if posed is not None else posed_heights(clip, body, batch)
     soles = np.stack([heights[:, foot].min(1) for foot in foot_vertices(body)], 1)
     return soles, ankle_speed(joints, clip.fps), heights.min(1)
+
+
+def heel_above_toes(heights: np.ndarray, body: BodyModel) -> np.ndarray:
+    """(T, 2) height of each foot's lowest heel vertex (skinned mostly to the ankle) above its lowest
+    toe vertex, from (T, V) vertex heights (``posed_heights``), metres: about 0 where a foot stands flat."""
+    owner = body.weights.argmax(1).numpy()
+    return np.stack(
+        [heights[:, owner == ankle].min(1) - heights[:, owner == toe].min(1) for ankle, toe in FOOT_JOINTS], 1
+    )
 
 
 def foot_contacts(soles: np.ndarray, speed: np.ndarray) -> np.ndarray:
