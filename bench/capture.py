@@ -1,6 +1,6 @@
 """Capture speed: offline frames/s, the best of 3 runs (target >= 300 for small with capture's
 defaults: the shipped segmenter and ``--mirror`` as ``MIRROR_BY_DEFAULT`` says, ``--no-refine``; >= 30
-with ``--refine``; the other ``--mirror`` setting and ``--no-segment`` reported) and streaming latency
+with ``--refine``; the other ``--mirror`` and ``--gate`` settings and ``--no-segment`` reported) and streaming latency
 per frame at 20 Hz over UDP on localhost with 1 and 2 torch threads (target p99 <= 50 ms for small;
 streaming neither mirrors nor refines), small and paper configs.
 
@@ -29,6 +29,7 @@ from livehps.config import from_dict
 from livehps.lidar.sensor import load_sensor
 from livehps.models import build_model
 from livehps.models.refine import Refinement
+from livehps.models.segmenter import BodyGate
 from livehps.motion.procedural import locomotion
 from livehps.scene.config import SynthConfig
 from livehps.synth.compose import generate_sequence
@@ -110,7 +111,10 @@ def run(name: str, body: BodyModel, frames: list[np.ndarray]) -> None:
         name = "small"
     else:
         model, label = build_model("livehps++", model_config(name), body=body).eval(), name
-    options = f"{' --segment' if model.segmenter else ''}{' --mirror' if model.mirror else ''} --no-refine"
+    options = (
+        f"{' --segment' if model.segmenter else ''}{' --gate' if model.gate else ''}"
+        f"{' --mirror' if model.mirror else ''} --no-refine"
+    )
     target = " (target >= 300)" if name == "small" else ""
     print(f"{label}{options}: offline {offline(model, frames):7.1f} frames/s{target}")
     if name == "small":
@@ -123,6 +127,10 @@ def run(name: str, body: BodyModel, frames: list[np.ndarray]) -> None:
             model.use_segmenter(None)
             print(f"{label} --no-segment: offline {offline(model, frames):7.1f} frames/s")
             model.use_segmenter(segmenter)
+            gate = model.gate
+            model.gate = None if gate else BodyGate()
+            print(f"{label} {'--no-gate' if gate else '--gate'}: offline {offline(model, frames):7.1f} frames/s")
+            model.gate = gate
         model.refinement = Refinement()
         print(f"{label} --refine: offline {offline(model, frames):7.1f} frames/s (target >= 30)")
         model.refinement = None

@@ -312,3 +312,13 @@ choose_on_val 23 22
 $L curves "part 21=$D/runs/livehps_pp_part21,part 22=$D/runs/livehps_pp_part22,part 23=$D/runs/livehps_pp_part23" \
   --out docs/results/learning_curves_part23.png
 ship_and_test 23 22
+
+# 21. the body gate (docs/model.md "The body gate"; off by default): the oracle segmenter and the
+#     gate's settings on the validation splits (~1 min a variant), then the test splits once with
+#     and without it (~2 min each), D = step 19's everyday splits as for part 23.
+.venv/bin/python scripts/gate_study.py --data "$D/val64/val.h5,$EVAL" \
+  --variants none,oracle,0.35:0.9:1,0.25:0.9:1,0.25:1.01:1,0.18:0.9:1,0.14:0.9:1,0.18:0.9:2,0.18:0.9:3,0.22:0.9:2,0.18:0.8:2
+$L eval --no-refine --gate --checkpoint "part 23 + gate=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part23_gate"
+$L eval --no-refine --no-gate --checkpoint "part 23=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part23_nogate"

@@ -272,3 +272,57 @@ def test_first_occurrences_marks_what_np_unique_keeps_in_every_frame():
     for frame, row in enumerate(points):
         _, first = np.unique(row, axis=0, return_index=True)
         assert np.flatnonzero(mask[frame]).tolist() == sorted(first.tolist())
+
+
+def test_bone_distances_are_each_points_distance_to_its_nearest_bone():
+    from livehps.body.skeleton import PARENTS
+    from livehps.models.segmenter import GATE_CHUNK, bone_distances
+
+    rng = np.random.default_rng(3)
+    n_frames = GATE_CHUNK + 6  # two chunks
+    joints = rng.normal(size=(n_frames, 24, 3))
+    joints[:5, 7] = joints[:5, PARENTS[7]]  # zero-length bones: the distance to their point
+    points = rng.normal(size=(n_frames, 9, 3)) * 2
+    expected = np.full(points.shape[:2], np.inf)
+    for t in range(n_frames):
+        for j in range(1, 24):
+            a, b = joints[t, PARENTS[j]], joints[t, j]
+            for p in range(points.shape[1]):  # the segment sampled finely, then the closest sample refined
+                along = np.linspace(0, 1, 2001)[:, None]
+                nearest = np.linalg.norm(a + along * (b - a) - points[t, p], axis=1).min()
+                expected[t, p] = min(expected[t, p], nearest)
+    got = bone_distances(joints, points)
+    assert np.all(got <= expected + 1e-12)  # the exact distance never exceeds a sampled one
+    np.testing.assert_allclose(got, expected, atol=3e-3)
+
+
+def test_the_body_gate_drops_unsure_points_far_from_the_networks_body_and_keeps_sure_ones(split_path):
+    from livehps.capture import load_model
+    from livehps.models.segmenter import BodyGate, gate_by_body, human_probability, segment_for_model, segment_sequence
+    from livehps.preprocess import fill_missing_loc
+
+    model = load_model(refine=False, mirror=False)
+    assert model.gate is None  # off by default (docs/model.md "Body gate")
+    split = SynthSplit(split_path)
+    window = split.window(0, 0, split.sequence_length(0), ("points", "loc", "valid"))
+    points, valid = window["points"].copy(), window["valid"]
+    loc = fill_missing_loc(window["loc"], valid)
+    probability = human_probability(model.segmenter, points, loc)
+    # 8 points per frame planted 3.5 m from the frame's centre: 4 the segmenter is unsure of, 4 it is sure of
+    points[:, -8:] = np.array([3.5, 0.0, 0.0], dtype=np.float32) + 0.05 * np.arange(24, dtype=np.float32).reshape(8, 3)
+    probability[:, -8:-4], probability[:, -4:] = 0.6, 0.95
+    gated = gate_by_body(model, points, loc, valid, probability, BodyGate())
+    assert np.all(gated[:, -8:-4] == 0.0)  # far from every bone, unsure: dropped
+    assert np.all(gated[:, -4:] == 0.95)  # sure: kept wherever the body is
+    assert np.all((gated == probability) | (gated == 0.0))  # the gate only drops
+    kept_before = (probability[:, :-8] >= 0.5).sum()  # the person's points: the body stands on them
+    kept_after = (gated[:, :-8] >= 0.5).sum()
+    assert kept_after >= 0.9 * kept_before, (kept_after, kept_before)
+    # segment_for_model: the plain segmentation without a gate, the gated one with it
+    model.gate = None
+    for plain, via_model in zip(segment_sequence(model.segmenter, points, loc, valid),
+                                segment_for_model(model, points, loc, valid), strict=True):  # fmt: skip
+        np.testing.assert_array_equal(plain, via_model)
+    model.gate = BodyGate()
+    with_gate = segment_for_model(model, points, loc, valid)
+    assert with_gate[3].sum() < segment_sequence(model.segmenter, points, loc, valid)[3].sum()

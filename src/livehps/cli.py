@@ -10,7 +10,7 @@ import typer
 
 from livehps.body.io import ENV_VAR
 from livehps.models.refine import REFINE_BY_DEFAULT
-from livehps.models.segmenter import SEGMENT_BY_DEFAULT
+from livehps.models.segmenter import GATE_BY_DEFAULT, SEGMENT_BY_DEFAULT
 from livehps.models.windowing import MIRROR_BY_DEFAULT
 
 app = typer.Typer(help="LiveHPS++: LiDAR human motion capture.", no_args_is_help=True, add_completion=False)
@@ -53,6 +53,15 @@ SegmentOption = Annotated[
     typer.Option(
         help="Drop the points that the human segmenter judges not the person's (objects, passers-by) "
         "before the network (models/segmenter.py; beyond the paper)."
+    ),  # fmt: skip
+]
+GateOption = Annotated[
+    bool,
+    typer.Option(
+        help="With --segment, also drop the points far from the network's own body: the network runs "
+        "on the segmented points twice more, each time the points farther than 0.18 m from its "
+        "skeleton's bones go unless the segmenter is sure of them (models/segmenter.BodyGate; "
+        "beyond the paper; off by default, not for models with IMU inputs)."
     ),  # fmt: skip
 ]
 SegmenterOption = Annotated[
@@ -449,6 +458,7 @@ def eval_command(
     mirror: MirrorOption = MIRROR_BY_DEFAULT,
     segment: SegmentOption = SEGMENT_BY_DEFAULT,
     segmenter: SegmenterOption = None,
+    gate: GateOption = GATE_BY_DEFAULT,
     render: Annotated[
         str,
         typer.Option(
@@ -486,10 +496,11 @@ def eval_command(
         if mirror and model.uses_imu:  # LIP's IMU readings have no mirror image here
             print(f"{name}: not mirrored (--mirror needs a model whose only inputs are the points)")
     if segment or segmenter:
-        from livehps.models.segmenter import load_segmenter
+        from livehps.models.segmenter import BodyGate, load_segmenter
 
         for model in methods.values():
             model.use_segmenter(load_segmenter(segmenter))
+            model.gate = BodyGate() if gate and not model.uses_imu else None
     if trivial:
         from livehps.eval.trivial import trivial_baselines
 
@@ -525,6 +536,7 @@ def diagnose_command(
     data: Annotated[str, typer.Option(help="Splits, comma-separated <split>.h5.")] = "",
     segment: SegmentOption = SEGMENT_BY_DEFAULT,
     segmenter: SegmenterOption = None,
+    gate: GateOption = GATE_BY_DEFAULT,
     body_model: BodyModelOption = None,
 ) -> None:
     """Where the heading is lost: refined joints vs SMPL joints vs SMPL root, tilt, heading spread."""
@@ -533,7 +545,7 @@ def diagnose_command(
     from livehps.synth.storage import SynthSplit
 
     body = _load_body(body_model)
-    model = load_model(checkpoint, body, segment=segmenter or segment)
+    model = load_model(checkpoint, body, segment=segmenter or segment, gate=gate)
     for path in (p for p in data.split(",") if p):
         report = heading_report(model, SynthSplit(path))
         typer.echo(f"{path}: " + ", ".join(f"{key}={value:.3g}" for key, value in report.items()))
@@ -617,6 +629,7 @@ def capture_command(
     mirror: MirrorOption = MIRROR_BY_DEFAULT,
     segment: SegmentOption = SEGMENT_BY_DEFAULT,
     segmenter: SegmenterOption = None,
+    gate: GateOption = GATE_BY_DEFAULT,
     topic: TopicOption = None,
     meta: MetaOption = None,
     sensor_height: SensorHeightOption = None,
@@ -631,7 +644,7 @@ def capture_command(
     body = _load_body(body_model)
     check_outputs(out, tuple(f for f in formats.split(",") if f), meshes, overwrite)
     sequence = read_input(source, fps, topic, meta, sensor_height)
-    model = load_model(checkpoint, body, refine, segmenter or segment, mirror)
+    model = load_model(checkpoint, body, refine, segmenter or segment, mirror, gate)
     parts = people_and_segments(sequence, crop)
     typer.echo(f"{source}: {len(sequence)} frames at {sequence.fps:.3g} Hz; {len(parts)} part(s) to capture "
                f"({', '.join(stem for stem, _ in parts)})")  # fmt: skip
@@ -719,7 +732,7 @@ def stream_command(
     exports = tuple(f for f in formats.split(",") if f and f != "npz")  # stream.npz is written anyway
     # checked before listening: stream.npz is rewritten as poses arrive, the exports come at the end
     check_outputs(out, exports, None, overwrite) if exports else writable_folder(out)
-    capture = StreamCapture(load_model(checkpoint, body, segment=segmenter or segment))
+    capture = StreamCapture(load_model(checkpoint, body, segment=segmenter or segment, gate=False))  # no gate live
     notes: list[str] = []
     stats = StreamStats()
     recording = {"topic": topic, "meta": meta, "sensor_height": sensor_height, "notes": notes}

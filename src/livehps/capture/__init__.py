@@ -7,7 +7,7 @@ from pathlib import Path
 from livehps.capture.io import CaptureInputError, PointSequence, read_input
 from livehps.capture.pipeline import CaptureResult, capture_sequence, split_at_gaps
 from livehps.models.refine import REFINE_BY_DEFAULT
-from livehps.models.segmenter import SEGMENT_BY_DEFAULT
+from livehps.models.segmenter import GATE_BY_DEFAULT, SEGMENT_BY_DEFAULT
 from livehps.models.windowing import MIRROR_BY_DEFAULT
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "models" / "weights" / "livehps_pp_small.pt"
@@ -17,18 +17,21 @@ __all__ = ["CaptureInputError", "CaptureResult", "PointSequence", "capture", "lo
 
 
 def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = REFINE_BY_DEFAULT,
-               segment: bool | str | Path = SEGMENT_BY_DEFAULT, mirror: bool = MIRROR_BY_DEFAULT):  # fmt: skip
+               segment: bool | str | Path = SEGMENT_BY_DEFAULT, mirror: bool = MIRROR_BY_DEFAULT,
+               gate: bool = GATE_BY_DEFAULT):  # fmt: skip
     """The network of ``checkpoint`` (default: the shipped LiveHPS++ small model), in eval mode;
     ``refine``: with test-time refinement of each captured sequence (``models/refine.py``; off by
     default, streaming does without it); ``segment``:
     only the points that a human segmenter keeps reach the network (``models/segmenter.py``;
     True: the shipped segmenter, or a segmenter checkpoint's path); ``mirror``: every window also
     runs on the mirrored scene, blended in (``models/windowing.py``; on by default, never for a
-    model with IMU inputs; streaming does without it)."""
+    model with IMU inputs; streaming does without it); ``gate``: with a segmenter, the points far
+    from the network's own body are dropped too (``models/segmenter.BodyGate``; off by default,
+    never for a model with IMU inputs; streaming does without it)."""
     from livehps.body import BodyModel
     from livehps.models.checkpoint import model_from_checkpoint
     from livehps.models.refine import Refinement
-    from livehps.models.segmenter import load_segmenter
+    from livehps.models.segmenter import BodyGate, load_segmenter
 
     path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
     if not path.exists():
@@ -39,6 +42,7 @@ def load_model(checkpoint: str | Path | None = None, body=None, refine: bool = R
     model.refinement = Refinement() if refine else None
     model.mirror = mirror and not model.uses_imu
     model.use_segmenter(load_segmenter(None if segment is True else segment) if segment else None)
+    model.gate = BodyGate() if gate and segment and not model.uses_imu else None
     return model
 
 

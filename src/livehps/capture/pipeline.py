@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from livehps.capture.io import PointSequence, nominal_fps
-from livehps.models.segmenter import segment_sequence
-from livehps.models.windowing import NO_VERTICES, default_stride, run_windows, window_starts
+from livehps.models.segmenter import segment_for_model
+from livehps.models.windowing import blended_joints, default_stride, run_windows, window_starts
 from livehps.preprocess import fill_missing_loc, normalise_frame
 from livehps.rotations import matrix_to_axis_angle
 
@@ -26,7 +26,6 @@ FLAG_MISSING = 1  # no input frame at this time (gap in the timestamps)
 FLAG_EMPTY = 2  # an input frame with no point
 FLAG_SPARSE = 4  # fewer than SPARSE_POINTS points: the pose there is a guess from its neighbours
 SPARSE_POINTS = 16
-POSE_CHUNK = 256  # frames posed on the body model at once (bounded memory for long sequences)
 DEGENERATE_EXTENT_M = 0.01  # a frame whose points all lie within 1 cm counts as one point
 
 
@@ -117,7 +116,7 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     points, loc, valid, counts = preprocess(sequence, slots, n_slots)
     notes = list(sequence.notes)
     if model.segmenter is not None:  # --segment: only the points judged human reach the network
-        points, loc, segmented_valid, kept = segment_sequence(model.segmenter, points, loc, valid)
+        points, loc, segmented_valid, kept = segment_for_model(model, points, loc, valid)
         distinct = np.minimum(counts, points.shape[1])
         notes.append(f"segmenter: {100 * (1 - kept.sum() / max(distinct.sum(), 1)):.1f} % of the sampled points "
                      f"judged not human and dropped; {int((valid & ~segmented_valid).sum())} frame(s) left "
@@ -136,18 +135,8 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     if not valid.any():
         raise ValueError(f"{sequence.sources[0]}...: no frame of the sequence holds a point")
     blended = run_windows(model, points, loc, stride, batch, blend)
-    body = model.body
-    with torch.no_grad():
-        betas = torch.as_tensor(blended["betas"], dtype=torch.float32)
-        pelvis_rest = body.rest_joints(betas[None])[0, 0].double().numpy()
-        trans = blended["pelvis"] - pelvis_rest
-        rotmat = torch.as_tensor(blended["rotmat"], dtype=torch.float32)
-        translation = torch.as_tensor(trans, dtype=torch.float32)
-        # joints only (no vertex skinned: 0.4 ms a frame here), posed in chunks
-        chunks = [slice(start, start + POSE_CHUNK) for start in range(0, n_slots, POSE_CHUNK)]
-        joints = np.concatenate([body(rotmat[part], betas[None].expand(len(rotmat[part]), -1), translation[part],
-                                      NO_VERTICES).joints.double().numpy() for part in chunks])  # fmt: skip
-        poses = matrix_to_axis_angle(rotmat).double().numpy()
+    trans, joints = blended_joints(model.body, blended)  # joints only (no vertex skinned: 0.4 ms a frame here)
+    poses = matrix_to_axis_angle(torch.as_tensor(blended["rotmat"], dtype=torch.float32)).double().numpy()
     # confidence: observed frames with enough points, lowered where the windows disagree
     observed = np.clip(informative / 64.0, 0.0, 1.0)
     confidence = observed * np.exp(-blended["spread"] / 0.1)

@@ -77,6 +77,7 @@ class BodyModelHead(nn.Module):
     refinement = None  # models/refine.Refinement, set by capture.load_model(refine=True); run_windows applies it
     mirror = False  # run_windows also runs each window mirrored and blends it in (--mirror)
     segmenter = None  # models/segmenter.HumanSegmenter, set by ``use_segmenter``
+    gate = None  # models/segmenter.BodyGate: the segmentation checked against this network's body (--gate)
 
     @property
     def uses_imu(self) -> bool:

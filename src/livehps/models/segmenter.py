@@ -27,15 +27,19 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from livehps.body.skeleton import PARENTS
 from livehps.config import CONFIG_ROOT, from_dict, load_config, named_yaml
 from livehps.models.frames import rotate_points, sensor_yaw, yaw_matrix
 from livehps.models.layers import PointNet, folded_batch_norm, linear, mlp, pointwise
-from livehps.models.windowing import default_stride, window_starts, window_weights
+from livehps.models.windowing import blended_joints, default_stride, run_windows, window_starts, window_weights
 from livehps.preprocess import fill_missing_loc, normalise_frame
 
 ARCHITECTURE = "segmenter"
 SHIPPED_SEGMENTER = Path(__file__).resolve().parent / "weights" / "segmenter_small.pt"
 SEGMENT_BY_DEFAULT = True  # capture, stream and eval without --segment / --no-segment (measured: docs/model.md)
+# off: better on every validation split, but on noisemotion/test J Err (PST) +10.8 mm where the network's
+# body stood on an object and the gate kept the object (docs/model.md "Body gate")
+GATE_BY_DEFAULT = False
 
 
 @dataclass
@@ -242,15 +246,74 @@ def keep_human(points: np.ndarray, loc: np.ndarray, valid: np.ndarray, probabili
 
 def segment_sequence(segmenter: HumanSegmenter, points: np.ndarray, loc: np.ndarray, valid: np.ndarray,
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """``keep_human`` on the segmenter's probabilities: what capture and evaluation call."""
+    """``keep_human`` on the segmenter's probabilities (training; capture and evaluation go
+    through ``segment_for_model``, which adds the body gate)."""
     probability = human_probability(segmenter, points, loc)
     return keep_human(points, loc, valid, probability, segmenter.config.threshold)
 
 
+@dataclass(frozen=True)
+class BodyGate:
+    """The segmentation checked against the network's own body (beyond the paper; ``--gate``).
+    The network runs on the segmented points (unmirrored, unrefined), its skeleton is posed, and
+    every point farther than ``radius_m`` from all 23 bones is dropped unless the segmenter gave it
+    at least ``keep_above``; ``passes`` times, each pass gating the segmenter's own probabilities
+    by the latest body. What the segmenter keeps of a box or a passer-by a body width away goes;
+    what it is sure of stays, so a limb the network missed is not cut off."""
+
+    radius_m: float = 0.18
+    keep_above: float = 0.9
+    passes: int = 2
+
+
+BONE_PARENTS = np.array(PARENTS[1:])  # the 23 bones: joint j = 1..23 to its parent
+GATE_CHUNK = 64  # frames at once: 64 x 256 points x 23 bones x 3, 9 MB
+
+
+def bone_distances(joints: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """joints (T, 24, 3), points (T, P, 3), world metres -> (T, P) each point's distance (m) to
+    the nearest bone, a bone being the segment from a joint to its parent."""
+    out = np.empty(points.shape[:2])
+    for first in range(0, len(points), GATE_CHUNK):
+        frames = slice(first, first + GATE_CHUNK)
+        start, end = joints[frames, BONE_PARENTS][:, None], joints[frames, 1:][:, None]  # (T', 1, 23, 3)
+        bone = end - start
+        offset = points[frames, :, None] - start  # (T', P, 23, 3)
+        along = np.clip((offset * bone).sum(-1) / np.maximum((bone * bone).sum(-1), 1e-12), 0.0, 1.0)
+        out[frames] = np.linalg.norm(offset - along[..., None] * bone, axis=-1).min(-1)
+    return out
+
+
+def gate_by_body(model, points: np.ndarray, loc: np.ndarray, valid: np.ndarray, probability: np.ndarray,
+                 gate: BodyGate) -> np.ndarray:  # fmt: skip
+    """``BodyGate``'s passes: the segmenter's ``probability`` (T, P) with the points far from the
+    network's body set to 0. points (T, P, 3) centred per frame, loc (T, 3) as ``keep_human``."""
+    threshold = model.segmenter.config.threshold
+    world = points.astype(np.float64) + loc[:, None]
+    gated = probability
+    for _ in range(gate.passes):
+        kept_points, kept_loc, _, _ = keep_human(points, loc, valid, gated, threshold)
+        _, joints = blended_joints(model.body, run_windows(model, kept_points, kept_loc, mirror=False, refine=False))
+        far = bone_distances(joints, world) > gate.radius_m
+        gated = np.where(far & (probability < gate.keep_above), 0.0, probability)
+    return gated
+
+
+def segment_for_model(model, points: np.ndarray, loc: np.ndarray, valid: np.ndarray,
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """``segment_sequence`` with the model's ``gate`` (``BodyGate``) where one is set: what capture
+    and evaluation call for a model with a segmenter attached."""
+    probability = human_probability(model.segmenter, points, loc)
+    if getattr(model, "gate", None) is not None:
+        probability = gate_by_body(model, points, loc, valid, probability, model.gate)
+    return keep_human(points, loc, valid, probability, model.segmenter.config.threshold)
+
+
 def segment_inputs(model, points: np.ndarray, loc: np.ndarray, valid: np.ndarray,
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """A model's inputs through its ``segmenter`` where one is attached (``--segment``), else unchanged."""
+    """A model's inputs through its ``segmenter`` where one is attached (``--segment``), gated by
+    its body where it has a ``gate`` (``--gate``), else unchanged."""
     if model.segmenter is None:
         return points, loc, valid
-    points, loc, valid, _ = segment_sequence(model.segmenter, points, loc, valid)
+    points, loc, valid, _ = segment_for_model(model, points, loc, valid)
     return points, loc, valid

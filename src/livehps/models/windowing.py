@@ -56,14 +56,15 @@ def project_to_rotation(matrices: np.ndarray) -> np.ndarray:
 @torch.no_grad()
 def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None = None, batch: int = 16,
                 blend: str = "hann", extra: Callable[[list[int]], dict] | None = None,
-                mirror: bool | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+                mirror: bool | None = None, refine: bool = True) -> dict[str, np.ndarray]:  # fmt: skip
     """Blend the model over overlapping windows of points (T, P, 3) centred per frame and loc (T, 3):
     rotation matrices (T, 24, 3, 3), translation (T, 3) of the pelvis, betas (10,), per-frame
     agreement spread between windows (T,) metres. ``extra(starts)``: a model's extra inputs for
     the windows starting at ``starts`` (LIP: ``imu`` (B, L, 4, 12)). ``mirror`` (default: the
     model's ``mirror``, ``--mirror``): every window also runs on the scene mirrored across the
     sensor's x = 0 plane, its answer mirrored back (left and right swapped) and blended in with the
-    same weight: twice the network's work (docs/model.md "Mirror averaging")."""
+    same weight: twice the network's work (docs/model.md "Mirror averaging"). ``refine=False``:
+    without the model's ``refinement`` even where one is attached (the body gate's passes)."""
     length = model.config.window
     stride = stride or default_stride(length)
     n_frames = len(points)
@@ -81,7 +82,7 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
     weight = window_weights(length, blend)
     rot_sum = np.zeros((total, 24, 3, 3))
     pelvis_sum = np.zeros((total, 3))
-    refining = getattr(model, "refinement", None) is not None
+    refining = refine and getattr(model, "refinement", None) is not None
     target_sum = np.zeros((total, 24, 3)) if refining else None  # the KPO's joints: what --refine fits to
     pelvis_sq = np.zeros(total)
     weight_sum = np.zeros(total)
@@ -128,3 +129,20 @@ def run_windows(model, points: np.ndarray, loc: np.ndarray, stride: int | None =
             model.refinement,
         )  # fmt: skip
     return blended
+
+
+POSE_CHUNK = 256  # frames posed on the body model at once (bounded memory for long sequences)
+
+
+@torch.no_grad()
+def blended_joints(body, blended: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """``run_windows``' answer posed on ``body``: SMPL translation (T, 3) and joints (T, 24, 3),
+    metres, world frame; joints only (no vertex skinned), ``POSE_CHUNK`` frames at a time."""
+    betas = torch.as_tensor(blended["betas"], dtype=torch.float32)
+    trans = blended["pelvis"] - body.rest_joints(betas[None])[0, 0].double().numpy()
+    rotmat = torch.as_tensor(blended["rotmat"], dtype=torch.float32)
+    translation = torch.as_tensor(trans, dtype=torch.float32)
+    chunks = [slice(start, start + POSE_CHUNK) for start in range(0, len(rotmat), POSE_CHUNK)]
+    joints = np.concatenate([body(rotmat[part], betas[None].expand(len(rotmat[part]), -1), translation[part],
+                                  NO_VERTICES).joints.double().numpy() for part in chunks])  # fmt: skip
+    return trans, joints
