@@ -38,7 +38,7 @@ ARCHITECTURE = "segmenter"
 SHIPPED_SEGMENTER = Path(__file__).resolve().parent / "weights" / "segmenter_small.pt"
 SEGMENT_BY_DEFAULT = True  # capture, stream and eval without --segment / --no-segment (measured: docs/model.md)
 # off: better on every validation split, but on noisemotion/test J Err (PST) +10.8 mm where the network's
-# body stood on an object and the gate kept the object (docs/model.md "Body gate")
+# body stood on an object and the gate kept the object (docs/model.md "The body gate")
 GATE_BY_DEFAULT = False
 
 
