@@ -326,3 +326,9 @@ def test_the_body_gate_drops_unsure_points_far_from_the_networks_body_and_keeps_
     model.gate = BodyGate()
     with_gate = segment_for_model(model, points, loc, valid)
     assert with_gate[3].sum() < segment_sequence(model.segmenter, points, loc, valid)[3].sum()
+    from livehps.capture.io import PointSequence
+    from livehps.capture.pipeline import capture_sequence
+
+    frames = [split.raw_frame(0, frame)[0].astype(np.float64) for frame in range(split.sequence_length(0))]
+    sequence = PointSequence(frames, np.arange(len(frames)) / 10.0, [f"frame {k}" for k in range(len(frames))], 10.0)
+    assert any(note.startswith("segmenter and body gate: ") for note in capture_sequence(model, sequence).notes)

@@ -118,7 +118,8 @@ def capture_sequence(model, sequence: PointSequence, stride: int | None = None, 
     if model.segmenter is not None:  # --segment: only the points judged human reach the network
         points, loc, segmented_valid, kept = segment_for_model(model, points, loc, valid)
         distinct = np.minimum(counts, points.shape[1])
-        notes.append(f"segmenter: {100 * (1 - kept.sum() / max(distinct.sum(), 1)):.1f} % of the sampled points "
+        judged = "segmenter and body gate" if getattr(model, "gate", None) is not None else "segmenter"
+        notes.append(f"{judged}: {100 * (1 - kept.sum() / max(distinct.sum(), 1)):.1f} % of the sampled points "
                      f"judged not human and dropped; {int((valid & ~segmented_valid).sum())} frame(s) left "
                      "without a human point (posed from their neighbours)")  # fmt: skip
     source_frame = np.full(n_slots, -1, dtype=np.int64)
