@@ -287,7 +287,7 @@ def test_bone_distances_are_each_points_distance_to_its_nearest_bone():
     for t in range(n_frames):
         for j in range(1, 24):
             a, b = joints[t, PARENTS[j]], joints[t, j]
-            for p in range(points.shape[1]):  # the segment sampled finely, then the closest sample refined
+            for p in range(points.shape[1]):  # the segment sampled every 1/2000 of its length
                 along = np.linspace(0, 1, 2001)[:, None]
                 nearest = np.linalg.norm(a + along * (b - a) - points[t, p], axis=1).min()
                 expected[t, p] = min(expected[t, p], nearest)
@@ -298,11 +298,13 @@ def test_bone_distances_are_each_points_distance_to_its_nearest_bone():
 
 def test_the_body_gate_drops_unsure_points_far_from_the_networks_body_and_keeps_sure_ones(split_path):
     from livehps.capture import load_model
+    from livehps.capture.io import PointSequence
+    from livehps.capture.pipeline import capture_sequence
     from livehps.models.segmenter import BodyGate, gate_by_body, human_probability, segment_for_model, segment_sequence
     from livehps.preprocess import fill_missing_loc
 
     model = load_model(refine=False, mirror=False)
-    assert model.gate is None  # off by default (docs/model.md "Body gate")
+    assert model.gate is None  # off by default (docs/model.md "The body gate")
     split = SynthSplit(split_path)
     window = split.window(0, 0, split.sequence_length(0), ("points", "loc", "valid"))
     points, valid = window["points"].copy(), window["valid"]
@@ -326,9 +328,7 @@ def test_the_body_gate_drops_unsure_points_far_from_the_networks_body_and_keeps_
     model.gate = BodyGate()
     with_gate = segment_for_model(model, points, loc, valid)
     assert with_gate[3].sum() < segment_sequence(model.segmenter, points, loc, valid)[3].sum()
-    from livehps.capture.io import PointSequence
-    from livehps.capture.pipeline import capture_sequence
-
+    # capture's note says who judged the points
     frames = [split.raw_frame(0, frame)[0].astype(np.float64) for frame in range(split.sequence_length(0))]
     sequence = PointSequence(frames, np.arange(len(frames)) / 10.0, [f"frame {k}" for k in range(len(frames))], 10.0)
     assert any(note.startswith("segmenter and body gate: ") for note in capture_sequence(model, sequence).notes)
