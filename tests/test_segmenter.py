@@ -332,3 +332,19 @@ def test_the_body_gate_drops_unsure_points_far_from_the_networks_body_and_keeps_
     frames = [split.raw_frame(0, frame)[0].astype(np.float64) for frame in range(split.sequence_length(0))]
     sequence = PointSequence(frames, np.arange(len(frames)) / 10.0, [f"frame {k}" for k in range(len(frames))], 10.0)
     assert any(note.startswith("segmenter and body gate: ") for note in capture_sequence(model, sequence).notes)
+
+
+def test_the_segmentation_loss_weights_non_human_points():
+    import torch.nn.functional as F
+
+    from livehps.train.segmenter import segmentation_loss
+
+    generator = torch.Generator().manual_seed(0)
+    logits = torch.randn(2, 3, 5, generator=generator)
+    human = torch.rand(2, 3, 5, generator=generator) > 0.5
+    valid = torch.tensor([[True, False, True], [True, True, True]])
+    plain = F.binary_cross_entropy_with_logits(logits, human.float(), reduction="none")[valid]
+    assert torch.isclose(segmentation_loss(logits, human, valid), plain.mean())
+    weighted = plain * torch.where(human[valid], 1.0, 3.0)
+    assert torch.isclose(segmentation_loss(logits, human, valid, 3.0), weighted.mean())
+    assert segmentation_loss(logits, human, valid, 3.0) > segmentation_loss(logits, human, valid)

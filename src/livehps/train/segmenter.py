@@ -47,6 +47,9 @@ class SegmenterTrainConfig:
     # start from a trained segmenter's weights ("shipped" or a segmenter.pt; "": from scratch); its
     # model config is then the one trained, ``model`` must name the same
     init: str = ""
+    # loss weight of a non-human point against a human one's 1 (1: plain cross-entropy); the network
+    # pays ~3x more for a kept non-human point than for a dropped human one (docs/model.md "The body gate")
+    negative_weight: float = 1.0
 
 
 @dataclass
@@ -107,9 +110,13 @@ def draw_batch(data: LabelledFrames, length: int, batch: int, seed: int, step: i
             "human": torch.as_tensor(data.human[frames]), "valid": torch.as_tensor(data.valid[frames])}  # fmt: skip
 
 
-def segmentation_loss(logits: torch.Tensor, human: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Mean binary cross-entropy over the points of frames that hold any."""
+def segmentation_loss(logits: torch.Tensor, human: torch.Tensor, valid: torch.Tensor,
+                      negative_weight: float = 1.0) -> torch.Tensor:  # fmt: skip
+    """Mean binary cross-entropy over the points of frames that hold any, each non-human point's
+    term times ``negative_weight``."""
     per_point = F.binary_cross_entropy_with_logits(logits, human.float(), reduction="none")
+    if negative_weight != 1.0:
+        per_point = per_point * torch.where(human, 1.0, negative_weight)
     return per_point[valid].mean()
 
 
@@ -175,7 +182,8 @@ def train_segmenter(config: SegmenterTrainConfig, out: Path, resume: bool = Fals
         batch = draw_batch(data, length, config.batch_size, config.seed, step)
         for group in optimizer.param_groups:
             group["lr"] = lr_at(schedule, step, config.warmup_steps)
-        loss = segmentation_loss(segmenter(batch["points"], batch["loc"]), batch["human"], batch["valid"])
+        loss = segmentation_loss(segmenter(batch["points"], batch["loc"]), batch["human"], batch["valid"],
+                                 config.negative_weight)  # fmt: skip
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(segmenter.parameters(), 1.0)
