@@ -322,3 +322,11 @@ $L eval --no-refine --gate --checkpoint "part 23 + gate=src/livehps/models/weigh
   --data "$ETEST" --out "$D/table_part23_gate"
 $L eval --no-refine --no-gate --checkpoint "part 23=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$ETEST" --out "$D/table_part23_nogate"
+# the fifth segmenter, tried and not kept (docs/model.md "Human segmenter"): the third trained on with
+# non-human points weighted 3x, on the first 900 noisemotion training scenes (~5 min + 11 min here)
+$L synth --config noisemotion --everyday 120 --clips "$CMU" --sequences train=900 --out "$D/train900" --workers 2
+$L train-segmenter --config segmenter-motion-precise --out "$D/runs/segmenter5" --data "$D/train900/train.h5" \
+  --val "$D/val64/val.h5"
+$L eval --no-refine --no-mirror --segmenter "$D/runs/segmenter5/segmenter.pt" \
+  --checkpoint "part 23 + segmenter 5=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part23_segmenter5_val"

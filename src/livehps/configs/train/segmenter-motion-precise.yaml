@@ -1,6 +1,6 @@
 # The shipped segmenter (segmenter-motion's) trained on from its weights with each non-human point's
-# loss weighted 3x (docs/model.md "The body gate": a kept non-human point costs the network ~3x a
-# dropped human one).
+# loss weighted 3x (docs/model.md "Human segmenter", "A fifth, tried and not kept": a kept non-human
+# point costs the network ~3x a dropped human one, but this one lost more recall than it won).
 model: segmenter-small-motion
 init: shipped
 batch_size: 16
