@@ -1,7 +1,8 @@
 """The body gate's study (docs/model.md "The body gate"): the shipped network behind the shipped
 segmenter, behind an oracle segmenter (the simulator's labels of the same 256 sampled points as
-the probability) and behind the segmenter gated by the network's body (``BodyGate``) at each
-setting given, on validation splits. Capture's other defaults (mirror averaging, no refinement).
+the probability, from ``train.segmenter.labelled_frames``) and behind the segmenter gated by the
+network's body (``BodyGate``) at each setting given, on validation splits. Capture's other
+defaults (mirror averaging, no refinement).
 
     .venv/bin/python scripts/gate_study.py --data runs/d4/val64/val.h5,runs/d4/noisemotion/val.h5 \
         --variants none,oracle,0.18:0.9:1,0.18:0.9:2
@@ -18,30 +19,9 @@ import torch
 
 import livehps.eval.evaluate as evaluate
 from livehps.capture import load_model
-from livehps.lidar.raycast import HUMAN
 from livehps.models.segmenter import BodyGate, keep_human
-from livehps.preprocess import sample_indices
 from livehps.synth.storage import SynthSplit
-
-
-def oracle_probability(split: SynthSplit, sequence: int, points: np.ndarray) -> np.ndarray:
-    """(T, P) 1 where the sampled point is a human hit, from the split's raw crops and labels
-    (each frame's sample rebuilt as synthesis builds it, checked against the stored points)."""
-    h5 = split.h5
-    first, last = split.seq_offsets[sequence], split.seq_offsets[sequence + 1]
-    offsets = h5["raw_offsets"][first : last + 1]
-    raw_points = h5["raw_points"][offsets[0] : offsets[-1]].astype(np.float64)
-    raw_labels = h5["raw_labels"][offsets[0] : offsets[-1]]
-    probability = np.zeros(points.shape[:2])
-    for frame in range(last - first):
-        rows = slice(offsets[frame] - offsets[0], offsets[frame + 1] - offsets[0])
-        if rows.stop > rows.start:
-            indices = sample_indices(raw_points[rows], points.shape[1])
-            sampled = raw_points[rows][indices]
-            if np.abs(sampled - sampled.mean(0) - points[frame]).max() > 1e-3:
-                raise ValueError(f"{split.path}: sequence {sequence} frame {frame}: the sample is not the stored one")
-            probability[frame] = raw_labels[rows][indices] == HUMAN
-    return probability
+from livehps.train.segmenter import labelled_frames
 
 
 def main() -> None:
@@ -52,6 +32,7 @@ def main() -> None:
     torch.set_num_threads(2)
     model = load_model(refine=False)
     current: dict = {}
+    labels: dict = {}  # split path -> its frames' labels (train.segmenter.labelled_frames), once each
     predict = evaluate.predict_sequence
     segment_inputs = evaluate.segment_inputs
 
@@ -60,8 +41,12 @@ def main() -> None:
         return predict(model_, split, sequence)
 
     def oracle(model_, points, loc, valid):
-        probability = oracle_probability(current["split"], current["sequence"], points)
-        return keep_human(points, loc, valid, probability)[:3]
+        split, sequence = current["split"], current["sequence"]
+        data = labels.setdefault(str(split.path), labelled_frames([str(split.path)]))
+        frames = slice(split.seq_offsets[sequence], split.seq_offsets[sequence + 1])
+        if not np.allclose(data.points[frames], points, atol=1e-4):
+            raise ValueError(f"{split.path}: sequence {sequence}: the labelled samples are not the stored points")
+        return keep_human(points, loc, valid, data.human[frames].astype(np.float64))[:3]
 
     evaluate.predict_sequence = remember
     for variant in args.variants.split(","):
