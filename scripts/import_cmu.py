@@ -87,7 +87,8 @@ def main() -> None:
         mapping = {j: n for j, n in load_mapping(rig).items() if n in names}
         source_fps = 1.0 / parse_bvh(path)[2]
         step = max(1, round(source_fps / args.fps))
-        clip = import_bvh(path, body, rig, fps=args.fps, import_version=args.import_version)
+        report: dict = {}
+        clip = import_bvh(path, body, rig, fps=args.fps, import_version=args.import_version, report=report)
         clip.licence, clip.source = LICENCE, f"CMU {path.stem} ({described.get(f'{path.parent.name}/{path.name}', '')})"
         save_clip(clip, args.out / f"{path.stem}.npz")
         source, index = source_motion(path)
@@ -109,6 +110,9 @@ def main() -> None:
         heel_at_contact = [1000 * heels[contact[:, side], side] for side in range(2)]
         rows.append({"clip": path.stem, "rig": rig, "frames": clip.n_frames,
                      "bone_median_deg": float(np.median(errors)), "bone_p99_deg": float(np.percentile(errors, 99)),
+                     "bone_max_deg": float(errors.max()), "bone_over_5_deg": float((errors > 5.0).mean()),
+                     "twisted_joint_frames": report.get("twisted", 0), "clamped_joint_frames": report.get("clamped", 0),
+                     "clamped_max_deg": report.get("clamped_max_deg", 0.0),
                      "limit_violations": float(outside.mean()), "outside_joint_frames": int(outside.sum()),
                      "outside_by_30_deg": int((excess > 30.0).sum()), "foot_skating": quality.foot_skating,
                      "heel_above_toes_mm": np.concatenate(heel_at_contact).tolist(),
@@ -119,7 +123,9 @@ def main() -> None:
                      if contact.any() else 0.0})  # fmt: skip
         row = rows[-1]
         print(f"{path.stem:8s} {rig:11s} {clip.n_frames:5d} frames  bones {row['bone_median_deg']:.2f} / "
-              f"{row['bone_p99_deg']:.2f} deg  outside limits {100 * row['limit_violations']:.1f} %  feet at contact "
+              f"{row['bone_p99_deg']:.2f} (max {row['bone_max_deg']:.1f}) deg  outside limits "
+              f"{100 * row['limit_violations']:.1f} %  twisted {row['twisted_joint_frames']} clamped "
+              f"{row['clamped_joint_frames']} (max {row['clamped_max_deg']:.0f} deg)  feet at contact "
               f"p95 {row['contact_sole_p95_mm']:.0f} mm (lowest vertex: +{row['lowest_grounding_float_mm']:.0f})",
               flush=True)  # fmt: skip
     print("\n| rig | clips | frames (10 Hz) | bone angle median / p99 (deg, feet apart) | foot calibration (deg, "
@@ -149,6 +155,13 @@ def main() -> None:
     print("heel above the toes (lowest vertices) where the foot stands, median mm: " + ", ".join(
         f"{subject} {np.median(sum((r['heel_above_toes_mm'] for r in mine), [])):.1f}"
         for subject, mine in sorted(subjects.items()) if any(r["heel_above_toes_mm"] for r in mine)))  # fmt: skip
+    print(f"limits (import version {args.import_version}): twisted about the bone / clamped joint-frames (max "
+          "degrees clamped), bone errors over 5 deg (share of bone-frames; max deg) per subject: " + ", ".join(
+        f"{subject} {sum(r['twisted_joint_frames'] for r in mine):,} / "
+        f"{sum(r['clamped_joint_frames'] for r in mine):,} ({max(r['clamped_max_deg'] for r in mine):.0f}); "
+        f"{100 * np.average([r['bone_over_5_deg'] for r in mine], weights=[r['frames'] for r in mine]):.2f} % "
+        f"({max(r['bone_max_deg'] for r in mine):.1f})"
+        for subject, mine in sorted(subjects.items())))  # fmt: skip
     contact = np.array([row["contact_within_3cm"] for row in rows])
     floats = np.array([row["lowest_grounding_float_mm"] for row in rows])
     print(f"\nfeet at contact within 3 cm of the floor: {100 * contact.mean():.1f} % of contact foot-frames on "

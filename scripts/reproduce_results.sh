@@ -77,12 +77,19 @@ $L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
 .venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu"  # subject 01 is never read
 # import version 5 against 4 (docs/motion.md "Import version 5"; ~1.5 min each) and the KPO's fused scoring
 .venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu_v4" --import-version 4
+# import versions 6 (twists resolved by the limits) and 5 against 7 (clamped; docs/motion.md "Import versions 6 and 7")
+.venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu_v6" --import-version 6
+.venv/bin/python scripts/import_cmu.py --cmu ../shared/mocap/cmu --out "$D/cmu_v5" --import-version 5
 .venv/bin/python bench/kpo.py
 # 7. issue 15/16 figures of the latest session (docs/model.md "Training speed", docs/motion.md):
 .venv/bin/python bench/train.py --models small,paper --baseline-ref 9e4dce9
 $L train --config default-scratch --out "$D/runs/livehps_pp_scratch_cmu" --data "$TRAIN" --val "$VAL"  # ~1 h here
-$L motion build --everyday 720 --out "$D/library6h"  # 245,047 frames at 10 Hz, ~4 min
-$L motion coverage --leave-one-out 'deepmimic_*' --everyday 720
+$L motion build --everyday 720 --out "$D/library6h"  # generator version 5: 248,931 frames at 10 Hz, ~9 min
+$L motion coverage --leave-one-out 'deepmimic_*' --everyday 720  # docs/motion.md "Generator version 5"
+$L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library ../shared/mocap/cmu
+$L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --everyday-version 4  # the version before
+$L motion coverage $(for t in 06_04 07_02 06_15 60_04 02_09 60_11 60_01 02_06 61_04 61_01 61_11 131_01 05_05 06_08; do
+  echo --clips "../shared/mocap/cmu/${t%%_*}/$t.bvh"; done) --everyday 720  # the CMU test takes, unseen
 .venv/bin/python scripts/everyday_sheet.py --out docs/results/everyday_sheet.png
 # 8. the shipped default of this session (docs/model_card.md part 3, docs/results.md): the data with
 #    120 generated everyday clips (generator version 4, cached after the first build) and the CMU

@@ -74,6 +74,14 @@ def test_broken_bvh_files_name_line_and_problem(tmp_path, change, message):
     assert result.exit_code == 2 and "Traceback" not in result.output and "clip.bvh" in result.output
 
 
+@pytest.mark.parametrize("command", ["build", "coverage"])
+def test_an_unknown_everyday_generator_version_is_refused_by_name(tmp_path, command):
+    args = ["--out", str(tmp_path)] if command == "build" else ["--leave-one-out", "deepmimic_*"]
+    result = CliRunner().invoke(app, ["motion", command, *args, "--everyday", "1", "--everyday-version", "9"])
+    assert result.exit_code == 2 and "unknown --everyday-version 9; one of 4, 5" in result.output
+    assert "Traceback" not in result.output and not list(tmp_path.iterdir())
+
+
 def test_npz_decompression_bomb_is_refused_before_it_inflates(tmp_path):
     """A few MB of zeros declaring 8 GiB: refused from the member headers, no allocation."""
     import resource

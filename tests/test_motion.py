@@ -111,16 +111,22 @@ def test_bvh_imports_with_matching_bones(tmp_path, body32):
 
 def test_real_style_cmu_bvh_with_zero_length_bones_imports(tmp_path, body32):
     """CMU files put LowerBack on Hips and Neck on Spine1 (zero offsets) and run at 120 fps: the
-    zero-length bones take the direction of the next real bone; every mapped bone within 5 deg."""
+    zero-length bones take the direction of the next real bone; every mapped bone within 5 deg
+    (import version 6: twists resolved, joints where they were). This file's random rotations
+    leave the limits; version 7 (the default) clamps them in and says how many."""
     from livehps.motion.bvh import source_motion
 
     path = write_cmu_bvh(tmp_path / "real.bvh", body32, n_frames=24, zero_offsets=(3, 12), frame_time="0.0083333")
-    clip = import_bvh(path, body32, "cmu")
+    clip = import_bvh(path, body32, "cmu", import_version=6)
     assert clip.n_frames == 24 and abs(clip.fps - 120.0) < 0.1 and np.isfinite(clip.poses).all()
     source, _ = source_motion(path)
     # bones that start at a zero-length joint have no direction of their own: compare the others
     mapping = {j: n for j, n in CMU_MAPPING.items() if j not in (0, 9)}
     assert bone_angle_error_deg(clip, body32, source, mapping) <= 5.0
+    assert violations(clip.poses).any()
+    report: dict = {}
+    clamped = import_bvh(path, body32, "cmu", report=report)
+    assert not violations(clamped.poses).any() and report["clamped"] > 0 and report["twisted"] > 0
 
 
 def test_bvh_mapping_from_yaml_and_unknown_mappings(tmp_path, body32):
@@ -345,7 +351,8 @@ def write_one_axis_bvh(path, body: BodyModel, clip: MotionClip) -> None:
 def test_bvh_with_every_limb_along_one_axis_imports_without_twist(tmp_path, body32):
     """A rest pose with all limbs along +Y: the bone directions alone leave every twist open. The
     position solver (the default) puts the walk back within the joint limits with matching bones;
-    composing the file's rotations (``method='rotations'``) gives the candy-wrapper knees."""
+    composing the file's rotations (``method='rotations'``) gives the candy-wrapper knees, which
+    import version 6's twist resolution mends with every joint where it was."""
     from livehps.motion.bvh import SMPL_MAPPING, source_motion
 
     walk = locomotion(1, body32, seconds=2.0, fps=30.0)
@@ -355,11 +362,17 @@ def test_bvh_with_every_limb_along_one_axis_imports_without_twist(tmp_path, body
     source, _ = source_motion(path)
     mapping = {j: n for j, n in SMPL_MAPPING.items() if j < 22}
     solved = import_bvh(path, body32, "smpl")
-    composed = import_bvh(path, body32, "smpl", method="rotations")
+    composed = import_bvh(path, body32, "smpl", method="rotations", import_version=5)
     assert violations(walk.poses).mean() < 0.01  # the source walk is within the limits
     assert violations(solved.poses).mean() < 0.03, violations(solved.poses).mean()
     knees = violations(composed.poses)[:, [4, 5]].mean()
     assert knees > 0.5, knees  # twisted
+    mended = import_bvh(path, body32, "smpl", method="rotations", import_version=6)
+    assert violations(mended.poses)[:, [4, 5]].mean() == 0.0
+    mended_joints, composed_joints = global_joints(mended, body32), global_joints(composed, body32)
+    offset = mended_joints[:, 0] - composed_joints[:, 0]  # the turned feet ground the clip a few mm apart
+    assert np.ptp(offset, axis=0).max() < 1e-5 and np.abs(offset[:, :2]).max() < 1e-5
+    assert np.abs(mended_joints - offset[:, None] - composed_joints).max() < 1e-5
     assert bone_angle_error_deg(solved, body32, source, mapping) <= 5.0
     knee_twist = np.degrees(np.abs(Rotation.from_rotvec(solved.poses[:, 4]).as_euler("XYZ")[:, 1:])).max()
     assert knee_twist < 25.0, knee_twist  # a hinge: bend about x, no twist about the shin
@@ -473,6 +486,55 @@ def test_clamping_keeps_elbows_bent_past_a_right_angle():
     clamped = clamp_to_limits(poses)
     assert np.allclose(clamped[0], poses[0], atol=1e-9)
     assert np.isclose(np.degrees(np.linalg.norm(clamped[1, 4])), 155.0) and not violations(clamped).any()
+
+
+def test_twists_resolved_by_the_limits_keep_every_joint_where_it_was(body):
+    """``twist_into_limits``: an ankle turned a half turn about its foot bone (the foot joint turned
+    back, so nothing moves) and a knee twisted 60 degrees about the shin (the ankle turned back) are
+    brought inside the table with every joint position unchanged (1e-6 m); a pose inside it is left
+    as it is; an elbow bent 170 degrees, which no twist mends, is left for ``project_into_limits``,
+    which clips it to the table's 155 and reports the 15 degrees it took; import version 7 does both."""
+    from livehps.body import posed
+    from livehps.motion.limits import excess_deg, project_into_limits
+    from livehps.motion.retarget import IMPORT_OPTIONS, into_limits, twist_into_limits
+
+    rest = body.J_template.double().numpy()
+    rng = np.random.default_rng(3)
+    poses = np.zeros((4, 24, 3))
+    poses[:, 0] = Rotation.from_euler("x", 90, degrees=True).as_rotvec()
+    poses[:, [1, 2, 16, 17]] = rng.uniform(-0.2, 0.2, (4, 4, 3))
+    poses[:, [4, 5]] = [0.5, 0.0, 0.0]  # knees bent ~29 degrees
+
+    def twist_pair(frame: int, joint: int, child: int, degrees: float) -> None:
+        axis = rest[{7: 10, 4: 7}[joint]] - rest[joint]
+        twist = Rotation.from_rotvec(np.radians(degrees) * axis / np.linalg.norm(axis))
+        poses[frame, joint] = (Rotation.from_rotvec(poses[frame, joint]) * twist).as_rotvec()
+        poses[frame, child] = (twist.inv() * Rotation.from_rotvec(poses[frame, child])).as_rotvec()
+
+    twist_pair(1, 7, 10, 180.0)
+    twist_pair(2, 4, 7, 60.0)
+    poses[3, 18] = [0.0, -np.radians(170.0), 0.0]
+    before = excess_deg(poses)
+    assert before[0].max() == 0.0 and before[1, [7, 10]].max() > 90 and before[2, [4, 7]].max() > 20
+    resolved, changed = twist_into_limits(poses, rest)
+    after = excess_deg(resolved)
+    assert after[:3].max() == pytest.approx(0.0, abs=1e-6) and changed >= 2
+    assert np.array_equal(resolved[0], poses[0])
+    assert np.array_equal(resolved[3], poses[3])  # no twist mends a bend
+
+    def joints(p: np.ndarray) -> np.ndarray:
+        return posed(body, p, np.zeros((len(p), 10)), np.zeros((len(p), 3)))["joints"]
+
+    assert np.abs(joints(resolved) - joints(poses)).max() < 1e-6  # a micrometre: float32 posing
+    clamped, clipped = project_into_limits(resolved)
+    assert excess_deg(clamped).max() == 0.0 and clipped[3, 18] == pytest.approx(15.0, abs=1e-3)
+    assert np.array_equal(clamped[:3], resolved[:3])
+    assert np.degrees(np.linalg.norm(clamped[3, 18])) == pytest.approx(155.0, abs=1e-6)
+    report: dict = {}
+    final = into_limits(poses, rest, IMPORT_OPTIONS[7], report)
+    assert np.allclose(final, clamped) and report["clamped"] == 1
+    assert report["clamped_max_deg"] == pytest.approx(15.0, abs=1e-3)
+    assert np.array_equal(into_limits(poses, rest, IMPORT_OPTIONS[5]), poses)
 
 
 def test_runs_fly_walks_go_backwards_and_side_steps_travel_sideways(body32):
@@ -677,6 +739,34 @@ def test_everyday_motion_is_varied_balanced_and_within_limits(body32):
     assert np.mean(speeds < 0.2) > 0.2 and np.mean(speeds > 1.0) > 0.2  # standing and walking both
     reference = [measure(deepmimic.import_deepmimic(p, body32), body32).foot_skating for p in deepmimic.clip_paths()]
     assert np.mean(skating) <= np.median(reference)
+
+
+def test_generator_version_5_tilts_the_pelvis_and_version_4_is_kept(body32):
+    """Version 5's action keys tilt the pelvis (``vary_key``; version 4's stays upright to rounding)
+    within 45 degrees of upright, and turn the hips out; version 4 stays what it was (another
+    stream of numbers: the same seed gives different clips); the versions are checked;
+    ``_turned`` keeps a child's world rotation while its parent tilts."""
+    from livehps.motion.everyday import _turned, action_segment, everyday_clip, key_pose, vary_key
+
+    def tilt_deg(poses: np.ndarray) -> np.ndarray:
+        up = Rotation.from_rotvec(poses[:, 0]).apply([0.0, 1.0, 0.0])  # the body's canonical up, in the world
+        return np.degrees(np.arccos(np.clip(up[:, 2], -1, 1)))
+
+    old = action_segment(np.random.default_rng(4), body32, 8.0, version=4)
+    new = action_segment(np.random.default_rng(4), body32, 8.0, version=5)
+    assert tilt_deg(old.poses).max() < 1e-6
+    assert np.median(tilt_deg(new.poses)) > 2.0 and tilt_deg(new.poses).max() < 45.0
+    assert violations(new.poses).mean() < 0.01
+    kick = vary_key(np.random.default_rng(0), key_pose(np.random.default_rng(1), "front_kick", "left"), "kick")
+    assert kick["pelvis"][2] >= 0.0  # the free (left) leg's side raised
+    tilt = Rotation.from_euler("XYZ", (12.0, 0.0, -7.0), degrees=True)
+    child = (20.0, -5.0, 10.0)
+    assert np.allclose((tilt * Rotation.from_euler("XYZ", _turned(child, tilt), degrees=True)).as_matrix(),
+                       Rotation.from_euler("XYZ", child, degrees=True).as_matrix())  # fmt: skip
+    four, five = everyday_clip(2, body32, version=4), everyday_clip(2, body32, version=5)
+    assert not np.allclose(four.poses[:40], five.poses[:40])
+    with pytest.raises(ValueError, match="unknown everyday generator version 3"):
+        everyday_clip(0, body32, version=3)
 
 
 def test_everyday_clips_train_only_and_leave_the_library_split(body32, tmp_path, monkeypatch):

@@ -53,15 +53,18 @@ def test_import_version_of_shipped_configs_and_old_manifests(tmp_path):
     import json
     from dataclasses import asdict
 
+    from livehps.motion import everyday
     from livehps.motion.retarget import LATEST_IMPORT
     from livehps.synth.run import config_of
 
     assert load_synth_config("noisemotion").import_version == load_synth_config("clean").import_version == 4
-    assert SynthConfig().import_version == LATEST_IMPORT == 5
+    assert load_synth_config("noisemotion").everyday_version == load_synth_config("clean").everyday_version == 4
+    assert SynthConfig().import_version == LATEST_IMPORT == 7
+    assert SynthConfig().everyday_version == everyday.LATEST == 5
     old = asdict(load_synth_config("noisemotion"))
-    del old["import_version"]
+    del old["import_version"], old["everyday_version"]
     (tmp_path / "manifest.json").write_text(json.dumps({"config": old}))
-    assert config_of(tmp_path).import_version == 4
+    assert config_of(tmp_path).import_version == 4 and config_of(tmp_path).everyday_version == 4
 
 
 def test_sequence_is_deterministic_and_consistent(body32, clips):

@@ -82,6 +82,14 @@ SensorHeightOption = Annotated[
 ]
 
 
+def _check_everyday_version(version: int | None) -> None:
+    from livehps.motion.everyday import VERSIONS
+
+    if version is not None and version not in VERSIONS:
+        typer.echo(f"error: unknown --everyday-version {version}; one of {', '.join(map(str, VERSIONS))}", err=True)
+        raise typer.Exit(2)
+
+
 def _load_body(path: Path | None):
     from livehps.body import BodyModel
 
@@ -168,8 +176,14 @@ def motion_import(
     from livehps.motion.catalogue import import_motion
     from livehps.motion.retarget import LATEST_IMPORT
 
-    clip = import_motion(source, _load_body(body_model), mapping, import_version=import_version or LATEST_IMPORT)
+    report: dict = {}
+    clip = import_motion(source, _load_body(body_model), mapping, import_version=import_version or LATEST_IMPORT,
+                         report=report)  # fmt: skip
     typer.echo(f"wrote {save_clip(clip, out)}: {clip.n_frames} frames at {clip.fps:g} Hz")
+    if report.get("twisted") or report.get("clamped"):
+        typer.echo(f"joint limits: {report['twisted']} joint-frames turned about their bone (joint positions kept), "
+                   f"{report['clamped']} clamped into the limits (by up to {report['clamped_max_deg']:.1f} deg, "
+                   f"median {report['clamped_median_deg']:.1f})")  # fmt: skip
 
 
 @motion_app.command("build")
@@ -178,6 +192,9 @@ def motion_build(
     fps: Annotated[float, typer.Option(help="Target frame rate (Hz).")] = 10.0,
     procedural: Annotated[int, typer.Option(help="Number of procedural clips (the synthesis configs': 24).")] = 24,
     everyday: Annotated[int, typer.Option(help="Generated everyday-activity clips, ~30 s each (720: 6 h).")] = 0,
+    everyday_version: Annotated[
+        int | None, typer.Option(help="Everyday generator version (docs/motion.md; default the latest).")
+    ] = None,
     seed: int = 0,
     clips: Annotated[
         list[str] | None, typer.Option(help="Your own motion files or folders (BVH, AMASS .npz), repeatable.")
@@ -188,8 +205,10 @@ def motion_build(
     clips; print totals by source."""
     from livehps.motion.catalogue import build_catalogue
 
+    _check_everyday_version(everyday_version)
     totals = build_catalogue(out, _load_body(body_model), fps=fps, n_procedural=procedural, seed=seed,
-                             clips=list(clips or []), n_everyday=everyday)  # fmt: skip
+                             clips=list(clips or []), n_everyday=everyday,
+                             everyday_version=everyday_version)  # fmt: skip
     typer.echo(f"{totals['clips']} clips, {totals['frames']:,} frames ({totals['minutes']} minutes) at {fps:g} Hz "
                f"in {out}")  # fmt: skip
     for source, figures in totals["by_source"].items():
@@ -206,6 +225,9 @@ def motion_coverage(
     ] = None,
     procedural: Annotated[int, typer.Option(help="Procedural clips in the library (the synthesis configs: 24).")] = 24,
     everyday: Annotated[int, typer.Option(help="Generated everyday-activity clips in the library (720: 6 h).")] = 0,
+    everyday_version: Annotated[
+        int | None, typer.Option(help="Everyday generator version (docs/motion.md; default the latest).")
+    ] = None,
     leave_one_out: Annotated[
         str,
         typer.Option(
@@ -231,6 +253,7 @@ def motion_coverage(
     from livehps.motion.catalogue import library_clips, user_clips
     from livehps.synth.run import clip_group
 
+    _check_everyday_version(everyday_version)
     if part not in coverage.PARTS:
         typer.echo(f"error: unknown --part {part!r}; one of {', '.join(coverage.PARTS)}", err=True)
         raise typer.Exit(2)
@@ -238,7 +261,8 @@ def motion_coverage(
         typer.echo("error: give --clips or --leave-one-out", err=True)
         raise typer.Exit(2)
     body = _load_body(body_model)
-    shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday)
+    shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday,
+                            everyday_version=everyday_version)  # fmt: skip
     queries = user_clips(list(clips), body, with_mirrors=False) if clips else []
     names = [clip.name for clip in shipped if fnmatch(clip.name, leave_one_out)] if leave_one_out else []
     if leave_one_out and not names:

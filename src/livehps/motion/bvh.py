@@ -220,12 +220,14 @@ def detect_mapping(names: list[str]) -> str:
 
 def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int, str] = "auto",
                scale: float | None = None, fps: float | None = None,
-               method: str = "positions", import_version: int = LATEST_IMPORT) -> MotionClip:  # fmt: skip
+               method: str = "positions", import_version: int = LATEST_IMPORT, report: dict | None = None,
+               ) -> MotionClip:  # fmt: skip
     """A BVH clip retargeted onto ``body``; ``mapping``: 'auto' (the built-in table that fits the
     file's joint names), a built-in name ('cmu', 'mixamo', 'iclone', ...), a YAML path, or
     {SMPL joint: BVH name}. ``fps``: keep every k-th frame for about that rate (before the
     retargeting, which costs per frame). ``import_version``: the position solver's choices of
-    that version (``retarget.IMPORT_OPTIONS``; 4 made the shipped model's training motion)."""
+    that version (``retarget.IMPORT_OPTIONS``; 4 made the shipped model's training motion).
+    ``report``, where given, receives what the joint limits changed (``retarget.into_limits``)."""
     if import_version not in IMPORT_OPTIONS:
         raise MotionFileError(f"unknown import version {import_version}: one of {sorted(IMPORT_OPTIONS)}")
     path = Path(path)
@@ -261,6 +263,7 @@ def import_bvh(path: str | os.PathLike, body: BodyModel, mapping: str | dict[int
             method,
             grounding="contacts",
             options=IMPORT_OPTIONS[import_version],
+            report=report,
         )
     except ValueError as error:
         raise MotionFileError(f"{path}: {error}") from error

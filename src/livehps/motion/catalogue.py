@@ -19,7 +19,8 @@ from livehps.motion.retarget import LATEST_IMPORT
 MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
 # in the cache key (``import_version``): 2, BVH grounded on foot contacts; 3, feet calibrated; 4, near-straight
 # knees and elbows may hyperextend instead of twisting half a turn; 5 (``retarget.IMPORT_OPTIONS``), folded limbs,
-# ankle twist from the source, feet calibrated flat on the floor. Earlier versions than 4 are not kept.
+# ankle twist from the source, feet calibrated flat on the floor; 6, limb twists resolved by the joint limits
+# (joint positions kept); 7, what they leave outside clamped into the limits. Earlier versions than 4 are not kept.
 
 
 def clip_cache() -> Path:
@@ -30,18 +31,18 @@ def clip_cache() -> Path:
 
 def import_motion(
     path: str | os.PathLike, body: BodyModel, mapping: str = "auto", fps: float | None = None,
-    import_version: int = LATEST_IMPORT,
+    import_version: int = LATEST_IMPORT, report: dict | None = None,
 ) -> MotionClip:  # fmt: skip
-    """One motion file as a clip on ``body``, by suffix: ``.bvh`` (retargeted; ``mapping`` and
-    ``import_version`` as in ``import_bvh``; ``fps``: decimated to about that rate first), DeepMimic
-    ``.txt``, SURREAL ``.mat``, AMASS or our ``.npz``."""
+    """One motion file as a clip on ``body``, by suffix: ``.bvh`` (retargeted; ``mapping``,
+    ``import_version`` and ``report`` as in ``import_bvh``; ``fps``: decimated to about that rate
+    first), DeepMimic ``.txt``, SURREAL ``.mat``, AMASS or our ``.npz``."""
     from livehps.motion.amass import import_surreal
     from livehps.motion.bvh import import_bvh
 
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".bvh":
-        return import_bvh(path, body, mapping, fps=fps, import_version=import_version)
+        return import_bvh(path, body, mapping, fps=fps, import_version=import_version, report=report)
     if suffix == ".txt":
         return deepmimic.import_deepmimic(path, body)
     if suffix == ".mat":
@@ -115,29 +116,27 @@ def user_clips(specs: list[str], body: BodyModel, fps: float = 20.0, with_mirror
     return clips
 
 
-EVERYDAY_VERSION = "4"  # bump when motion/everyday.py changes what a seed generates
-
-
-def everyday_clips(count: int, body: BodyModel, seed: int = 0) -> list[MotionClip]:
+def everyday_clips(count: int, body: BodyModel, seed: int = 0, version: int | None = None) -> list[MotionClip]:
     """``count`` generated everyday-activity clips (``motion/everyday.py``, ~30 s each at 10 Hz;
-    seeds ``seed * 100_000 + index``), cached under ``clip_cache() / "everyday"`` (a clip takes
-    ~1 s to make) by body, generator version and seed."""
-    from livehps.motion.everyday import everyday_clip
+    seeds ``seed * 100_000 + index``) of generator ``version`` (default ``everyday.LATEST``),
+    cached under ``clip_cache() / "everyday"`` (a clip takes ~1 s to make) by body, version and seed."""
+    from livehps.motion.everyday import LATEST, everyday_clip
 
+    version = LATEST if version is None else version
     folder = clip_cache() / "everyday"
     seeds = [seed * 100_000 + index for index in range(count)]
-    return [cached_clip(folder / f"{body.digest}-v{EVERYDAY_VERSION}-{s}.npz", lambda s=s: everyday_clip(s, body))
-            for s in seeds]  # fmt: skip
+    return [cached_clip(folder / f"{body.digest}-v{version}-{s}.npz",
+                        lambda s=s: everyday_clip(s, body, version=version)) for s in seeds]  # fmt: skip
 
 
 def library_clips(
     body: BodyModel, n_procedural: int = 12, seed: int = 0, with_mirrors: bool = True, clips: list[str] = (),
-    n_everyday: int = 0, import_version: int = LATEST_IMPORT,
+    n_everyday: int = 0, import_version: int = LATEST_IMPORT, everyday_version: int | None = None,
 ) -> list[MotionClip]:  # fmt: skip
     """Every shipped real clip (and its mirror) plus ``n_procedural`` seeded procedural clips
     (walk, run and random joint motion in turn), at their native rates, ``n_everyday`` generated
-    everyday-activity clips (``everyday_clips``), plus the motion files and folders ``clips``
-    names (``user_clips``, by ``import_version``)."""
+    everyday-activity clips (``everyday_clips``, of ``everyday_version``), plus the motion files
+    and folders ``clips`` names (``user_clips``, by ``import_version``)."""
     library: list[MotionClip] = []
     if not deepmimic.pybullet_available():  # a source that silently vanished would change every split
         raise RuntimeError("the DeepMimic clips come from the pybullet package, which is not installed "
@@ -153,14 +152,15 @@ def library_clips(
             library.append(procedural.locomotion(clip_seed, body, gait="run"))
         else:
             library.append(procedural.random_joint_motion(clip_seed, body))
-    library += everyday_clips(n_everyday, body, seed)
+    library += everyday_clips(n_everyday, body, seed, everyday_version)
     return library + user_clips(list(clips), body, with_mirrors=with_mirrors, import_version=import_version)
 
 
 def build_catalogue(out: Path, body: BodyModel, fps: float = 10.0, n_procedural: int = 24, seed: int = 0,
-                    with_mirrors: bool = True, clips: list[str] = (), n_everyday: int = 0) -> dict:  # fmt: skip
+                    with_mirrors: bool = True, clips: list[str] = (), n_everyday: int = 0,
+                    everyday_version: int | None = None) -> dict:  # fmt: skip
     """Write clips (resampled to ``fps``) and ``index.json`` under ``out``; returns the totals."""
-    clips = library_clips(body, n_procedural, seed, with_mirrors, clips, n_everyday)
+    clips = library_clips(body, n_procedural, seed, with_mirrors, clips, n_everyday, everyday_version=everyday_version)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
     for clip in clips:

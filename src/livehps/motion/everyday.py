@@ -39,6 +39,8 @@ from livehps.motion.limits import clamp_to_limits
 from livehps.motion.ops import _slerp, blend
 from livehps.motion.retarget import posed_heights
 
+VERSIONS = (4, 5)  # what a seed generates (cache key, ``SynthConfig.everyday_version``); 4 made the shipped data
+LATEST = max(VERSIONS)
 FPS = 10.0  # the LiDAR rate: the library is used at 10 Hz (a clip costs ~3x more at 30 Hz)
 LICENCE = procedural.LICENCE
 JOINT = {name: index for index, name in enumerate(JOINT_NAMES)}
@@ -313,6 +315,60 @@ def place_on_floor(poses: np.ndarray, body: BodyModel, flight: np.ndarray | None
 
 
 Step = tuple[dict, float, float, float, bool]  # key pose angles, move s, hold s, spin rad, airborne
+BENT_KINDS = ("crouch", "squat", "sit", "kneel", "pick_up", "lunge")
+
+
+def _turned(xyz: tuple[float, float, float] | None, tilt: Rotation, power: float = 1.0) -> tuple[float, float, float]:
+    """The Euler triple (degrees) of tilt^-power * R(xyz): a child joint's local rotation that keeps
+    its world direction (``power`` 1) or a share of it while its parent tilts by ``tilt``."""
+    rotation = Rotation.from_euler("XYZ", xyz or (0.0, 0.0, 0.0), degrees=True)
+    inverse = Rotation.from_rotvec(-power * tilt.as_rotvec())
+    return tuple(float(a) for a in (inverse * rotation).as_euler("XYZ", degrees=True))
+
+
+def vary_key(rng: np.random.Generator, angles: dict[str, tuple[float, float, float]], action: str
+             ) -> dict[str, tuple[float, float, float]]:  # fmt: skip
+    """Generator version 5's additions to one key pose of ``action`` (a new dict):
+
+    - the hips turned out (or in) about the thigh: -10 to 25 degrees, each side +-5 more;
+    - where one leg is free (a kick, a balance: its hip flexed or raised 30 degrees past the
+      other's), the standing knee bent 5-45 degrees, the hip and ankle with it;
+    - the pelvis tilted (``pelvis``: pitch about the body's left axis, roll about its forward
+      axis): forward 5-35 degrees in bent poses (a hip hinge), -20 to 5 with the free leg's side
+      raised 0-25 in kicks and balances, -8 to 15 / +-8 otherwise. The standing legs keep their
+      direction in the world (their hips turn back by the tilt), the torso 30-100 % of it.
+    """
+    u = lambda low, high: float(rng.uniform(low, high))  # noqa: E731
+    key = dict(angles)
+    turnout = u(-10, 25)
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        x, y, z = key.get(f"{side}_hip", (0.0, 0.0, 0.0))
+        key[f"{side}_hip"] = (x, y + sign * (turnout + u(-5, 5)), z)
+    raised = {side: max(-key[f"{side}_hip"][0], abs(key[f"{side}_hip"][2])) for side in ("left", "right")}
+    free = next((side for side, other in (("left", "right"), ("right", "left")) if raised[side] > raised[other] + 30),
+                None)  # fmt: skip
+    standing = [s for s in ("left", "right") if s != free]
+    if free is not None:
+        (stand,) = standing
+        bend = u(5, 45)
+        knee = key.get(f"{stand}_knee", (0.0, 0.0, 0.0))
+        if knee[0] < bend:
+            hip, ankle = key[f"{stand}_hip"], key.get(f"{stand}_ankle", (0.0, 0.0, 0.0))
+            key[f"{stand}_knee"] = (bend, knee[1], knee[2])
+            key[f"{stand}_hip"] = (hip[0] - 0.5 * (bend - knee[0]), hip[1], hip[2])
+            key[f"{stand}_ankle"] = (ankle[0] - 0.4 * (bend - knee[0]), ankle[1], ankle[2])
+        pitch, roll = u(-20, 5), (1.0 if free == "left" else -1.0) * u(0, 25)
+    elif action in BENT_KINDS:
+        pitch, roll = u(5, 35), u(-5, 5)
+    else:
+        pitch, roll = u(-8, 15), u(-8, 8)
+    tilt = Rotation.from_euler("XYZ", (pitch, 0.0, roll), degrees=True)
+    key["pelvis"] = (pitch, 0.0, roll)
+    for side in standing:
+        key[f"{side}_hip"] = _turned(key[f"{side}_hip"], tilt)
+    key["spine1"] = _turned(key.get("spine1"), tilt, u(0.3, 1.0))
+    return key
+
 
 ACTION_WEIGHTS = {"crouch": 1.0, "squat": 1.0, "sit": 1.0, "kneel": 1.0, "lunge": 1.0, "pick_up": 1.0,
                   "reach_up": 1.0, "reach_forward": 1.0, "wave": 1.0, "point": 1.0, "look_around": 1.0,
@@ -361,9 +417,10 @@ def _script(rng: np.random.Generator, action: str) -> list[Step]:
 
 
 def action_segment(rng: np.random.Generator, body: BodyModel, seconds: float,
-                   actions: dict[str, float] | None = None) -> MotionClip:  # fmt: skip
+                   actions: dict[str, float] | None = None, version: int = LATEST) -> MotionClip:  # fmt: skip
     """Actions for about ``seconds``: stand -> action -> stand -> ..., drawn by ``actions``'
-    weights (``ACTION_WEIGHTS``); the heading changes only where an action spins."""
+    weights (``ACTION_WEIGHTS``); the heading changes only where an action spins. ``version`` 5
+    varies every key after the first (``vary_key``: turned-out hips, a bent standing knee, the pelvis tilted)."""
     keys, holds, spins = [pose_array(key_pose(rng, "stand"))], [_n(rng, 0.2, 0.7)], [0.0]
     durations, flight_frames = [], []
     actions = actions or ACTION_WEIGHTS
@@ -372,6 +429,8 @@ def action_segment(rng: np.random.Generator, body: BodyModel, seconds: float,
         action = names[int(rng.choice(len(names), p=weights / weights.sum()))]
         back = (key_pose(rng, "stand"), rng.uniform(0.6, 1.2), rng.uniform(0.2, 1.0), 0.0, False)
         for angles, move, hold, spin, airborne in _script(rng, action) + [back]:
+            if version >= 5:
+                angles = vary_key(rng, angles, action)
             if airborne:  # key k is held from frame sum(holds[:k]) + sum(durations[:k]), after its move
                 flight_frames.append(sum(holds) + sum(durations) + max(1, round(move * FPS)))
             durations.append(max(1, round(move * FPS)))
@@ -388,7 +447,8 @@ def action_segment(rng: np.random.Generator, body: BodyModel, seconds: float,
         turn[frame : frame + span] = spins[k] / max(span, 1)
         frame += span
     yaw = rng.uniform(-np.pi, np.pi) + np.cumsum(turn)
-    poses[:, 0] = procedural._upright_root(yaw)
+    tilt = Rotation.from_rotvec(poses[:, 0])  # the keys' pelvis tilts (version 5; the identity before)
+    poses[:, 0] = (Rotation.from_rotvec(procedural._upright_root(yaw)) * tilt).as_rotvec()
     flight = np.zeros(len(poses))
     for peak in flight_frames:  # ballistic: h(t) = h_max (1 - ((t - peak) / half)^2) over the air pose's +-half frames
         half, height = max(1, round(0.2 * FPS)), rng.uniform(0.15, 0.35)
@@ -457,16 +517,20 @@ def restyle(rng: np.random.Generator, clip: MotionClip) -> MotionClip:
     return replace(clip, poses=poses)
 
 
-def gait_style(rng: np.random.Generator, gait: str) -> dict[str, float]:
+def gait_style(rng: np.random.Generator, gait: str, version: int = LATEST) -> dict[str, float]:
     """Random ``procedural.locomotion`` style keywords (radians): walks from stiff to bouncy,
     runs from a jog to a sprint (a flight phase, a bent stance knee, heels kicked up, the knee
-    driven forward, bent elbows swinging forward and back, the body leaning forward)."""
+    driven forward, bent elbows swinging forward and back, the body leaning forward). ``version``
+    5 reaches a sprinter's: the knee driven forward up to 75 degrees, the arms swinging up to 70,
+    the trunk leaning up to 29."""
     u = lambda low, high: float(rng.uniform(low, high))  # noqa: E731
     if gait == "walk":
         return dict(stance_knee=u(0.0, 0.25), swing_knee=u(0.8, 1.25), elbow=u(0.1, 0.6), arm_swing=u(0.0, 0.8),
                     arm_pitch=u(0.1, 0.5), lean=u(0.0, 0.12), pelvis_pitch=u(0.0, 0.1))  # fmt: skip
-    return dict(stance_share=u(0.3, 0.45), stance_knee=u(0.25, 0.6), swing_knee=u(1.2, 2.1), knee_drive=u(0.3, 0.9),
-                elbow=u(0.9, 1.7), arm_swing=u(0.0, 0.8), arm_pitch=u(0.4, 1.0), lean=u(0.05, 0.3),
+    sprint = version >= 5 and rng.random() < 0.5  # v5: half the runs in a sprinter's ranges
+    drive, swing, lean = (1.3, 1.2, 0.5) if sprint else (0.9, 1.0, 0.3)
+    return dict(stance_share=u(0.3, 0.45), stance_knee=u(0.25, 0.6), swing_knee=u(1.2, 2.1), knee_drive=u(0.3, drive),
+                elbow=u(0.9, 1.7), arm_swing=u(0.0, 0.8), arm_pitch=u(0.4, swing), lean=u(0.05, lean),
                 pelvis_pitch=u(0.05, 0.35))  # fmt: skip
 
 
@@ -475,22 +539,26 @@ def backward(clip: MotionClip) -> MotionClip:
     return replace(clip, poses=clip.poses[::-1].copy(), trans=clip.trans[::-1].copy())
 
 
-def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0) -> MotionClip:
-    """One clip of at least ``seconds`` of everyday activity (10 Hz), deterministic from ``seed``."""
+def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0, version: int = LATEST) -> MotionClip:
+    """One clip of at least ``seconds`` of everyday activity (10 Hz), deterministic from ``seed``
+    and the generator ``version`` (``VERSIONS``: what changed is in the functions it names)."""
+    if version not in VERSIONS:
+        raise ValueError(f"unknown everyday generator version {version}: one of {list(VERSIONS)}")
     rng = np.random.default_rng(seed)
     clip: MotionClip | None = None
     while clip is None or clip.duration < seconds:
         if rng.random() < 0.5:
             gait = "walk" if rng.random() < 0.65 else "run"
             segment = procedural.locomotion(int(rng.integers(2**31)), body, seconds=float(rng.uniform(3, 8)), fps=FPS,
-                                            gait=gait, foot_on_floor=True, **gait_style(rng, gait))  # fmt: skip
+                                            gait=gait, foot_on_floor=True,
+                                            **gait_style(rng, gait, version))  # fmt: skip
             if gait == "walk" and rng.random() < 0.2:
                 segment = backward(segment)
             segment = restyle(rng, segment)
             if rng.random() < 0.5:
                 segment = layer_gesture(rng, segment)
         else:
-            segment = action_segment(rng, body, float(rng.uniform(4, 10)))
+            segment = action_segment(rng, body, float(rng.uniform(4, 10)), version=version)
         clip = segment if clip is None else blend(clip, segment, body, frames=max(2, int(0.5 * FPS)))
     trans = clip.trans.copy()  # a cross-fade between a crouched run and a stand can dip into the floor: lift it
     trans[:, 2] += np.maximum(-posed_heights(clip, body)[0].min(1), 0.0)

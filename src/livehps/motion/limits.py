@@ -83,25 +83,31 @@ def other_solution(angles: np.ndarray) -> np.ndarray:
     return (other + 180.0) % 360.0 - 180.0
 
 
-def excess_deg(poses: np.ndarray) -> np.ndarray:
-    """(T, 24, 3) axis-angle -> (T, 24) degrees by which each local rotation leaves the table (0
-    inside; the root 0). A rotation has two XYZ Euler solutions, ``(x, y, z)`` with ``|y| <= 90``
-    (scipy's) and ``other_solution``: the excess is the smaller of the two solutions' largest
-    per-axis excess; a shoulder takes the smaller of that and its swing-twist excess."""
-    low, high = LIMITS_DEG[None, :, :, 0], LIMITS_DEG[None, :, :, 1]
+def joint_excess_deg(rotvecs: np.ndarray, joint: int) -> np.ndarray:
+    """(N, 3) axis-angle local rotations of one ``joint`` -> (N,) degrees by which each leaves the
+    table (0 inside; the root 0). A rotation has two XYZ Euler solutions, ``(x, y, z)`` with
+    ``|y| <= 90`` (scipy's) and ``other_solution``: the excess is the smaller of the two solutions'
+    largest per-axis excess; a shoulder takes the smaller of that and its swing-twist excess."""
+    if joint == 0:
+        return np.zeros(len(rotvecs))
+    low, high = LIMITS_DEG[joint, :, 0], LIMITS_DEG[joint, :, 1]
 
     def outside(angles: np.ndarray) -> np.ndarray:
         return np.maximum(np.maximum(low - angles, angles - high), 0.0).max(-1)
 
-    angles = euler_xyz(poses)
+    angles = Rotation.from_rotvec(rotvecs).as_euler("XYZ", degrees=True)
     excess = np.minimum(outside(angles), outside(other_solution(angles)))
-    max_swing, max_twist = SHOULDER_SWING_TWIST_DEG
-    for joint, axis in SHOULDER_AXES.items():
-        swing, twist = swing_twist_deg(poses[:, joint], axis)
-        swing_twist = np.maximum(np.maximum(swing - max_swing, np.abs(twist) - max_twist), 0.0)
-        excess[:, joint] = np.minimum(excess[:, joint], swing_twist)
-    excess[:, 0] = 0.0
+    if joint in SHOULDER_AXES:
+        max_swing, max_twist = SHOULDER_SWING_TWIST_DEG
+        swing, twist = swing_twist_deg(rotvecs, SHOULDER_AXES[joint])
+        excess = np.minimum(excess, np.maximum(np.maximum(swing - max_swing, np.abs(twist) - max_twist), 0.0))
     return excess
+
+
+def excess_deg(poses: np.ndarray) -> np.ndarray:
+    """(T, 24, 3) axis-angle -> (T, 24) degrees by which each local rotation leaves the table
+    (``joint_excess_deg``; the root 0)."""
+    return np.stack([joint_excess_deg(poses[:, joint], joint) for joint in range(poses.shape[1])], axis=1)
 
 
 def violations(poses: np.ndarray, margin_deg: float = 0.0) -> np.ndarray:
@@ -110,12 +116,13 @@ def violations(poses: np.ndarray, margin_deg: float = 0.0) -> np.ndarray:
     return excess_deg(poses) > margin_deg
 
 
-def clamp_to_limits(poses: np.ndarray) -> np.ndarray:
-    """(T, 24, 3) axis-angle with every local (non-root) rotation clipped into
-    ``GENERATION_LIMITS_DEG``: of the two Euler solutions, the one that needs the least clipping
-    (an elbow bent past 90 degrees keeps its bend instead of being clipped in scipy's solution)."""
+def clamp_to_limits(poses: np.ndarray, table: np.ndarray = GENERATION_LIMITS_DEG) -> np.ndarray:
+    """(T, 24, 3) axis-angle with every local (non-root) rotation clipped into ``table`` ((24, 3,
+    2) degrees; by default ``GENERATION_LIMITS_DEG``): of the two Euler solutions, the one that
+    needs the least clipping (an elbow bent past 90 degrees keeps its bend instead of being
+    clipped in scipy's solution)."""
     angles = euler_xyz(poses)
-    low, high = GENERATION_LIMITS_DEG[None, :, :, 0], GENERATION_LIMITS_DEG[None, :, :, 1]
+    low, high = table[None, :, :, 0], table[None, :, :, 1]
     first, second = angles, other_solution(angles)
     first_clipped, second_clipped = np.clip(first, low, high), np.clip(second, low, high)
     use_second = np.abs(second_clipped - second).sum(-1) < np.abs(first_clipped - first).sum(-1)
@@ -123,3 +130,14 @@ def clamp_to_limits(poses: np.ndarray) -> np.ndarray:
     out = Rotation.from_euler("XYZ", clipped.reshape(-1, 3), degrees=True).as_rotvec().reshape(poses.shape)
     out[:, 0] = poses[:, 0]
     return out
+
+
+def project_into_limits(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 24, 3) axis-angle with every joint-frame that leaves the table (``excess_deg`` > 0)
+    clipped into ``LIMITS_DEG`` (``clamp_to_limits``; the rest as they are, so a shoulder inside
+    its swing-twist cone keeps its rotation). Returns the poses and the (T, 24) excess (degrees)
+    that was clipped away."""
+    excess = excess_deg(poses)
+    outside = excess > 0
+    inside = LIMITS_DEG + np.array([1e-9, -1e-9])  # on the bound to float rounding is inside
+    return np.where(outside[..., None], clamp_to_limits(poses, inside), poses), excess

@@ -49,11 +49,20 @@ class ImportOptions:
     pitch where it stands flat (heel and toe down), which no plie or releve biases; ``shin`` (before
     version 5), the angle between shin and foot wherever the toe is down, which a dancer's plies
     and releves moved by up to 50 degrees per clip.
+    twist_to_limits: each limb joint's twist about its own bone (hip, knee, ankle, collar, shoulder,
+    elbow) is turned, where it or its child's local rotation leaves the joint limits, to the twist
+    that brings both nearest inside (``twist_into_limits``; version 6 on). Every joint position is
+    unchanged: the child turns back by the same twist.
+    clamp_to_limits: what no twist brings inside (a swing past the table: an elbow bent past 155
+    degrees, an ankle dorsiflexed past 45) is clipped into it (``limits.project_into_limits``;
+    version 7 on): the limbs below such a joint move; ``retarget``'s ``report`` counts it.
     """
 
     folded_limbs: bool = True
     source_twist: tuple[str, ...] = ("ankle",)
     foot_reference: str = "floor"
+    twist_to_limits: bool = True
+    clamp_to_limits: bool = True
 
     def __post_init__(self) -> None:
         if not set(self.source_twist) <= set(TWIST_JOINTS.values()):
@@ -64,7 +73,12 @@ class ImportOptions:
 
 # the joints that ImportOptions.source_twist names
 TWIST_JOINTS = {1: "hip", 2: "hip", 16: "shoulder", 17: "shoulder", 7: "ankle", 8: "ankle"}
-IMPORT_OPTIONS = {4: ImportOptions(False, (), "shin"), 5: ImportOptions()}  # by import version
+IMPORT_OPTIONS = {
+    4: ImportOptions(False, (), "shin", False, False),
+    5: ImportOptions(twist_to_limits=False, clamp_to_limits=False),
+    6: ImportOptions(clamp_to_limits=False),
+    7: ImportOptions(),
+}  # by import version
 LATEST_IMPORT = max(IMPORT_OPTIONS)
 
 
@@ -337,6 +351,76 @@ def local_rotations_from_positions(points: dict[int, np.ndarray], smpl_rest: np.
     return local
 
 
+# (joint, child) pairs whose twist ``twist_into_limits`` resolves, in chain order: legs, then arms
+TWIST_PAIRS = ((1, 4), (4, 7), (7, 10), (2, 5), (5, 8), (8, 11),
+               (13, 16), (16, 18), (18, 20), (14, 17), (17, 19), (19, 21))  # fmt: skip
+
+
+def twist_into_limits(poses: np.ndarray, smpl_rest: np.ndarray, step_deg: float = 1.0, sweeps: int = 3,
+                      tolerance_deg: float = 0.25) -> tuple[np.ndarray, int]:  # fmt: skip
+    """(T, 24, 3) axis-angle with each limb joint's twist about its bone resolved by the joint limits.
+
+    A position-driven solver fixes every bone's direction but not the twist about it: a foot
+    pointed along the shin, a straight leg or arm leave it to a pole guess, which can put a joint a
+    half turn out (an ankle with its sole up and the foot joint turned back). For each pair of
+    ``TWIST_PAIRS`` (joint j, child c), where j or c leaves the table (``limits.joint_excess_deg``),
+    j's local rotation turns by phi about j's rest bone and c's by -phi before it, so that c's world
+    frame, and so every joint position, stays as it was. phi (a ``step_deg`` grid) minimises the
+    larger of the two joints' excess (the smallest |phi| among equals: inside the table they are
+    all 0), kept only where it lowers that by more than ``tolerance_deg`` (no half turn for a tenth
+    of a degree). ``sweeps`` passes over the pairs: coordinate descent along each chain (a hip's
+    excess handed to the knee can go on to the ankle). Returns the poses and the number of
+    joint-frames turned."""
+    from livehps.motion.limits import joint_excess_deg
+
+    out = poses.copy()
+    phis = np.radians(np.arange(-180.0, 180.0, step_deg))
+    phis = phis[np.argsort(np.abs(phis), kind="stable")]  # by |phi|: argmin then finds the smallest turn first
+    changed = np.zeros(poses.shape[:2], dtype=bool)
+    for joint, child in TWIST_PAIRS * sweeps:
+        current = np.maximum(joint_excess_deg(out[:, joint], joint), joint_excess_deg(out[:, child], child))
+        frames = np.nonzero(current > 0)[0]
+        if not len(frames):
+            continue
+        axis = smpl_rest[MAIN_CHILD[joint]] - smpl_rest[joint]
+        twist = Rotation.from_rotvec(np.outer(phis, axis / np.linalg.norm(axis)))  # (K,)
+        parent_side = Rotation.from_rotvec(out[frames, joint])
+        child_side = Rotation.from_rotvec(out[frames, child])
+        n, k = len(frames), len(phis)
+        turned = Rotation.concatenate([parent_side[i] * twist for i in range(n)])  # (n k,): R_j twist
+        untwisted = Rotation.concatenate([twist.inv() * child_side[i] for i in range(n)])  # twist^-1 R_c
+        excess = np.maximum(joint_excess_deg(turned.as_rotvec(), joint),
+                            joint_excess_deg(untwisted.as_rotvec(), child)).reshape(n, k)  # fmt: skip
+        best = excess.argmin(1)  # the grid runs by |phi|: the first minimum is the smallest turn (all 0 inside)
+        better = excess[np.arange(n), best] < current[frames] - tolerance_deg
+        pick = np.arange(n) * k + best
+        out[frames[better], joint] = turned[pick[better]].as_rotvec()
+        out[frames[better], child] = untwisted[pick[better]].as_rotvec()
+        changed[frames[better], joint] = True
+    return out, int(changed.sum())
+
+
+def into_limits(poses: np.ndarray, smpl_rest: np.ndarray, options: ImportOptions,
+                report: dict | None = None) -> np.ndarray:  # fmt: skip
+    """``poses`` (T, 24, 3) with ``options``' twist resolution and clamping (``twist_into_limits``,
+    ``limits.project_into_limits``). ``report`` gets ``twisted`` (joint-frames turned about their
+    bone), ``clamped`` (joint-frames clipped), ``clamped_max_deg`` and ``clamped_median_deg``."""
+    from livehps.motion.limits import project_into_limits
+
+    twisted = clamped = 0
+    clipped = np.zeros(0)
+    if options.twist_to_limits:
+        poses, twisted = twist_into_limits(poses, smpl_rest)
+    if options.clamp_to_limits:
+        poses, excess = project_into_limits(poses)
+        clipped = excess[excess > 0]
+        clamped = len(clipped)
+    if report is not None:
+        report.update(twisted=twisted, clamped=clamped, clamped_max_deg=float(clipped.max()) if clamped else 0.0,
+                      clamped_median_deg=float(np.median(clipped)) if clamped else 0.0)  # fmt: skip
+    return poses
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     cos = (a * b).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
@@ -409,7 +493,8 @@ def driven_joints(source: SourceMotion, mapping: dict[int, str]) -> list[int]:
 
 def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, name: str, source_label: str,
              licence: str, method: str = "rotations", grounding: str = "lowest",
-             calibrate: bool = True, options: ImportOptions = ImportOptions()) -> MotionClip:  # fmt: skip
+             calibrate: bool = True, options: ImportOptions = ImportOptions(),
+             report: dict | None = None) -> MotionClip:  # fmt: skip
     """Source motion -> SMPL clip on ``body`` (betas 0), grounded (``ground``: ``lowest`` vertex
     at z = 0, or the feet's ``contacts`` on it).
 
@@ -418,7 +503,8 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
     from the source's joint positions with anatomical twists (``local_rotations_from_positions``:
     for rigs whose rest pose has every limb along one axis, where inherited twists are arbitrary;
     with ``calibrate`` the feet are turned to SMPL's neutral foot angle first, ``calibrate_feet``;
-    ``options``: the position solver's choices, ``IMPORT_OPTIONS`` by import version)."""
+    ``options``: the position solver's choices, ``IMPORT_OPTIONS`` by import version). ``report``,
+    where given, receives what the limits changed (``into_limits``)."""
     index = {n: i for i, n in enumerate(source.names)}
     smpl_rest = body.J_template.detach().double().numpy()
     if method == "positions":
@@ -430,7 +516,8 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
         frames = {joint: source.rotations[:, index[mapping[joint]]] for joint in points}
         local = local_rotations_from_positions(points, smpl_rest, frames, options)
         n_frames = len(local)
-        poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)
+        poses = into_limits(Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3),
+                            smpl_rest, options, report)  # fmt: skip
         return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence, grounding)
     canonical = rest_frame(source, mapping)
     offsets: dict[int, np.ndarray] = {}
@@ -470,7 +557,8 @@ def retarget(source: SourceMotion, mapping: dict[int, str], body: BodyModel, nam
                 world[:, link] = current
         else:
             world[:, joint] = parent_world @ local[:, joint]
-    poses = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3)
+    poses = into_limits(Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, 24, 3),
+                        smpl_rest, options, report)  # fmt: skip
     return _with_trajectory(poses, source, mapping, index, smpl_rest, body, name, source_label, licence, grounding)
 
 

@@ -51,6 +51,7 @@ class SynthConfig:
     # generated everyday-activity clips (motion/everyday.py, ~30 s each; 720 = 6 h), train only:
     # synthetic coverage, as the random-joint clips; 0 in the shipped configs (the shipped model's data)
     everyday_clips: int = 0
+    everyday_version: int = 5  # what the generator makes of each seed (motion/everyday.VERSIONS); shipped configs: 4
     # clip groups unlike any everyday motion: the ood split (reported apart, never trained on)
     ood_clips: list[str] = field(default_factory=lambda: [
         "deepmimic_backflip", "deepmimic_cartwheel", "deepmimic_crawl", "deepmimic_roll",
@@ -59,7 +60,7 @@ class SynthConfig:
     clips: list[str] = field(default_factory=list)
     clips_test: list[str] = field(default_factory=list)  # motion files that form the test split, and only it
     # how BVH files are retargeted (motion/retarget.IMPORT_OPTIONS); the shipped configs keep 4, their model's data
-    import_version: int = 5
+    import_version: int = 7
     # clip groups (fnmatch patterns) that only train: synthetic coverage, not an activity to score
     train_only_clips: list[str] = field(default_factory=list)
     # regexes: clips whose names match one with equal captured groups share a split (e.g. dance partners)

@@ -16,3 +16,5 @@ same_split: ["cmu_6[01]_(\\d+)"]
 # BVH retargeting as the shipped model's training motion was made (5 fixes folded limbs and
 # flat feet: docs/motion.md); the next regeneration of the default's data moves to 5
 import_version: 4
+# the everyday generator as the shipped model's --everyday clips were made (motion/everyday.VERSIONS)
+everyday_version: 4
