@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -767,6 +769,42 @@ def test_generator_version_5_tilts_the_pelvis_and_version_4_is_kept(body32):
     assert not np.allclose(four.poses[:40], five.poses[:40])
     with pytest.raises(ValueError, match="unknown everyday generator version 3"):
         everyday_clip(0, body32, version=3)
+
+
+def test_layered_clips_take_the_legs_of_one_clip_and_the_arms_of_another(body32):
+    """``ops.layer``: the lower clip's pelvis, legs and path, the upper clip's spine and arms (at
+    speed 1 from its start: frame for frame), never below the floor, named ``lower+upper``;
+    ``layered_clips`` pairs clips of different groups only; ``leave_one_out`` keeps a layered clip
+    away from both its parents: a clip layered over itself would cover it exactly."""
+    from livehps.motion import coverage
+    from livehps.motion.catalogue import layered_clips, real_clips
+    from livehps.motion.ops import UPPER_BODY, layer, mirror
+    from livehps.motion.retarget import lowest_vertex_height
+    from livehps.synth.run import clip_group
+
+    walk = locomotion(0, body32, seconds=3, fps=10.0, gait="walk")
+    arms = replace(random_joint_motion(1, body32, seconds=2, fps=10.0), source="BVH (arms.bvh)", name="arms")
+    walk = replace(walk, source="BVH (walk.bvh)", name="walk")
+    layered = layer(walk, arms, body32)
+    lower = [j for j in range(24) if j not in UPPER_BODY]
+    assert layered.name == "walk+arms" and layered.n_frames == walk.n_frames
+    assert np.array_equal(layered.poses[:, lower], walk.poses[:, lower])
+    assert np.allclose(layered.poses[: arms.n_frames, UPPER_BODY], arms.poses[:, UPPER_BODY], atol=1e-9)
+    assert np.allclose(layered.poses[arms.n_frames :, UPPER_BODY], arms.poses[: walk.n_frames - arms.n_frames,
+                       UPPER_BODY], atol=1e-9)  # looped  # fmt: skip
+    assert lowest_vertex_height(layered, body32).min() > -1e-6
+    assert np.allclose(layered.trans[:, :2], walk.trans[:, :2])
+    parents = real_clips([walk, mirror(walk, body32), arms, replace(walk, name="everyday_0", source="procedural")])
+    assert [c.name for c in parents] == ["walk", "walk_mirror", "arms"]
+    made = layered_clips(parents, 6, body32, seed=2)
+    assert len(made) == 6 and all(len({clip_group(p) for p in c.name.split("+")}) == 2 for c in made)
+    with pytest.raises(ValueError, match="two groups"):
+        layered_clips(parents[:2], 1, body32)
+    itself = layer(walk, walk, body32)
+    assert coverage.coverage([itself], [walk], body32)[0].distances_mm.max() < 1e-6
+    (alone,) = coverage.leave_one_out([walk, arms, itself], ["walk"], body32, clip_group)
+    (others,) = coverage.coverage([arms], [walk], body32)
+    assert np.allclose(alone.distances_mm, others.distances_mm) and alone.median_mm > 10.0
 
 
 def test_everyday_clips_train_only_and_leave_the_library_split(body32, tmp_path, monkeypatch):

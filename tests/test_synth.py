@@ -109,6 +109,24 @@ def test_split_by_clip_group(body32):
     assert all(ood["ood"].isdisjoint(ood[s]) for s in ("train", "val", "test"))
 
 
+def test_layered_clips_train_from_training_parents_only(body32):
+    """``layered_clips: N`` adds N clips to train whose parents are captured training clips; val
+    and test stay as they were."""
+    from dataclasses import replace as replaced
+
+    from livehps.synth.run import config_splits
+
+    plain = config_splits(tiny_config(), body32)
+    layered = config_splits(tiny_config(layered_clips=3), body32)
+    for split in ("val", "test", "ood"):
+        assert [c.name for c in layered[split]] == [c.name for c in plain[split]]
+    made = [c for c in layered["train"] if c.source == "layered"]
+    assert len(made) == 3 and len(layered["train"]) == len(plain["train"]) + 3
+    captured = {clip_group(c.name) for c in plain["train"] if c.source not in ("procedural", "blend")}
+    assert all({clip_group(part) for part in c.name.split("+")} <= captured for c in made)
+    assert replaced(tiny_config(layered_clips=3), layered_clips=0) == tiny_config()
+
+
 def test_shipped_configs_hold_crawl_and_roll_out_of_training():
     for name in ("noisemotion", "clean"):
         config = load_synth_config(name)

@@ -228,6 +228,10 @@ def motion_coverage(
     everyday_version: Annotated[
         int | None, typer.Option(help="Everyday generator version (docs/motion.md; default the latest).")
     ] = None,
+    layered: Annotated[
+        int,
+        typer.Option(help="Clips layering one real library clip's upper body over another's legs (ops.layer)."),
+    ] = 0,
     leave_one_out: Annotated[
         str,
         typer.Option(
@@ -250,7 +254,7 @@ def motion_coverage(
     from fnmatch import fnmatch
 
     from livehps.motion import coverage
-    from livehps.motion.catalogue import library_clips, user_clips
+    from livehps.motion.catalogue import layered_clips, library_clips, real_clips, user_clips
     from livehps.synth.run import clip_group
 
     _check_everyday_version(everyday_version)
@@ -263,6 +267,8 @@ def motion_coverage(
     body = _load_body(body_model)
     shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday,
                             everyday_version=everyday_version)  # fmt: skip
+    if layered:
+        shipped += layered_clips(real_clips(shipped), layered, body)
     queries = user_clips(list(clips), body, with_mirrors=False) if clips else []
     names = [clip.name for clip in shipped if fnmatch(clip.name, leave_one_out)] if leave_one_out else []
     if leave_one_out and not names:

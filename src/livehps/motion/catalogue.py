@@ -10,10 +10,12 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from livehps.body import BodyModel
 from livehps.motion import deepmimic, procedural
 from livehps.motion.clip import MotionClip, MotionFileError, load_clip, save_clip
-from livehps.motion.ops import mirror, resample
+from livehps.motion.ops import layer, mirror, resample
 from livehps.motion.retarget import LATEST_IMPORT
 
 MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
@@ -127,6 +129,43 @@ def everyday_clips(count: int, body: BodyModel, seed: int = 0, version: int | No
     seeds = [seed * 100_000 + index for index in range(count)]
     return [cached_clip(folder / f"{body.digest}-v{version}-{s}.npz",
                         lambda s=s: everyday_clip(s, body, version=version)) for s in seeds]  # fmt: skip
+
+
+GENERATED_SOURCES = ("procedural", "blend", "layered")  # not captured: ``real_clips`` leaves them out
+
+
+def real_clips(clips: list[MotionClip], ood: list[str] | None = None) -> list[MotionClip]:
+    """The captured clips of ``clips`` (DeepMimic, BVH, AMASS: no ``GENERATED_SOURCES``), without
+    the ``ood`` clip groups (default: the synthesis configs' ``ood_clips``: crawls, rolls, flips)."""
+    from livehps.scene.config import SynthConfig
+    from livehps.synth.run import clip_group
+
+    ood = set(SynthConfig().ood_clips if ood is None else ood)
+    return [c for c in clips if c.source not in GENERATED_SOURCES and clip_group(c.name) not in ood]
+
+
+def layered_clips(parents: list[MotionClip], count: int, body: BodyModel, seed: int = 0,
+                  speed: tuple[float, float] = (0.8, 1.25), group_of=None) -> list[MotionClip]:  # fmt: skip
+    """``count`` clips, each one parent's pelvis, legs and path under another's upper body
+    (``ops.layer``: the upper clip retimed by a factor drawn from ``speed``, from a random time,
+    up to 10 s), the pair drawn (seeded) from ``parents`` of different groups (``group_of(name)``,
+    by default ``synth.run.clip_group``: a clip and its mirror are one). Issue 16's augmentation of
+    the real clips: limb combinations that no capture holds."""
+    if group_of is None:
+        from livehps.synth.run import clip_group as group_of
+    groups = [group_of(clip.name) for clip in parents]
+    if len(set(groups)) < 2:
+        raise ValueError(f"layering needs clips of two groups at least; got {sorted(set(groups))}")
+    rng = np.random.default_rng(seed)
+    out: list[MotionClip] = []
+    while len(out) < count:
+        lower, upper = (int(i) for i in rng.choice(len(parents), 2, replace=False))
+        if groups[lower] == groups[upper]:
+            continue
+        factor = float(rng.uniform(*speed))
+        offset = float(rng.uniform(0.0, parents[upper].duration))
+        out.append(layer(parents[lower], parents[upper], body, factor, offset))
+    return out
 
 
 def library_clips(

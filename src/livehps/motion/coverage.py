@@ -115,15 +115,19 @@ def coverage(library: list[MotionClip], clips: list[MotionClip], body: BodyModel
 def leave_one_out(library: list[MotionClip], queries: list[str], body: BodyModel, group_of,
                   fps: float = 10.0, part: str = "all") -> list[Coverage]:  # fmt: skip
     """Each library clip named in ``queries`` against the library without its group
-    (``group_of(name) -> group``: its mirror and speed variants); one result per group."""
+    (``group_of(name) -> group``: its mirror and speed variants) and without every clip made from
+    it (a ``layered`` clip ``A+B`` belongs to A's group and B's); one result per group."""
     features = [pose_features(clip, body, fps) for clip in library]
-    groups = [group_of(clip.name) for clip in library]
+    groups = [{group_of(part) for part in clip.name.split("+")} for clip in library]
     results, scored = [], set()
-    for clip, group, feature in zip(library, groups, features, strict=True):
-        if clip.name not in queries or group in scored:
+    for clip, clip_groups, feature in zip(library, groups, features, strict=True):
+        if clip.name not in queries or len(clip_groups) > 1:
+            continue
+        (group,) = clip_groups
+        if group in scored:
             continue
         scored.add(group)
-        others = [f for f, g in zip(features, groups, strict=True) if g != group]
+        others = [f for f, g in zip(features, groups, strict=True) if group not in g]
         results.append(Coverage(clip.name, Library(others, part).nearest_mm(feature)))
     return results
 

@@ -1,4 +1,5 @@
-"""Operations on clips: resampling (slerp), mirroring, speed warp, heading, offsets, shapes, blends."""
+"""Operations on clips: resampling (slerp), mirroring, speed warp, heading, offsets, shapes, blends,
+upper over lower body."""
 
 from __future__ import annotations
 
@@ -10,7 +11,11 @@ from scipy.spatial.transform import Rotation
 from livehps.body import BodyModel
 from livehps.body.skeleton import MIRROR
 from livehps.motion.clip import MotionClip
-from livehps.motion.retarget import ground
+from livehps.motion.retarget import ground, posed_heights
+
+# SMPL joints of the upper body (spine, neck, head, collars, arms, hands): ``layer`` takes them
+# from one clip; the pelvis (global orientation), legs, feet and path come from the other
+UPPER_BODY = (3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23)
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -113,3 +118,26 @@ def _heading(global_orient: np.ndarray) -> float:
     """Yaw (radians) of the body's facing direction (canonical +Z) in the world."""
     facing = Rotation.from_rotvec(global_orient).apply([0.0, 0.0, 1.0])
     return float(np.arctan2(facing[1], facing[0]))
+
+
+def layer(lower: MotionClip, upper: MotionClip, body: BodyModel, speed: float = 1.0, offset_s: float = 0.0,
+          max_seconds: float = 10.0) -> MotionClip:  # fmt: skip
+    """``lower``'s pelvis, legs and path with ``upper``'s spine, head and arms (``UPPER_BODY``),
+    at ``lower``'s rate, over its first ``max_seconds``. ``upper`` plays ``speed`` times as fast
+    from ``offset_s`` seconds in, looping; its local rotations ride on ``lower``'s pelvis. A frame
+    where the new upper body reaches below the floor (a hand down while the legs crouch) is lifted
+    onto it. Named ``<lower>+<upper>`` (a clip of two groups: ``coverage.leave_one_out``)."""
+    n_frames = min(lower.n_frames, max(1, int(round(max_seconds * lower.fps))))
+    times = offset_s + np.arange(n_frames) / lower.fps * speed
+    position = np.mod(times * upper.fps, upper.n_frames)
+    before = np.floor(position).astype(int) % upper.n_frames
+    after = (before + 1) % upper.n_frames
+    alpha = (position - np.floor(position))[:, None, None]
+    quats = Rotation.from_rotvec(upper.poses[:, UPPER_BODY].reshape(-1, 3)).as_quat().reshape(upper.n_frames, -1, 4)
+    mixed = _slerp(quats[before], quats[after], alpha)
+    poses = lower.poses[:n_frames].copy()
+    poses[:, UPPER_BODY] = Rotation.from_quat(mixed.reshape(-1, 4)).as_rotvec().reshape(n_frames, -1, 3)
+    clip = replace(lower, poses=poses, trans=lower.trans[:n_frames].copy(), name=f"{lower.name}+{upper.name}",
+                   source="layered", licence=f"{lower.licence}; {upper.licence}")  # fmt: skip
+    clip.trans[:, 2] += np.maximum(-posed_heights(clip, body)[0].min(1), 0.0)
+    return clip

@@ -18,7 +18,7 @@ import numpy as np
 
 from livehps.body import BodyModel
 from livehps.config import to_dict
-from livehps.motion.catalogue import file_digest, library_clips, motion_files
+from livehps.motion.catalogue import file_digest, layered_clips, library_clips, motion_files, real_clips
 from livehps.motion.clip import MotionClip
 from livehps.scene.config import SynthConfig
 from livehps.synth.storage import merge_split, part_path, write_part
@@ -111,8 +111,16 @@ def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int, 
 
 
 def config_splits(config: SynthConfig, body: BodyModel) -> dict[str, list[MotionClip]]:
-    """The clips of every split of ``config`` (the library, split by clip group)."""
-    return assign_splits(motion_library(config, body), config.split_ratio, config.split_seed, config.ood_clips, config)
+    """The clips of every split of ``config`` (the library, split by clip group), and in train
+    ``config.layered_clips`` clips layered from the captured training clips (``layered_clips``)."""
+    splits = assign_splits(
+        motion_library(config, body), config.split_ratio, config.split_seed, config.ood_clips, config
+    )
+    if config.layered_clips:
+        parents = real_clips(splits["train"], config.ood_clips)
+        splits["train"] += layered_clips(parents, config.layered_clips, body, config.split_seed,
+                                         group_of=lambda name: clip_group(name, config.same_split))  # fmt: skip
+    return splits
 
 
 _WORKER: dict = {}
