@@ -129,6 +129,16 @@ def test_real_style_cmu_bvh_with_zero_length_bones_imports(tmp_path, body32):
     report: dict = {}
     clamped = import_bvh(path, body32, "cmu", report=report)
     assert not violations(clamped.poses).any() and report["clamped"] > 0 and report["twisted"] > 0
+    assert report["outside"] == 0 and report["clamped_max_deg"] >= report["clamped_median_deg"] > 0
+    from typer.testing import CliRunner
+
+    from livehps.cli import app
+
+    said = CliRunner().invoke(app, ["motion", "import", str(path), "--out", str(tmp_path / "real.npz")]).output
+    assert f"{report['clamped']} clamped into the limits" in said and "left outside" not in said
+    kept = CliRunner().invoke(app, ["motion", "import", str(path), "--out", str(tmp_path / "real6.npz"),
+                                    "--import-version", "6"]).output  # fmt: skip
+    assert "none clamped" in kept and "left outside them" in kept
 
 
 def test_bvh_mapping_from_yaml_and_unknown_mappings(tmp_path, body32):

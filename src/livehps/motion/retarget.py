@@ -404,8 +404,9 @@ def into_limits(poses: np.ndarray, smpl_rest: np.ndarray, options: ImportOptions
                 report: dict | None = None) -> np.ndarray:  # fmt: skip
     """``poses`` (T, 24, 3) with ``options``' twist resolution and clamping (``twist_into_limits``,
     ``limits.project_into_limits``). ``report`` gets ``twisted`` (joint-frames turned about their
-    bone), ``clamped`` (joint-frames clipped), ``clamped_max_deg`` and ``clamped_median_deg``."""
-    from livehps.motion.limits import project_into_limits
+    bone), ``clamped`` (joint-frames clipped), ``clamped_max_deg``, ``clamped_median_deg``, and
+    ``outside`` / ``outside_max_deg``: what is left past the table (0 where clamped)."""
+    from livehps.motion.limits import excess_deg, project_into_limits
 
     twisted = clamped = 0
     clipped = np.zeros(0)
@@ -416,8 +417,10 @@ def into_limits(poses: np.ndarray, smpl_rest: np.ndarray, options: ImportOptions
         clipped = excess[excess > 0]
         clamped = len(clipped)
     if report is not None:
+        left = excess_deg(poses)
         report.update(twisted=twisted, clamped=clamped, clamped_max_deg=float(clipped.max()) if clamped else 0.0,
-                      clamped_median_deg=float(np.median(clipped)) if clamped else 0.0)  # fmt: skip
+                      clamped_median_deg=float(np.median(clipped)) if clamped else 0.0,
+                      outside=int((left > 1e-6).sum()), outside_max_deg=float(left.max()))  # fmt: skip
     return poses
 
 
