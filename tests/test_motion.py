@@ -52,6 +52,21 @@ def test_all_deepmimic_clips_import_with_matching_bones(body32):
         assert heights.min() > -0.05  # grounded, not below the floor
 
 
+def test_deepmimic_clips_are_not_moved_by_the_bvh_import_versions(body32):
+    """The DeepMimic clips make every shipped split: the BVH import versions' twist resolution and
+    clamping (6, 7) must not touch them. Dance a leaves the joint limits in some frames, and stays
+    so; import version 7's options would have clamped it."""
+    from livehps.motion import deepmimic
+    from livehps.motion.retarget import IMPORT_OPTIONS, retarget
+
+    (path,) = [p for p in deepmimic.clip_paths() if p.stem.endswith("_dance_a")]
+    clip = deepmimic.import_deepmimic(path, body32)
+    assert violations(clip.poses).any()
+    latest = retarget(deepmimic.source_motion(path), deepmimic.MAPPING, body32, "dance_a", "DeepMimic", "",
+                      options=IMPORT_OPTIONS[7])  # fmt: skip
+    assert not violations(latest.poses).any() and not np.allclose(latest.poses, clip.poses)
+
+
 def write_cmu_bvh(path, body: BodyModel, n_frames: int = 12, truncate: bool = False, nan_frame: int | None = None,
                   zero_offsets: tuple[int, ...] = (), frame_time: str = "0.0333333"):  # fmt: skip
     """A CMU-named BVH whose T-pose rest is our body's (cm, Y up), random ZXY Euler motion;

@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
 from livehps.motion.clip import MotionClip, MotionFileError
-from livehps.motion.retarget import Y_UP_TO_Z_UP, SourceMotion, retarget
+from livehps.motion.retarget import Y_UP_TO_Z_UP, ImportOptions, SourceMotion, retarget
 
 URDF_SCALE = 0.25
 # (name, parent, number of values in a frame: 4 = quaternion, 1 = revolute angle)
@@ -127,11 +127,17 @@ def source_motion(path: Path) -> SourceMotion:
     )
 
 
+# DeepMimic's rig composes rotations (no twist left open): retargeted as ever, untouched by the BVH
+# import versions' twist resolution and clamping, so every split made from these clips stays as it was
+OPTIONS = ImportOptions(twist_to_limits=False, clamp_to_limits=False)
+
+
 def import_deepmimic(path: str | os.PathLike, body: BodyModel) -> MotionClip:
     """One DeepMimic clip retargeted onto ``body``."""
     path = Path(path)
     name = path.stem.removeprefix("humanoid3d_")
-    return retarget(source_motion(path), MAPPING, body, f"deepmimic_{name}", "DeepMimic (pybullet_data)", LICENCE)
+    return retarget(source_motion(path), MAPPING, body, f"deepmimic_{name}", "DeepMimic (pybullet_data)", LICENCE,
+                    options=OPTIONS)  # fmt: skip
 
 
 def pybullet_available() -> bool:

@@ -23,6 +23,11 @@ Key poses are written as intrinsic XYZ Euler degrees of SMPL's local joints (``l
 convention: left side given, the right mirrored as (x, -y, -z)); every generated pose is clamped
 into ``limits.GENERATION_LIMITS_DEG``. Not generated: steps up, sitting on objects (the scene has
 none to step or sit on).
+
+Versions (``VERSIONS``; ``everyday_clip(version=)``, ``SynthConfig.everyday_version``): 4 as above;
+5 varies every action key (``vary_key``: hips turned out or in, the standing knee bent under a
+kick or a balance, the pelvis pitched and rolled) and gives half the runs a sprinter's ranges
+(``gait_style``). Version 4 is kept: it made the shipped model's training motion.
 """
 
 from __future__ import annotations
@@ -521,8 +526,8 @@ def gait_style(rng: np.random.Generator, gait: str, version: int = LATEST) -> di
     """Random ``procedural.locomotion`` style keywords (radians): walks from stiff to bouncy,
     runs from a jog to a sprint (a flight phase, a bent stance knee, heels kicked up, the knee
     driven forward, bent elbows swinging forward and back, the body leaning forward). ``version``
-    5 reaches a sprinter's: the knee driven forward up to 75 degrees, the arms swinging up to 70,
-    the trunk leaning up to 29."""
+    5 gives half the runs a sprinter's ranges: the knee driven forward up to 74 degrees, the arms
+    swinging up to 69, the trunk leaning up to 29."""
     u = lambda low, high: float(rng.uniform(low, high))  # noqa: E731
     if gait == "walk":
         return dict(stance_knee=u(0.0, 0.25), swing_knee=u(0.8, 1.25), elbow=u(0.1, 0.6), arm_swing=u(0.0, 0.8),
