@@ -134,25 +134,18 @@ def everyday_clips(count: int, body: BodyModel, seed: int = 0, version: int | No
 GENERATED_SOURCES = ("procedural", "blend", "layered")  # not captured: ``real_clips`` leaves them out
 
 
-def real_clips(clips: list[MotionClip], ood: list[str] | None = None) -> list[MotionClip]:
-    """The captured clips of ``clips`` (DeepMimic, BVH, AMASS: no ``GENERATED_SOURCES``), without
-    the ``ood`` clip groups (default: the synthesis configs' ``ood_clips``: crawls, rolls, flips)."""
-    from livehps.scene.config import SynthConfig
-    from livehps.synth.run import clip_group
-
-    ood = set(SynthConfig().ood_clips if ood is None else ood)
-    return [c for c in clips if c.source not in GENERATED_SOURCES and clip_group(c.name) not in ood]
+def real_clips(clips: list[MotionClip]) -> list[MotionClip]:
+    """The captured clips of ``clips``: DeepMimic, BVH, AMASS (no ``GENERATED_SOURCES``)."""
+    return [clip for clip in clips if clip.source not in GENERATED_SOURCES]
 
 
-def layered_clips(parents: list[MotionClip], count: int, body: BodyModel, seed: int = 0,
-                  speed: tuple[float, float] = (0.8, 1.25), group_of=None) -> list[MotionClip]:  # fmt: skip
+def layered_clips(parents: list[MotionClip], count: int, body: BodyModel, group_of: Callable[[str], str],
+                  seed: int = 0, speed: tuple[float, float] = (0.8, 1.25)) -> list[MotionClip]:  # fmt: skip
     """``count`` clips, each one parent's pelvis, legs and path under another's upper body
     (``ops.layer``: the upper clip retimed by a factor drawn from ``speed``, from a random time,
-    up to 10 s), the pair drawn (seeded) from ``parents`` of different groups (``group_of(name)``,
-    by default ``synth.run.clip_group``: a clip and its mirror are one). Issue 16's augmentation of
-    the real clips: limb combinations that no capture holds."""
-    if group_of is None:
-        from livehps.synth.run import clip_group as group_of
+    up to 10 s), the pair drawn (seeded) from ``parents`` of different groups (``group_of(name)``:
+    synthesis' ``clip_group``, a clip and its mirror are one). Issue 16's augmentation of the
+    captured clips: limb combinations that no capture holds."""
     groups = [group_of(clip.name) for clip in parents]
     if len(set(groups)) < 2:
         raise ValueError(f"layering needs clips of two groups at least; got {sorted(set(groups))}")

@@ -117,9 +117,12 @@ def config_splits(config: SynthConfig, body: BodyModel) -> dict[str, list[Motion
         motion_library(config, body), config.split_ratio, config.split_seed, config.ood_clips, config
     )
     if config.layered_clips:
-        parents = real_clips(splits["train"], config.ood_clips)
-        splits["train"] += layered_clips(parents, config.layered_clips, body, config.split_seed,
-                                         group_of=lambda name: clip_group(name, config.same_split))  # fmt: skip
+        parents = real_clips(splits["train"])  # the ood groups are never in train
+
+        def group_of(name: str) -> str:
+            return clip_group(name, config.same_split)
+
+        splits["train"] += layered_clips(parents, config.layered_clips, body, group_of, config.split_seed)
     return splits
 
 
