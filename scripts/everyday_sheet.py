@@ -1,8 +1,10 @@
-"""Contact sheet of generated everyday activity (``motion/everyday.py``): rows of clips, columns
-of frames, each body seen three-quarter from the front with the floor (z = 0) drawn, so that
-balance and planted feet can be judged by eye.
+"""Contact sheet of generated everyday activity (``motion/everyday.py``), or with ``--layered``
+of layered clips (``motion/ops.layer``: DeepMimic and the CMU takes, one's legs under another's
+arms): rows of clips, columns of frames, each body seen three-quarter from the front with the floor
+(z = 0) drawn, so that balance and planted feet can be judged by eye.
 
     .venv/bin/python scripts/everyday_sheet.py [--seeds 0,1,2,3,4,5] [--frames 8] [--out FILE.png]
+    .venv/bin/python scripts/everyday_sheet.py --layered [--cmu ../shared/mocap/cmu] --out FILE.png
 """
 
 from __future__ import annotations
@@ -18,7 +20,10 @@ import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from livehps.body import BodyModel  # noqa: E402
+from livehps.motion.catalogue import layered_clips, library_clips, real_clips  # noqa: E402
 from livehps.motion.everyday import everyday_clip  # noqa: E402
+from livehps.scene.config import SynthConfig  # noqa: E402
+from livehps.synth.run import clip_group  # noqa: E402
 from livehps.viz.mesh import draw_mesh  # noqa: E402
 from livehps.viz.motion import pose_clip  # noqa: E402
 
@@ -38,12 +43,19 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2,3,4,5")
     parser.add_argument("--frames", type=int, default=8)
     parser.add_argument("--out", type=Path, default=Path("docs/results/everyday_sheet.png"))
+    parser.add_argument("--layered", action="store_true", help="layered clips (seeded by the first seed)")
+    parser.add_argument("--cmu", default="../shared/mocap/cmu", help="captured clips layered beside DeepMimic's")
     args = parser.parse_args()
     body = BodyModel()
     seeds = [int(s) for s in args.seeds.split(",")]
-    figure, axes = plt.subplots(len(seeds), args.frames, figsize=(1.6 * args.frames, 2.6 * len(seeds)))
-    for row, seed in enumerate(seeds):
-        clip = everyday_clip(seed, body)
+    if args.layered:
+        ood = set(SynthConfig().ood_clips)
+        parents = [c for c in real_clips(library_clips(body, 0, clips=[args.cmu])) if clip_group(c.name) not in ood]
+        clips = layered_clips(parents, len(seeds), body, clip_group, seed=seeds[0])
+    else:
+        clips = [everyday_clip(seed, body) for seed in seeds]
+    figure, axes = plt.subplots(len(seeds), args.frames, figsize=(1.6 * args.frames, 2.6 * len(seeds)), squeeze=False)
+    for row, clip in enumerate(clips):
         frames = np.linspace(0, clip.n_frames - 1, args.frames).round().astype(int)
         vertices, joints = pose_clip(clip, body, frames)
         for column, frame in enumerate(frames):
@@ -52,7 +64,8 @@ def main() -> None:
             ax.plot([-0.8, 0.8], [0.0, 0.0], color="0.3", linewidth=1.0)
             ax.set_xlim(-0.8, 0.8)
             ax.set_ylim(-0.05, 2.1)
-            ax.set_title(f"seed {seed}, {frame / clip.fps:.1f} s", fontsize=7)
+            label = clip.name if args.layered and column == 0 else f"seed {seeds[row]}" if not args.layered else ""
+            ax.set_title(f"{label} {frame / clip.fps:.1f} s".strip(), fontsize=5 if args.layered else 7)
     figure.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out, dpi=80)

@@ -94,6 +94,7 @@ $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library ../sha
 $L motion coverage $(for t in 06_04 07_02 06_15 60_04 02_09 60_11 60_01 02_06 61_04 61_01 61_11 131_01 05_05 06_08; do
   echo --clips "../shared/mocap/cmu/${t%%_*}/$t.bvh"; done) --everyday 720 --layered 1000  # layered DeepMimic
 .venv/bin/python scripts/everyday_sheet.py --out docs/results/everyday_sheet.png
+.venv/bin/python scripts/everyday_sheet.py --layered --seeds 5,1,2,3,4,0 --out docs/results/layered_sheet.png
 # 8. the shipped default of this session (docs/model_card.md part 3, docs/results.md): the data with
 #    120 generated everyday clips (generator version 4, cached after the first build) and the CMU
 #    takes (import version 4), ~10 min; the default schedule continued from part 2 (the previous
