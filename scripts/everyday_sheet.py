@@ -20,10 +20,9 @@ import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from livehps.body import BodyModel  # noqa: E402
-from livehps.motion.catalogue import layered_clips, library_clips, real_clips  # noqa: E402
+from livehps.motion.catalogue import layered_clips, library_clips  # noqa: E402
 from livehps.motion.everyday import everyday_clip  # noqa: E402
-from livehps.scene.config import SynthConfig  # noqa: E402
-from livehps.synth.run import clip_group  # noqa: E402
+from livehps.synth.run import clip_group, layering_parents  # noqa: E402
 from livehps.viz.mesh import draw_mesh  # noqa: E402
 from livehps.viz.motion import pose_clip  # noqa: E402
 
@@ -49,8 +48,7 @@ def main() -> None:
     body = BodyModel()
     seeds = [int(s) for s in args.seeds.split(",")]
     if args.layered:
-        ood = set(SynthConfig().ood_clips)
-        parents = [c for c in real_clips(library_clips(body, 0, clips=[args.cmu])) if clip_group(c.name) not in ood]
+        parents = layering_parents(library_clips(body, 0, clips=[args.cmu]))
         clips = layered_clips(parents, len(seeds), body, clip_group, seed=seeds[0])
     else:
         clips = [everyday_clip(seed, body) for seed in seeds]

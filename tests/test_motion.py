@@ -821,6 +821,10 @@ def test_layered_clips_take_the_legs_of_one_clip_and_the_arms_of_another(body32)
     assert np.allclose(layered.trans[:, :2], walk.trans[:, :2])
     parents = real_clips([walk, mirror(walk, body32), arms, replace(walk, name="everyday_0", source="procedural")])
     assert [c.name for c in parents] == ["walk", "walk_mirror", "arms"]
+    from livehps.synth.run import layering_parents
+
+    crawl = replace(walk, name="deepmimic_crawl_mirror")  # an ood group of the synthesis configs
+    assert [c.name for c in layering_parents([*parents, crawl])] == ["walk", "walk_mirror", "arms"]
     made = layered_clips(parents, 6, body32, clip_group, seed=2)
     assert len(made) == 6 and all(len({clip_group(p) for p in c.name.split("+")}) == 2 for c in made)
     with pytest.raises(ValueError, match="two groups"):

@@ -257,9 +257,8 @@ def motion_coverage(
     from fnmatch import fnmatch
 
     from livehps.motion import coverage
-    from livehps.motion.catalogue import layered_clips, library_clips, real_clips, user_clips
-    from livehps.scene.config import SynthConfig
-    from livehps.synth.run import clip_group
+    from livehps.motion.catalogue import layered_clips, library_clips, user_clips
+    from livehps.synth.run import clip_group, layering_parents
 
     _check_everyday_version(everyday_version)
     if part not in coverage.PARTS:
@@ -271,10 +270,8 @@ def motion_coverage(
     body = _load_body(body_model)
     shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday,
                             everyday_version=everyday_version)  # fmt: skip
-    if layered:  # from the captured clips outside the synthesis configs' ood groups (crawls, rolls, flips)
-        ood = set(SynthConfig().ood_clips)
-        parents = [clip for clip in real_clips(shipped) if clip_group(clip.name) not in ood]
-        shipped += layered_clips(parents, layered, body, clip_group)
+    if layered:
+        shipped += layered_clips(layering_parents(shipped), layered, body, clip_group)
     queries = user_clips(list(clips), body, with_mirrors=False) if clips else []
     names = [clip.name for clip in shipped if fnmatch(clip.name, leave_one_out)] if leave_one_out else []
     if leave_one_out and not names:

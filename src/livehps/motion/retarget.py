@@ -384,11 +384,10 @@ def twist_into_limits(poses: np.ndarray, smpl_rest: np.ndarray, step_deg: float 
             continue
         axis = smpl_rest[MAIN_CHILD[joint]] - smpl_rest[joint]
         twist = Rotation.from_rotvec(np.outer(phis, axis / np.linalg.norm(axis)))  # (K,)
-        parent_side = Rotation.from_rotvec(out[frames, joint])
-        child_side = Rotation.from_rotvec(out[frames, child])
         n, k = len(frames), len(phis)
-        turned = Rotation.concatenate([parent_side[i] * twist for i in range(n)])  # (n k,): R_j twist
-        untwisted = Rotation.concatenate([twist.inv() * child_side[i] for i in range(n)])  # twist^-1 R_c
+        every_twist = Rotation.from_quat(np.tile(twist.as_quat(), (n, 1)))  # (n k,): frame-major, as below
+        turned = Rotation.from_rotvec(np.repeat(out[frames, joint], k, axis=0)) * every_twist  # R_j twist
+        untwisted = every_twist.inv() * Rotation.from_rotvec(np.repeat(out[frames, child], k, axis=0))  # twist^-1 R_c
         excess = np.maximum(joint_excess_deg(turned.as_rotvec(), joint),
                             joint_excess_deg(untwisted.as_rotvec(), child)).reshape(n, k)  # fmt: skip
         best = excess.argmin(1)  # the grid runs by |phi|: the first minimum is the smallest turn (all 0 inside)

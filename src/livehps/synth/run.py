@@ -110,6 +110,13 @@ def assign_splits(clips: list[MotionClip], ratios: dict[str, float], seed: int, 
     return {split: [c for c in clips if clip_group(c.name, same) in chosen[split]] for split in SPLITS}
 
 
+def layering_parents(clips: list[MotionClip], ood: list[str] | None = None) -> list[MotionClip]:
+    """What ``layered_clips`` pairs: the captured clips of ``clips`` (``real_clips``) outside the
+    ``ood`` clip groups (default: the synthesis configs' ``ood_clips``: crawls, rolls, flips)."""
+    excluded = set(SynthConfig().ood_clips if ood is None else ood)
+    return [clip for clip in real_clips(clips) if clip_group(clip.name) not in excluded]
+
+
 def config_splits(config: SynthConfig, body: BodyModel) -> dict[str, list[MotionClip]]:
     """The clips of every split of ``config`` (the library, split by clip group), and in train
     ``config.layered_clips`` clips layered from the captured training clips (``layered_clips``)."""
