@@ -5,7 +5,8 @@ baseline's stages (``livehps-baseline``'s schedule, ``livehps-small``), FLOPs pe
 ``train/flops.py``), achieved GFLOP/s and utilisation of the measured fp32 GEMM peak, peak memory.
 As the trainer runs: freed memory kept in the heap (``runtime.py``) and frozen modules' outputs
 cached where a stage draws at least as many windows as the training set holds (``--windows``, the
-shipped data's 2,324), the caching's time spread over the stage's steps.
+shipped data's 2,324), the caching's time spread over the stage's steps. The fake frames hold as
+many distinct points as the training windows do (``NETWORK_DISTINCT``), tiled to 256.
 
 ``--baseline-ref GIT_REF`` also runs this same bench on the code of ``GIT_REF`` (a git worktree on
 ``PYTHONPATH``), alternating the two twice, and prints each stage's speed ratio (ours / theirs):
@@ -62,14 +63,30 @@ class FakeWindows:
         return {key: value[index] for key, value in self.batch.items() if key != "index"}
 
 
+# Distinct points per frame of the training windows, deciles (5th, 15th, ..., 95th percentile),
+# measured on val64 and clean/val (3:1, the training data's mix) behind the shipped segmenter, and
+# of the GT-sampled human points that the guidance network reads: a frame with fewer points is
+# tiled to 256, so the fake frames are tiled the same way (``PointNet.forward_distinct``).
+NETWORK_DISTINCT = (25, 38, 46, 57, 67, 77, 94, 123, 165, 225)
+HUMAN_DISTINCT = (20, 34, 43, 51, 65, 79, 112, 177, 256, 256)
+
+
+def tiled_points(batch: int, length: int, deciles: tuple[int, ...], generator: torch.Generator) -> torch.Tensor:
+    """(batch, length, 256, 3) random frames, each of a decile's count of distinct points, tiled."""
+    points = 0.3 * torch.randn(batch, length, 256, 3, generator=generator)
+    counts = torch.as_tensor(deciles)[torch.randint(len(deciles), (batch, length), generator=generator)]
+    order = torch.arange(256) % counts[..., None]
+    return torch.gather(points, 2, order[..., None].expand(-1, -1, -1, 3)).contiguous()
+
+
 def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch.Tensor]:
     generator = torch.Generator().manual_seed(0)
     poses = 0.2 * torch.randn(batch, length, 24, 3, generator=generator)
     joints = torch.randn(batch, length, 24, 3, generator=generator)
     return {
-        "points": 0.3 * torch.randn(batch, length, 256, 3, generator=generator),
+        "points": tiled_points(batch, length, NETWORK_DISTINCT, generator),
         "loc": torch.randn(batch, length, 3),
-        "human_points": 0.3 * torch.randn(batch, length, 256, 3),
+        "human_points": tiled_points(batch, length, HUMAN_DISTINCT, generator),
         "human_loc": torch.randn(batch, length, 3),
         "joints": joints,
         "translation": joints[:, :, 0],

@@ -263,6 +263,102 @@ def test_pooled_batch_norm_equals_batch_norm_then_max_in_training():
     assert torch.allclose(mean, rows.mean(0), atol=1e-5) and torch.allclose(var, rows.var(0, unbiased=False), atol=1e-4)
 
 
+def tiled_frames(n_frames: int, n_points: int, channels: int = 3, seed: int = 0) -> torch.Tensor:
+    """(n_frames, n_points, channels) float64 frames of 1..7 distinct points each, tiled as the
+    preprocessing tiles a frame with fewer points than the network reads."""
+    generator = torch.Generator().manual_seed(seed)
+    points = torch.randn(n_frames, n_points, channels, dtype=torch.float64, generator=generator)
+    counts = torch.arange(n_frames) % 7 + 1
+    order = torch.arange(n_points) % counts[:, None]
+    return torch.gather(points, 1, order[..., None].expand(-1, -1, channels))
+
+
+def test_distinct_points_packs_each_frames_distinct_points_once():
+    """``distinct_points``: one packed row per distinct point of each frame (equal in every
+    channel), every point mapped to a row of its own frame holding its coordinates, copies counted."""
+    from livehps.models.layers import distinct_points
+
+    points = tiled_frames(9, 20, channels=5).float()
+    points[3, 5] = torch.nextafter(points[3, 6], torch.tensor(float("inf")))  # one ulp apart: distinct
+    distinct = distinct_points(points)
+    expected = sum(len(torch.unique(frame, dim=0)) for frame in points)
+    assert len(distinct.index) == len(distinct.counts) == len(distinct.frame) == expected
+    flat = points.reshape(-1, 5)
+    assert torch.equal(flat[distinct.index][distinct.inverse], flat)  # every point is its row's copy
+    assert torch.equal(distinct.frame[distinct.inverse], torch.arange(9).repeat_interleave(20))
+    assert float(distinct.counts.sum()) == 9 * 20
+    assert torch.equal(torch.bincount(distinct.inverse).float(), distinct.counts)
+
+
+@pytest.mark.parametrize("training,transforms", [(True, False), (False, False), (True, True)])
+def test_pointnet_on_distinct_points_equals_every_point(training, transforms):
+    """``PointNet.forward_distinct`` (each frame's per-point layers once per distinct point, the
+    batch statistics weighted by the copies) gives what the PointNet gives on every point: per-point
+    and pooled features, every parameter's gradient, the running statistics, in training and eval
+    mode (the running statistics, gradients through them), channels with a negative BatchNorm scale
+    included (their min is pooled), with the paper's learned input and feature transforms too."""
+    import copy
+
+    from livehps.models import layers
+
+    torch.manual_seed(0)
+    net = layers.PointNet((8, 16), 12, input_transforms=transforms).double().train(training)
+    with torch.no_grad():
+        for transform in (net.input_transform, net.feature_transform) if transforms else ():
+            transform.head[-1].weight.normal_(std=0.1)  # not the identity
+        net.global_layer[1].weight.mul_(torch.where(torch.arange(12) % 3 == 0, -1.0, 1.0).double())
+        for norm in [layer[1] for layer in net.point_layers] + [net.global_layer[1]]:
+            norm.running_mean.normal_()
+            norm.running_var.uniform_(0.5, 2.0)
+    points = tiled_frames(10, 24)
+    results = {}
+    for pack in (True, False):
+        model = copy.deepcopy(net)
+        old, layers.PACK_DISTINCT = layers.PACK_DISTINCT, pack
+        try:
+            for step in range(2):  # the second step starts from the first's running statistics
+                features, pooled = model(points + step)
+                ((features.sin() * 1.3).sum() + (pooled.cos() * torch.arange(12)).sum()).backward()
+        finally:
+            layers.PACK_DISTINCT = old
+        results[pack] = (features, pooled, {k: p.grad for k, p in model.named_parameters()}, model.state_dict())
+    (features, pooled, grads, state), (features_0, pooled_0, grads_0, state_0) = results[True], results[False]
+    assert torch.allclose(features, features_0, atol=1e-12) and torch.allclose(pooled, pooled_0, atol=1e-12)
+    for name, grad in grads.items():  # a Linear's bias before BatchNorm: zero up to rounding in both
+        assert torch.allclose(grad, grads_0[name], atol=1e-9), name
+    for name, value in state.items():
+        assert torch.allclose(value.double(), state_0[name].double(), atol=1e-12), name
+
+
+def test_the_network_on_packed_points_computes_what_it_computes_on_every_point(body32):
+    """LiveHPS++ with its PointNets packed (tracker, guidance, the NVP's keys from packed rows)
+    gives the same outputs and parameter gradients as on every point, on tiled frames."""
+    import copy
+
+    from livehps.models import layers
+
+    torch.manual_seed(0)
+    model = build_model("livehps++", small(), body=copy.deepcopy(body32)).double().train()  # the fixture stays float32
+    points = tiled_frames(2 * 6, 32).view(2, 6, 32, 3) * 0.3
+    loc = torch.randn(2, 6, 3, dtype=torch.float64)
+    results = {}
+    for pack in (True, False):
+        copy_model = copy.deepcopy(model)
+        old, layers.PACK_DISTINCT = layers.PACK_DISTINCT, pack
+        try:
+            out = copy_model(points, loc)
+            (out["smpl_joints"].square().sum() + out["joints_kpo"].sin().sum()).backward()
+        finally:
+            layers.PACK_DISTINCT = old
+        results[pack] = (out, {k: p.grad for k, p in copy_model.named_parameters() if p.grad is not None})
+    (out, grads), (out_0, grads_0) = results[True], results[False]
+    for key in ("joints_tbt", "joints_kpo", "smpl_joints", "rotmat"):
+        assert torch.allclose(out[key], out_0[key], atol=1e-10), key
+    assert grads.keys() == grads_0.keys()
+    for name, grad in grads.items():  # a Linear's bias before BatchNorm: zero up to rounding in both
+        assert torch.allclose(grad, grads_0[name], atol=1e-8 * max(float(grads_0[name].abs().max()), 1.0)), name
+
+
 @pytest.mark.parametrize("mode", ["kpo", "short"])
 def test_fused_candidate_scoring_equals_the_formula(body32, mode):
     """The KPO's candidate scoring one window at a time (``_CandidateAttention``, hidden recomputed
@@ -902,8 +998,9 @@ def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, seque
 
 def test_fast_attention_matches_pytorch_attention():
     """``FastAttention`` gives PyTorch's ``nn.MultiheadAttention`` outputs and gradients (cross- and
-    self-attention) and falls back to it where a mask is given."""
-    from livehps.models.layers import FastAttention, fast_attention
+    self-attention, keys short enough for the explicit softmax and too many for it: ``SHORT_KEYS``)
+    and falls back to it where a mask is given."""
+    from livehps.models.layers import SHORT_KEYS, FastAttention, fast_attention
 
     torch.manual_seed(0)
     reference = torch.nn.MultiheadAttention(16, 4, batch_first=True)
@@ -911,7 +1008,8 @@ def test_fast_attention_matches_pytorch_attention():
     assert type(fast) is FastAttention
     fast.load_state_dict(reference.state_dict())
     query, keys = torch.randn(3, 5, 16, requires_grad=True), torch.randn(3, 7, 16, requires_grad=True)
-    for q, k in ((query, keys), (query, query)):
+    many_keys = torch.randn(3, SHORT_KEYS + 6, 16, requires_grad=True)
+    for q, k in ((query, keys), (query, query), (query, many_keys)):
         outputs = []
         for module in (reference, fast):
             module.zero_grad()

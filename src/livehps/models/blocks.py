@@ -33,10 +33,11 @@ class BodyTracker(nn.Module):
 
     def forward(self, points: torch.Tensor, trajectory: torch.Tensor | None) -> dict[str, torch.Tensor]:
         """points (B, L, P, 3) normalised; trajectory (B, L, 3) -> feature (B, L, F) (fused with the
-        trajectory; ``temporal_feature`` before the fusion), point features (B, L, P, C), joints
+        trajectory; ``temporal_feature`` before the fusion), point features (B, L, P, C) (as
+        ``layers.PackedRows`` where the PointNet packs the distinct points), joints
         (B, L, 24, 3) and offset (B, L, 3) in the normalised frame."""
         batch, length, n_points, _ = points.shape
-        point_features, global_features = self.points(points.reshape(batch * length, n_points, 3))
+        point_features, global_features = self.points(points.reshape(batch * length, n_points, 3), packed=True)
         temporal_feature, _ = self.gru(global_features.view(batch, length, -1))
         feature = temporal_feature
         if self.fusion is not None:

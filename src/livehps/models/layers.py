@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -161,12 +162,201 @@ def pooled_pointwise(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
     rows = x.reshape(-1, x.shape[-1])
     z = F.linear(rows, linear_layer.weight, linear_layer.bias).view(*x.shape[:-1], -1)
     pooled, mean, var = _PooledBatchNorm.apply(z, norm.weight, norm.bias, norm.eps)
+    update_running_statistics(norm, mean, var, len(rows))
+    return pooled
+
+
+@dataclass(frozen=True)
+class DistinctPoints:
+    """The distinct points of each frame of an (N, P, C) batch, packed frame by frame: a frame
+    with fewer points than P is tiled to P by the preprocessing, and every copy of a point gives
+    the same per-point features, so a PointNet computes them once per distinct point.
+    ``index`` (M,): the flat row (of N x P) of each distinct point's first copy; ``frame`` (M,):
+    its frame; ``counts`` (M,): its copies (float, the rows' weights in the batch statistics);
+    ``inverse`` (N x P,): the packed row of every point."""
+
+    index: torch.Tensor
+    frame: torch.Tensor
+    counts: torch.Tensor
+    inverse: torch.Tensor
+    n_frames: int
+
+
+@dataclass(frozen=True)
+class PackedRows:
+    """Per-point features of the distinct points only: ``rows`` (M, C) of ``distinct``, standing
+    for a (*shape, C) tensor (``full``); reshape them with ``view`` before unpacking."""
+
+    rows: torch.Tensor
+    distinct: DistinctPoints
+    shape: tuple[int, ...]
+
+    def view(self, *shape: int) -> PackedRows:
+        """The same rows standing for a (*shape[:-1], C) tensor (the last entry: -1 or C)."""
+        return PackedRows(self.rows, self.distinct, tuple(shape[:-1]))
+
+    def full(self) -> torch.Tensor:
+        """(*shape, C): every point's row (a copy per point)."""
+        return self.rows.index_select(0, self.distinct.inverse).view(*self.shape, -1)
+
+
+@torch.no_grad()
+def distinct_points(x: torch.Tensor) -> DistinctPoints:
+    """(N, P, C) -> its ``DistinctPoints``: equal means equal in every channel, bit for bit (one
+    stable sort per channel of each frame's points by their float bits: ~10 ms for 512 frames of
+    256 points on this CPU)."""
+    n, p, c = x.shape
+    bits = x.detach().contiguous().view(torch.int32) if x.dtype == torch.float32 else x.detach()
+    order = torch.arange(p, device=x.device).expand(n, p)
+    for channel in reversed(range(c)):  # least significant key first: stable sorts make a lexsort
+        keys = torch.gather(bits[..., channel], 1, order)
+        order = torch.gather(order, 1, torch.sort(keys, dim=1, stable=True).indices)
+    ordered = torch.gather(bits, 1, order[..., None].expand(-1, -1, c))
+    first = torch.ones(n, p, dtype=torch.bool, device=x.device)
+    first[:, 1:] = (ordered[:, 1:] != ordered[:, :-1]).any(-1)
+    packed_of_ordered = torch.cumsum(first.reshape(-1), 0) - 1  # (N P,) in the sorted order
+    flat_order = (order + torch.arange(n, device=x.device)[:, None] * p).reshape(-1)
+    inverse = torch.empty_like(packed_of_ordered)
+    inverse[flat_order] = packed_of_ordered
+    first_flat = first.reshape(-1)
+    index = flat_order[first_flat]
+    counts = torch.bincount(inverse, minlength=len(index)).to(x.dtype)
+    return DistinctPoints(index, index // p, counts, inverse, n)
+
+
+def counted_statistics(z: torch.Tensor, counts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-channel mean and biased variance (C,) of (M, C) rows where row j stands for ``counts[j]``
+    equal rows (two GEMVs and one pass over z)."""
+    total = counts.sum()
+    mean = (counts @ z) / total
+    var = ((counts @ (z * z)) / total - mean * mean).clamp_min_(0.0)
+    return mean, var
+
+
+def counted_norm_gradient(z: torch.Tensor, counts: torch.Tensor, grad: torch.Tensor | None, scale: torch.Tensor,
+                          mean: torch.Tensor, rstd: torch.Tensor, grad_bias: torch.Tensor,
+                          grad_weight: torch.Tensor) -> torch.Tensor:  # fmt: skip
+    """BatchNorm's input gradient on packed rows (``_CountedBatchNorm``): scale G_j plus counts_j
+    (alpha + beta z_j) per channel, alpha and beta from the summed gradients (``grad`` None: G is
+    zero but at rows the caller scatters to)."""
+    total = counts.sum()
+    beta = -scale * rstd * grad_weight / total
+    alpha = -scale * grad_bias / total - beta * mean
+    shared = torch.addcmul(alpha, z, beta).mul_(counts[:, None])
+    return shared if grad is None else shared.addcmul_(grad, scale)
+
+
+class _CountedBatchNorm(torch.autograd.Function):
+    """Training-mode BatchNorm of (M, C) packed rows ``z`` where row j stands for ``counts[j]``
+    equal rows: the statistics and the gradient are those of BatchNorm over the unpacked rows.
+    Backward (G_j: the summed gradient of row j's copies, W = sum of counts, xhat = (z - mean) rstd):
+    dz_j = scale (G_j - counts_j sum(G) / W - counts_j xhat_j sum(G xhat) / W)."""
+
+    @staticmethod
+    def forward(ctx, z, counts, weight, bias, eps):  # noqa: ANN001, ANN205
+        mean, var = counted_statistics(z, counts)
+        rstd = torch.rsqrt(var + eps)
+        scale = weight * rstd
+        ctx.save_for_backward(z, counts, weight, mean, rstd)
+        ctx.mark_non_differentiable(mean, var)
+        return torch.addcmul(bias - mean * scale, z, scale), mean, var
+
+    @staticmethod
+    def backward(ctx, grad, _grad_mean, _grad_var):  # noqa: ANN001, ANN205
+        z, counts, weight, mean, rstd = ctx.saved_tensors
+        grad_bias = grad.sum(0)
+        grad_weight = ((grad * z).sum(0) - mean * grad_bias) * rstd
+        grad_z = None
+        if ctx.needs_input_grad[0]:
+            grad_z = counted_norm_gradient(z, counts, grad, weight * rstd, mean, rstd, grad_bias, grad_weight)
+        return grad_z, None, grad_weight, grad_bias, None
+
+
+def update_running_statistics(norm: nn.BatchNorm1d, mean: torch.Tensor, var: torch.Tensor, n: int) -> None:
+    """``norm``'s running averages after a batch of ``n`` rows with these statistics, as BatchNorm
+    updates them (the variance unbiased)."""
     with torch.no_grad():
         norm.num_batches_tracked.add_(1)
         momentum = norm.momentum if norm.momentum is not None else 1.0 / float(norm.num_batches_tracked)
-        n = len(rows)
         norm.running_mean.lerp_(mean, momentum)
         norm.running_var.lerp_(var * (n / max(n - 1, 1)), momentum)
+
+
+def counted_pointwise(layers: nn.Sequential, rows: torch.Tensor, counts: torch.Tensor) -> torch.Tensor:
+    """``apply_pointwise`` on packed (M, C_in) rows, each standing for ``counts`` equal points:
+    the same outputs as on the unpacked points up to rounding (batch statistics included)."""
+    if not layers.training:
+        return apply_pointwise(layers, rows)
+    for module in layers:
+        if isinstance(module, nn.BatchNorm1d) and module.affine and module.track_running_stats:
+            rows, mean, var = _CountedBatchNorm.apply(rows, counts, module.weight, module.bias, module.eps)
+            update_running_statistics(module, mean, var, int(counts.sum().round()))
+        else:
+            rows = module(rows)
+    return rows
+
+
+def segment_extremes(rows: torch.Tensor, frame: torch.Tensor, n_frames: int,
+                     upward: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """(M, C) rows of ``frame`` (M,) -> each frame's max per channel (n_frames, C) (the min in the
+    channels where ``upward`` is False) and the row it was taken from (the first of equal ones,
+    as ``max`` picks)."""
+    with torch.no_grad():
+        index = frame[:, None].expand_as(rows)
+        extremes = rows.new_full((n_frames, rows.shape[1]), float("-inf"))
+        extremes.scatter_reduce_(0, index, rows, "amax", include_self=True)
+        if upward is not None and not bool(upward.all()):
+            lows = rows.new_full(extremes.shape, float("inf")).scatter_reduce_(0, index, rows, "amin")
+            extremes = torch.where(upward, extremes, lows)
+        row_ids = torch.arange(len(rows), device=rows.device, dtype=torch.int32)[:, None].expand_as(rows)
+        candidates = torch.where(rows == extremes.index_select(0, frame), row_ids, len(rows))
+        selected = torch.full_like(extremes, len(rows), dtype=torch.int32)
+        selected.scatter_reduce_(0, index, candidates, "amin", include_self=True)
+    return extremes, selected.long()
+
+
+class _CountedPooledBatchNorm(torch.autograd.Function):
+    """``_PooledBatchNorm`` on packed rows (``_CountedBatchNorm``): (M, C) pre-normalisation rows
+    z of ``frame`` -> (n_frames, C) each frame's max of BatchNorm(z), the statistics over the
+    unpacked points; the normalised rows are never written."""
+
+    @staticmethod
+    def forward(ctx, z, counts, frame, n_frames, weight, bias, eps):  # noqa: ANN001, ANN205
+        mean, var = counted_statistics(z, counts)
+        rstd = torch.rsqrt(var + eps)
+        scale = weight * rstd
+        extremes, selected = segment_extremes(z, frame, n_frames, scale >= 0)
+        ctx.save_for_backward(z, counts, weight, mean, rstd, extremes, selected)
+        ctx.mark_non_differentiable(mean, var)
+        return (extremes - mean) * scale + bias, mean, var
+
+    @staticmethod
+    def backward(ctx, grad, _grad_mean, _grad_var):  # noqa: ANN001, ANN205
+        z, counts, weight, mean, rstd, extremes, selected = ctx.saved_tensors
+        grad_bias = grad.sum(0)
+        grad_weight = (grad * (extremes - mean) * rstd).sum(0)
+        grad_z = None
+        if ctx.needs_input_grad[0]:
+            scale = weight * rstd
+            grad_z = counted_norm_gradient(z, counts, None, scale, mean, rstd, grad_bias, grad_weight)
+            grad_z.scatter_add_(0, selected, grad * scale)
+        return grad_z, None, None, None, grad_weight, grad_bias, None
+
+
+def counted_pooled(layers: nn.Sequential, rows: torch.Tensor, distinct: DistinctPoints) -> torch.Tensor:
+    """``pooled_pointwise`` on packed rows: (M, C_in) -> (n_frames, C_out), each frame's max."""
+    linear_layer, norm = layers[0], layers[-1]
+    batch_norm = isinstance(norm, nn.BatchNorm1d) and norm.affine and norm.track_running_stats
+    if not (layers.training and len(layers) == 2 and isinstance(linear_layer, nn.Linear) and batch_norm):
+        out = apply_pointwise(layers, rows)
+        if torch.is_grad_enabled() and out.requires_grad:  # the gradient to the selected rows, as max gives it
+            return torch.gather(out, 0, segment_extremes(out, distinct.frame, distinct.n_frames)[1])
+        index = distinct.frame[:, None].expand_as(out)
+        return out.new_full((distinct.n_frames, out.shape[1]), float("-inf")).scatter_reduce_(0, index, out, "amax")
+    z = F.linear(rows, linear_layer.weight, linear_layer.bias)
+    pooled, mean, var = _CountedPooledBatchNorm.apply(z, distinct.counts, distinct.frame, distinct.n_frames,
+                                                      norm.weight, norm.bias, norm.eps)  # fmt: skip
+    update_running_statistics(norm, mean, var, int(distinct.counts.sum().round()))
     return pooled
 
 
@@ -194,6 +384,26 @@ class TNet(nn.Module):
         transform = self.head(max_pool(apply_pointwise(self.features, x))).view(-1, self.k, self.k)
         return transform + torch.eye(self.k, device=x.device, dtype=transform.dtype)
 
+    def forward_distinct(self, rows: torch.Tensor, distinct: DistinctPoints) -> torch.Tensor:
+        """``forward`` on packed (M, k) rows -> (n_frames, k, k)."""
+        features = counted_pointwise(self.features, rows, distinct.counts)
+        pooled = torch.gather(features, 0, segment_extremes(features, distinct.frame, distinct.n_frames)[1])
+        transform = self.head(pooled).view(-1, self.k, self.k)
+        return transform + torch.eye(self.k, device=rows.device, dtype=transform.dtype)
+
+
+def transform_rows(rows: torch.Tensor, transforms: torch.Tensor, distinct: DistinctPoints) -> torch.Tensor:
+    """Packed (M, k) rows, each right-multiplied by its frame's (k, k) of ``transforms``
+    (n_frames, k, k): ``bmm(points, transform)`` on the packed rows (their frames are contiguous)."""
+    lengths = torch.bincount(distinct.frame, minlength=distinct.n_frames).tolist()
+    return torch.cat([chunk @ transform for chunk, transform in zip(rows.split(lengths), transforms, strict=True)])
+
+
+# PointNets compute each frame's distinct points once (``PointNet.forward_distinct``; not where
+# the points themselves need a gradient, which would reach one copy only); False: every point,
+# as the paper's code (the same numbers).
+PACK_DISTINCT = True
+
 
 class PointNet(nn.Module):
     """Per-frame PointNet: (N, P, in_dim) points (xyz, then any per-point features) -> per-point
@@ -210,7 +420,12 @@ class PointNet(nn.Module):
         self.point_dim = dims[-1]
         self._register_load_state_dict_pre_hook(squeeze_conv_weights)
 
-    def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, points: torch.Tensor, packed: bool = False) -> tuple[torch.Tensor | PackedRows, torch.Tensor]:
+        """-> per-point features (N, P, C) (``packed``: as ``PackedRows`` where the PointNet packs
+        its points, which the caller unpacks where it needs them) and the pooled (N, F)."""
+        if PACK_DISTINCT and not points.requires_grad:
+            features, pooled = self.forward_distinct(points)
+            return (features if packed else features.full()), pooled
         x = points
         if self.input_transform is not None:
             x = torch.bmm(x, self.input_transform(x))
@@ -219,6 +434,21 @@ class PointNet(nn.Module):
             if index == 0 and self.feature_transform is not None:
                 x = torch.bmm(x, self.feature_transform(x))
         return x, pooled_pointwise(self.global_layer, x)
+
+    def forward_distinct(self, points: torch.Tensor) -> tuple[PackedRows, torch.Tensor]:
+        """``forward`` with each frame's per-point layers run once per distinct point
+        (``distinct_points``): the same outputs up to rounding, batch statistics and gradients
+        included (tested), in ~1/3 of the per-point work on the tiled frames of our splits."""
+        n, p, c = points.shape
+        distinct = distinct_points(points)
+        rows = points.reshape(n * p, c).index_select(0, distinct.index)
+        if self.input_transform is not None:
+            rows = transform_rows(rows, self.input_transform.forward_distinct(rows, distinct), distinct)
+        for index, layer in enumerate(self.point_layers):
+            rows = counted_pointwise(layer, rows, distinct.counts)
+            if index == 0 and self.feature_transform is not None:
+                rows = transform_rows(rows, self.feature_transform.forward_distinct(rows, distinct), distinct)
+        return PackedRows(rows, distinct, (n, p)), counted_pooled(self.global_layer, rows, distinct)
 
 
 class FastAttention(nn.MultiheadAttention):
@@ -245,9 +475,26 @@ class FastAttention(nn.MultiheadAttention):
             q = F.linear(query, weight[:embed], q_bias).view(batch, n_query, heads, -1).transpose(1, 2)
             kv = F.linear(key, weight[embed:], kv_bias).view(batch, n_key, 2, heads, -1).permute(2, 0, 3, 1, 4)
             k, v = kv[0], kv[1]
-        attended = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0,
-                                                  is_causal=is_causal)  # fmt: skip
+        attended = attend(q, k, v, self.dropout if self.training else 0.0, is_causal)
         return self.out_proj(attended.transpose(1, 2).reshape(batch, n_query, embed)), None
+
+
+# At most this many keys, attention runs as two matmuls and a softmax: on CPU, PyTorch's flash
+# kernel tiles for long sequences and is 2-4x slower on the solver's 24 joints and 32 frames
+# (forward + backward, measured in docs/model.md "Training speed"); the NVP's 256 points keep it.
+SHORT_KEYS = 64
+
+
+def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, dropout_p: float = 0.0,
+           is_causal: bool = False) -> torch.Tensor:  # fmt: skip
+    """Scaled dot-product attention of (N, H, Lq, d) queries over (N, H, Lk, d) keys and values,
+    by the faster kernel for the shape on this device (``SHORT_KEYS``)."""
+    if k.shape[-2] > SHORT_KEYS or is_causal or q.device.type != "cpu":
+        return F.scaled_dot_product_attention(q, k, v, dropout_p=dropout_p, is_causal=is_causal)
+    weights = torch.softmax((q * q.shape[-1] ** -0.5) @ k.transpose(-1, -2), dim=-1)
+    if dropout_p > 0.0:
+        weights = F.dropout(weights, dropout_p)
+    return weights @ v
 
 
 def fast_attention(module: nn.Module) -> nn.Module:

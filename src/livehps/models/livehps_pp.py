@@ -19,7 +19,7 @@ from livehps.models import frames
 from livehps.models.blocks import BodyTracker, SolverBlock, TranslationAttention
 from livehps.models.config import ModelConfig
 from livehps.models.head import BodyModelHead, ModelOutput
-from livehps.models.layers import fast_attention, linear, mlp, sinusoidal_encoding
+from livehps.models.layers import PackedRows, fast_attention, linear, mlp, sinusoidal_encoding
 from livehps.models.registry import register
 from livehps.preprocess import trajectory as trajectory_of
 from livehps.preprocess import translation_offset
@@ -44,7 +44,7 @@ class VelocityPredictor(nn.Module):
         fast_attention(self)
 
     def forward(self, positions: torch.Tensor, feature: torch.Tensor, points: torch.Tensor,
-                point_features: torch.Tensor) -> torch.Tensor:  # fmt: skip
+                point_features: torch.Tensor | PackedRows) -> torch.Tensor:  # fmt: skip
         """positions (B, L, 25, 3) joints + translation (or 24: joints only) in the normalised frame ->
         velocities of the same shape."""
         batch, length, tokens, _ = positions.shape
@@ -52,8 +52,15 @@ class VelocityPredictor(nn.Module):
         queries = queries + self.token[:tokens]
         # key(cat[point, feature]) with its weight split: no (B, L, P, 3 + C) copy of the features
         weight, n_points = self.key.weight, points.shape[2]
-        keys = linear(point_features.reshape(-1, point_features.shape[-1]), weight[:, 3:], self.key.bias)
-        keys = keys.addmm_(points.reshape(-1, 3), weight[:, :3].T)  # in place: the 3 coordinates' share
+        packed = isinstance(point_features, PackedRows)  # the keys of the distinct points, then unpacked
+        rows = point_features.rows if packed else point_features.reshape(-1, point_features.shape[-1])
+        coordinates = points.reshape(-1, 3)
+        if packed:
+            coordinates = coordinates.index_select(0, point_features.distinct.index)
+        keys = linear(rows, weight[:, 3:], self.key.bias)
+        keys = keys.addmm_(coordinates, weight[:, :3].T)  # in place: the 3 coordinates' share
+        if packed:
+            keys = keys.index_select(0, point_features.distinct.inverse)
         queries = queries.reshape(batch * length, tokens, -1)
         keys = keys.view(batch * length, n_points, -1)
         attended, _ = self.cross(queries, keys, keys, need_weights=False)
