@@ -11,7 +11,8 @@ many distinct points as the training windows do (``NETWORK_DISTINCT``), tiled to
 ``--baseline-ref GIT_REF`` also runs this same bench on the code of ``GIT_REF`` (a git worktree on
 ``PYTHONPATH``), alternating the two twice, and prints each stage's speed ratio (ours / theirs):
 this machine's speed swings between runs, a ratio measured side by side does not. Code from before
-a feature runs without it (this script asks for what it finds).
+a feature runs without it (this script asks for what it finds). ``--paths N``: this code's speed
+paths on and off (``compare_paths``), alternated N times in one process, a steadier ratio.
 
     .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5]
 """
@@ -98,15 +99,14 @@ def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch
     }
 
 
-def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int = 3,
-              windows: int = 0) -> tuple[float, int]:  # fmt: skip
-    """(median seconds of a training step, FLOPs of one step's forward and backward); with the
-    trainer's cache of frozen outputs where it would build one for ``windows`` training windows
-    (its time per window x ``windows`` / the stage's steps added to each step)."""
+def prepared_step(model, batch, stage: Stage, vertex_stride: int = 1, windows: int = 0):
+    """(one training step of ``stage`` as a function, the seconds of frozen-output caching it
+    carries): the trainer's cache of frozen outputs where it would build one for ``windows``
+    training windows, its time per window x ``windows`` / the stage's steps charged to each step."""
     parameters = set_trainable(model, stage.train)
     optimizer = torch.optim.AdamW(parameters, lr=1e-4)
     batch_size = len(batch["points"])
-    cache, cache_seconds, options = {}, 0.0, {}
+    cache_seconds, options = 0.0, {}
     if cacheable is not None and stage.steps * batch_size >= windows and cacheable(model, stage):
         frozen_outputs(model, FakeWindows(batch), cacheable(model, stage))  # warm-up, as the steps get
         started = time.perf_counter()
@@ -115,17 +115,26 @@ def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int =
         batch = collate(FakeWindows(batch), list(range(batch_size)))
         options = {"cache": cache}
 
-    def forward_backward() -> None:
+    def step(update: bool = True) -> None:
         loss = sum(step_losses(model, batch, stage, LossWeights(), vertex_stride, **options).values())
         optimizer.zero_grad()
         loss.backward()
+        if update:
+            optimizer.step()
 
-    _, flops = count_flops(forward_backward)
+    return step, cache_seconds
+
+
+def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int = 3,
+              windows: int = 0) -> tuple[float, int]:  # fmt: skip
+    """(median seconds of a training step, FLOPs of one step's forward and backward); with the
+    trainer's cache of frozen outputs where it would build one (``prepared_step``)."""
+    step, cache_seconds = prepared_step(model, batch, stage, vertex_stride, windows)
+    _, flops = count_flops(lambda: step(update=False))
     times = []
     for _ in range(repeats + 1):
         start = time.perf_counter()
-        forward_backward()
-        optimizer.step()
+        step()
         times.append(time.perf_counter() - start)
     return sorted(times[1:])[len(times[1:]) // 2] + cache_seconds, flops
 
@@ -147,7 +156,9 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
             batch_size = baseline.batch_size
         else:
             model = build_model("livehps++", model_config(name), body=body)
-            stride, model_stages = train_config(name).vertex_stride, stages
+            # the schedule's vertex loss subset (the paper's config, its own), as the trainer runs it
+            stride = train_config("paper").vertex_stride if name == "paper" else config.vertex_stride
+            model_stages = stages
             batch_size = PAPER_BATCH if name == "paper" else config.batch_size
         batch = fake_batch(body, batch_size)
         rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {},
@@ -225,6 +236,46 @@ def compare(ref: str, schedule: str, models: str, windows: int) -> None:
         print(f"  {name} schedule : {ours:6.1f} vs {theirs:6.1f} windows/s, ratio {ours / theirs:5.2f}")
 
 
+def compare_paths(schedule: str, models: tuple[str, ...], windows: int, pairs: int) -> None:
+    """Each stage's step with this code's two speed paths on and off (``layers.PACK_DISTINCT``: each
+    frame's distinct points once; ``layers.SHORT_KEYS``: short attention as two matmuls), one step
+    of each in turn, ``pairs`` times, in this one process on the same model and batch: medians and
+    their ratio (the machine's swings hit both alike). Off is the computation of the code before
+    them (the same numbers up to rounding)."""
+    from livehps.models import layers
+
+    settings = {"on": (True, layers.SHORT_KEYS), "off": (False, -1)}
+    body = BodyModel()
+    config = train_config(schedule)
+    for name in models:
+        model = build_model("livehps++", model_config(name), body=body)
+        batch = fake_batch(body, PAPER_BATCH if name == "paper" else config.batch_size)
+        stride = train_config("paper").vertex_stride if name == "paper" else config.vertex_stride
+        size = len(batch["points"])
+        print(f"\n{name}: paths on vs off, one step each in turn x {pairs} (medians; ratio = on / off):")
+        total = {"on": 0.0, "off": 0.0}
+        stages = [stage for stage in config.stages if name != "paper" or stage.name == "finetune"]
+        for stage in stages:
+            steps, seconds = {}, {"on": [], "off": []}
+            for label, (pack, short_keys) in settings.items():  # each its own cache, built on its path
+                layers.PACK_DISTINCT, layers.SHORT_KEYS = pack, short_keys
+                steps[label] = prepared_step(model, batch, stage, stride, windows)
+                steps[label][0]()  # warm-up
+            for _ in range(pairs):
+                for label, (pack, short_keys) in settings.items():
+                    layers.PACK_DISTINCT, layers.SHORT_KEYS = pack, short_keys
+                    started = time.perf_counter()
+                    steps[label][0]()
+                    seconds[label].append(time.perf_counter() - started)
+            on, off = (sorted(seconds[label])[pairs // 2] + steps[label][1] for label in ("on", "off"))
+            total["on"], total["off"] = total["on"] + stage.steps * on, total["off"] + stage.steps * off
+            print(f"  {stage.name:9s}: {size / on:6.1f} vs {size / off:6.1f} windows/s, ratio {off / on:5.2f}")
+        layers.PACK_DISTINCT, layers.SHORT_KEYS = settings["on"]
+        count = sum(stage.steps for stage in stages)
+        print(f"  schedule : {size * count / total['on']:6.1f} vs {size * count / total['off']:6.1f} windows/s, "
+              f"ratio {total['off'] / total['on']:5.2f}")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--schedule", default="default-scratch", help="train config whose stages are timed")
@@ -232,7 +283,12 @@ def main() -> None:
     parser.add_argument("--baseline-ref", default="", help="git ref to compare with, side by side")
     parser.add_argument("--json", default="", help="write the figures here (used by --baseline-ref)")
     parser.add_argument("--windows", type=int, default=2324, help="training windows (decides and costs the caching)")
+    parser.add_argument("--paths", type=int, default=0, help="alternate the speed paths on/off this many times")
     args = parser.parse_args()
+    if args.paths:
+        keep_freed_memory()
+        compare_paths(args.schedule, tuple(args.models.split(",")), args.windows, args.paths)
+        return
     figures = measure(args.schedule, tuple(args.models.split(",")), args.windows)
     if args.json:
         Path(args.json).write_text(json.dumps(figures))

@@ -291,7 +291,7 @@ def test_distinct_points_packs_each_frames_distinct_points_once():
 
 
 @pytest.mark.parametrize("training,transforms", [(True, False), (False, False), (True, True)])
-def test_pointnet_on_distinct_points_equals_every_point(training, transforms):
+def test_pointnet_on_distinct_points_equals_every_point(training, transforms, monkeypatch):
     """``PointNet.forward_distinct`` (each frame's per-point layers once per distinct point, the
     batch statistics weighted by the copies) gives what the PointNet gives on every point: per-point
     and pooled features, every parameter's gradient, the running statistics, in training and eval
@@ -311,16 +311,14 @@ def test_pointnet_on_distinct_points_equals_every_point(training, transforms):
             norm.running_mean.normal_()
             norm.running_var.uniform_(0.5, 2.0)
     points = tiled_frames(10, 24)
+    monkeypatch.setattr(layers, "PACK_MIN_ROWS", 0)  # pack however few the points
     results = {}
     for pack in (True, False):
         model = copy.deepcopy(net)
-        old, layers.PACK_DISTINCT = layers.PACK_DISTINCT, pack
-        try:
-            for step in range(2):  # the second step starts from the first's running statistics
-                features, pooled = model(points + step)
-                ((features.sin() * 1.3).sum() + (pooled.cos() * torch.arange(12)).sum()).backward()
-        finally:
-            layers.PACK_DISTINCT = old
+        monkeypatch.setattr(layers, "PACK_DISTINCT", pack)
+        for step in range(2):  # the second step starts from the first's running statistics
+            features, pooled = model(points + step)
+            ((features.sin() * 1.3).sum() + (pooled.cos() * torch.arange(12)).sum()).backward()
         results[pack] = (features, pooled, {k: p.grad for k, p in model.named_parameters()}, model.state_dict())
     (features, pooled, grads, state), (features_0, pooled_0, grads_0, state_0) = results[True], results[False]
     assert torch.allclose(features, features_0, atol=1e-12) and torch.allclose(pooled, pooled_0, atol=1e-12)
@@ -330,7 +328,25 @@ def test_pointnet_on_distinct_points_equals_every_point(training, transforms):
         assert torch.allclose(value.double(), state_0[name].double(), atol=1e-12), name
 
 
-def test_the_network_on_packed_points_computes_what_it_computes_on_every_point(body32):
+def test_pointnet_packs_only_batches_of_enough_points(monkeypatch):
+    """Under ``PACK_MIN_ROWS`` points (a streamed window) the PointNet runs on every point, at or
+    over it on the distinct ones (``forward_distinct``), and never where the points need a gradient."""
+    from livehps.models import layers
+
+    net = layers.PointNet((8, 16), 12).eval()
+    calls = []
+    forward_distinct = net.forward_distinct
+    monkeypatch.setattr(net, "forward_distinct", lambda points: calls.append(len(points)) or forward_distinct(points))
+    monkeypatch.setattr(layers, "PACK_MIN_ROWS", 10 * 24)
+    net(tiled_frames(9, 24).float())
+    assert calls == []
+    net(tiled_frames(10, 24).float())
+    assert calls == [10]
+    net(tiled_frames(10, 24).float().requires_grad_())
+    assert calls == [10]
+
+
+def test_the_network_on_packed_points_computes_what_it_computes_on_every_point(body32, monkeypatch):
     """LiveHPS++ with its PointNets packed (tracker, guidance, the NVP's keys from packed rows)
     gives the same outputs and parameter gradients as on every point, on tiled frames."""
     import copy
@@ -341,15 +357,13 @@ def test_the_network_on_packed_points_computes_what_it_computes_on_every_point(b
     model = build_model("livehps++", small(), body=copy.deepcopy(body32)).double().train()  # the fixture stays float32
     points = tiled_frames(2 * 6, 32).view(2, 6, 32, 3) * 0.3
     loc = torch.randn(2, 6, 3, dtype=torch.float64)
+    monkeypatch.setattr(layers, "PACK_MIN_ROWS", 0)  # pack however few the points
     results = {}
     for pack in (True, False):
         copy_model = copy.deepcopy(model)
-        old, layers.PACK_DISTINCT = layers.PACK_DISTINCT, pack
-        try:
-            out = copy_model(points, loc)
-            (out["smpl_joints"].square().sum() + out["joints_kpo"].sin().sum()).backward()
-        finally:
-            layers.PACK_DISTINCT = old
+        monkeypatch.setattr(layers, "PACK_DISTINCT", pack)
+        out = copy_model(points, loc)
+        (out["smpl_joints"].square().sum() + out["joints_kpo"].sin().sum()).backward()
         results[pack] = (out, {k: p.grad for k, p in copy_model.named_parameters() if p.grad is not None})
     (out, grads), (out_0, grads_0) = results[True], results[False]
     for key in ("joints_tbt", "joints_kpo", "smpl_joints", "rotmat"):

@@ -403,6 +403,9 @@ def transform_rows(rows: torch.Tensor, transforms: torch.Tensor, distinct: Disti
 # the points themselves need a gradient, which would reach one copy only); False: every point,
 # as the paper's code (the same numbers).
 PACK_DISTINCT = True
+# Fewer points than this (one window of 32 x 256: streaming) run unpacked: the sorting and
+# scattering cost about what packing saves there (the segmenter's window 10.6 vs 9.7 ms, 1 thread).
+PACK_MIN_ROWS = 16_384
 
 
 class PointNet(nn.Module):
@@ -423,7 +426,7 @@ class PointNet(nn.Module):
     def forward(self, points: torch.Tensor, packed: bool = False) -> tuple[torch.Tensor | PackedRows, torch.Tensor]:
         """-> per-point features (N, P, C) (``packed``: as ``PackedRows`` where the PointNet packs
         its points, which the caller unpacks where it needs them) and the pooled (N, F)."""
-        if PACK_DISTINCT and not points.requires_grad:
+        if PACK_DISTINCT and not points.requires_grad and points.shape[0] * points.shape[1] >= PACK_MIN_ROWS:
             features, pooled = self.forward_distinct(points)
             return (features if packed else features.full()), pooled
         x = points
