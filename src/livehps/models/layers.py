@@ -470,14 +470,17 @@ class FastAttention(nn.MultiheadAttention):
         embed, heads = self.embed_dim, self.num_heads
         weight, bias = self.in_proj_weight, self.in_proj_bias
         batch, n_query, n_key = query.shape[0], query.shape[1], key.shape[1]
+        # unbind, not indexing, splits the packed projections: its backward stacks the gradients
+        # where indexing's zero-fills the whole projection once per part (NVP cross-attention
+        # forward + backward 256 -> 202 ms at 512 frames, docs/model.md)
         if query is key:  # self-attention: one packed projection
-            qkv = F.linear(query, weight, bias).view(batch, n_query, 3, heads, -1).permute(2, 0, 3, 1, 4)
-            q, k, v = qkv[0], qkv[1], qkv[2]
+            q, k, v = F.linear(query, weight, bias).view(batch, n_query, 3, heads, -1).unbind(2)
+            q, k, v = q.transpose(1, 2), k.transpose(1, 2), v.transpose(1, 2)
         else:
             q_bias, kv_bias = (None, None) if bias is None else (bias[:embed], bias[embed:])
             q = F.linear(query, weight[:embed], q_bias).view(batch, n_query, heads, -1).transpose(1, 2)
-            kv = F.linear(key, weight[embed:], kv_bias).view(batch, n_key, 2, heads, -1).permute(2, 0, 3, 1, 4)
-            k, v = kv[0], kv[1]
+            k, v = F.linear(key, weight[embed:], kv_bias).view(batch, n_key, 2, heads, -1).unbind(2)
+            k, v = k.transpose(1, 2), v.transpose(1, 2)
         attended = attend(q, k, v, self.dropout if self.training else 0.0, is_causal)
         return self.out_proj(attended.transpose(1, 2).reshape(batch, n_query, embed)), None
 
