@@ -836,6 +836,42 @@ def test_layered_clips_take_the_legs_of_one_clip_and_the_arms_of_another(body32)
     assert np.allclose(alone.distances_mm, others.distances_mm) and alone.median_mm > 10.0
 
 
+def test_arm_variants_turn_the_arms_only_within_the_limits_and_stay_out_of_their_parents_group(body32):
+    """``ops.vary_arms``: the collars, shoulders and elbows take smooth seeded offsets inside the
+    generation limits, every other joint and the horizontal path are unchanged, no vertex goes
+    below the floor; the variant belongs to its parent's group, so the leave-one-out never sees it
+    (an unturned variant would cover its parent exactly)."""
+    from livehps.motion import coverage
+    from livehps.motion.catalogue import arm_variants, real_clips
+    from livehps.motion.limits import GENERATION_LIMITS_DEG, clamp_to_limits
+    from livehps.motion.ops import ARM_SPREAD_RAD, mirror, vary_arms
+    from livehps.motion.retarget import lowest_vertex_height
+    from livehps.synth.run import clip_group
+
+    walk = replace(locomotion(0, body32, seconds=4, fps=10.0, gait="walk"), name="walk", source="BVH (walk.bvh)")
+    varied = vary_arms(walk, body32, seed=3)
+    arms = list(ARM_SPREAD_RAD)
+    others = [j for j in range(24) if j not in arms]
+    assert varied.name == "walk~arms3" and varied.source == "arms" and clip_group("walk_mirror~arms3") == "walk"
+    assert np.array_equal(varied.poses[:, others], walk.poses[:, others])
+    assert np.allclose(varied.trans[:, :2], walk.trans[:, :2]) and lowest_vertex_height(varied, body32).min() > -1e-6
+    turned = np.linalg.norm(varied.poses[:, arms] - walk.poses[:, arms], axis=-1)
+    change = varied.poses[:, arms] - walk.poses[:, arms]
+    assert turned.mean() > 0.1  # the arms moved, smoothly: from frame to frame by a fraction of that
+    assert np.linalg.norm(np.diff(change, axis=0), axis=-1).max() < 0.5 * turned.max()
+    assert np.allclose(clamp_to_limits(varied.poses, GENERATION_LIMITS_DEG)[:, arms], varied.poses[:, arms], atol=1e-9)
+    assert np.array_equal(vary_arms(walk, body32, seed=3).poses, varied.poses)
+    assert not np.allclose(vary_arms(walk, body32, seed=4).poses, varied.poses)
+    made = arm_variants([walk, mirror(walk, body32)], 5, body32, seed=1)
+    assert len(made) == 5 and len({c.name for c in made}) == 5 and {clip_group(c.name) for c in made} == {"walk"}
+    assert real_clips([walk, *made]) == [walk]  # variants are not captured clips: never layering parents
+    unturned = vary_arms(walk, body32, seed=5, scale=0.0)
+    assert coverage.coverage([unturned], [walk], body32)[0].distances_mm.max() < 1e-6
+    jog = replace(locomotion(1, body32, seconds=3, fps=10.0, gait="run"), name="jog")
+    (alone,) = coverage.leave_one_out([walk, jog, unturned], ["walk"], body32, clip_group)
+    assert np.allclose(alone.distances_mm, coverage.coverage([jog], [walk], body32)[0].distances_mm)
+
+
 def test_everyday_clips_train_only_and_leave_the_library_split(body32, tmp_path, monkeypatch):
     """Generated clips are cached, always train, and adding them changes no library clip's split."""
     from livehps.motion.catalogue import everyday_clips

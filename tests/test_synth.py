@@ -127,6 +127,20 @@ def test_layered_clips_train_from_training_parents_only(body32):
     assert replaced(tiny_config(layered_clips=3), layered_clips=0) == tiny_config()
 
 
+def test_arm_variants_train_only_from_training_clips(body32):
+    """``arm_variants: N`` adds N training clips with another carriage of the arms, each from a
+    training clip; val, test and ood stay as they were."""
+    from livehps.synth.run import config_splits
+
+    plain = config_splits(tiny_config(), body32)
+    varied = config_splits(tiny_config(arm_variants=4), body32)
+    for split in ("val", "test", "ood"):
+        assert [c.name for c in varied[split]] == [c.name for c in plain[split]]
+    made = [c for c in varied["train"] if c.source == "arms"]
+    assert len(made) == 4 and len(varied["train"]) == len(plain["train"]) + 4
+    assert {clip_group(c.name) for c in made} <= {clip_group(c.name) for c in plain["train"]}
+
+
 def test_shipped_configs_hold_crawl_and_roll_out_of_training():
     for name in ("noisemotion", "clean"):
         config = load_synth_config(name)

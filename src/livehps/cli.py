@@ -235,6 +235,9 @@ def motion_coverage(
         int,
         typer.Option(help="Clips layering one real library clip's upper body over another's legs (ops.layer)."),
     ] = 0,
+    arm_variants: Annotated[
+        int, typer.Option(help="Library clips with another carriage of the arms (ops.vary_arms).")
+    ] = 0,
     leave_one_out: Annotated[
         str,
         typer.Option(
@@ -257,6 +260,7 @@ def motion_coverage(
     from fnmatch import fnmatch
 
     from livehps.motion import coverage
+    from livehps.motion.catalogue import arm_variants as catalogue_arm_variants
     from livehps.motion.catalogue import layered_clips, library_clips, user_clips
     from livehps.synth.run import clip_group, layering_parents
 
@@ -270,6 +274,8 @@ def motion_coverage(
     body = _load_body(body_model)
     shipped = library_clips(body, procedural, 0, clips=list(library or []), n_everyday=everyday,
                             everyday_version=everyday_version)  # fmt: skip
+    if arm_variants:
+        shipped += catalogue_arm_variants(shipped, arm_variants, body)
     if layered:
         shipped += layered_clips(layering_parents(shipped), layered, body, clip_group)
     queries = user_clips(list(clips), body, with_mirrors=False) if clips else []

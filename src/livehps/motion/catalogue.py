@@ -15,7 +15,7 @@ import numpy as np
 from livehps.body import BodyModel
 from livehps.motion import deepmimic, procedural
 from livehps.motion.clip import MotionClip, MotionFileError, load_clip, save_clip
-from livehps.motion.ops import layer, mirror, resample
+from livehps.motion.ops import layer, mirror, resample, vary_arms
 from livehps.motion.retarget import LATEST_IMPORT
 
 MOTION_SUFFIXES = (".bvh", ".npz", ".txt", ".mat")
@@ -131,7 +131,7 @@ def everyday_clips(count: int, body: BodyModel, seed: int = 0, version: int | No
                         lambda s=s: everyday_clip(s, body, version=version)) for s in seeds]  # fmt: skip
 
 
-GENERATED_SOURCES = ("procedural", "blend", "layered")  # not captured: ``real_clips`` leaves them out
+GENERATED_SOURCES = ("procedural", "blend", "layered", "arms")  # not captured: ``real_clips`` leaves them out
 
 
 def real_clips(clips: list[MotionClip]) -> list[MotionClip]:
@@ -159,6 +159,17 @@ def layered_clips(parents: list[MotionClip], count: int, body: BodyModel, group_
         offset = float(rng.uniform(0.0, parents[upper].duration))
         out.append(layer(parents[lower], parents[upper], body, factor, offset))
     return out
+
+
+def arm_variants(parents: list[MotionClip], count: int, body: BodyModel, seed: int = 0) -> list[MotionClip]:
+    """``count`` clips, each a parent drawn (seeded) from ``parents`` with another carriage of the
+    arms (``ops.vary_arms``, a seed of its own). Issue 16's augmentation: the arms of real
+    everyday motion are where the library's coverage falls shortest."""
+    if count and not parents:
+        raise ValueError("arm variants need at least one parent clip")
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(len(parents), size=count) if count else []
+    return [vary_arms(parents[int(pick)], body, seed * 100_003 + index) for index, pick in enumerate(picks)]
 
 
 def library_clips(

@@ -1,16 +1,18 @@
 """Operations on clips: resampling (slerp), mirroring, speed warp, heading, offsets, shapes, blends,
-upper over lower body."""
+upper over lower body, arm variants."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
 from livehps.body.skeleton import MIRROR
 from livehps.motion.clip import MotionClip
+from livehps.motion.limits import clamp_to_limits
 from livehps.motion.retarget import ground, posed_heights
 
 # SMPL joints of the upper body (spine, neck, head, collars, arms, hands): ``layer`` takes them
@@ -141,3 +143,33 @@ def layer(lower: MotionClip, upper: MotionClip, body: BodyModel, speed: float = 
                    source="layered", licence=f"{lower.licence}; {upper.licence}")  # fmt: skip
     clip.trans[:, 2] += np.maximum(-posed_heights(clip, body)[0].min(1), 0.0)
     return clip
+
+
+# ``vary_arms``: the collars, shoulders and elbows and the spread (rad, the offsets' standard
+# deviation) of each one's smooth random offset; an elbow's offset turns mostly about its hinge (y)
+ARM_SPREAD_RAD = {13: 0.15, 14: 0.15, 16: 0.35, 17: 0.35, 18: 0.4, 19: 0.4}
+ELBOWS = (18, 19)
+
+
+def vary_arms(clip: MotionClip, body: BodyModel, seed: int, scale: float = 1.0, period_s: float = 0.8) -> MotionClip:
+    """``clip`` with another carriage of the arms: each collar, shoulder and elbow turned by a
+    smooth random offset (Gaussian noise smoothed over ``period_s`` seconds, ``ARM_SPREAD_RAD`` x
+    ``scale`` standard deviation; an elbow's mostly about its hinge), the arm joints then clamped
+    into the generation limits; every other joint and the path unchanged, but lifted onto the floor
+    where a hand now reaches below it. Named ``<clip>~arms<seed>`` (its parent's group in
+    ``synth.run.clip_group``). Arm poses that no capture holds: real everyday clips' arms are the
+    widest gap of the library's coverage (docs/motion.md)."""
+    rng = np.random.default_rng(seed)
+    sigma = max(1.0, period_s * clip.fps)
+    poses = clip.poses.copy()
+    joints = list(ARM_SPREAD_RAD)
+    for joint, spread in ARM_SPREAD_RAD.items():
+        offset = gaussian_filter1d(rng.normal(size=(clip.n_frames, 3)), sigma, axis=0, mode="wrap")
+        offset *= scale * spread / (offset.std(0, keepdims=True) + 1e-12)
+        if joint in ELBOWS:
+            offset[:, [0, 2]] *= 0.2
+        poses[:, joint] = (Rotation.from_rotvec(poses[:, joint]) * Rotation.from_rotvec(offset)).as_rotvec()
+    poses[:, joints] = clamp_to_limits(poses)[:, joints]
+    varied = replace(clip, poses=poses, trans=clip.trans.copy(), name=f"{clip.name}~arms{seed}", source="arms")
+    varied.trans[:, 2] += np.maximum(-posed_heights(varied, body)[0].min(1), 0.0)
+    return varied

@@ -54,6 +54,8 @@ class SynthConfig:
     everyday_version: int = 5  # what the generator makes of each seed (motion/everyday.VERSIONS); shipped configs: 4
     # clips layering one captured training clip's upper body over another's legs (motion/ops.layer), train only
     layered_clips: int = 0
+    # training clips with another carriage of the arms (motion/ops.vary_arms), train only
+    arm_variants: int = 0
     # clip groups unlike any everyday motion: the ood split (reported apart, never trained on)
     ood_clips: list[str] = field(default_factory=lambda: [
         "deepmimic_backflip", "deepmimic_cartwheel", "deepmimic_crawl", "deepmimic_roll",

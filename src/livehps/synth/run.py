@@ -18,7 +18,7 @@ import numpy as np
 
 from livehps.body import BodyModel
 from livehps.config import to_dict
-from livehps.motion.catalogue import file_digest, layered_clips, library_clips, motion_files, real_clips
+from livehps.motion.catalogue import arm_variants, file_digest, layered_clips, library_clips, motion_files, real_clips
 from livehps.motion.clip import MotionClip
 from livehps.scene.config import SynthConfig
 from livehps.synth.storage import merge_split, part_path, write_part
@@ -57,9 +57,9 @@ def motion_library(config: SynthConfig, body: BodyModel) -> list[MotionClip]:
 
 
 def clip_group(name: str, same_split: list[str] | tuple[str, ...] = ()) -> str:
-    """A clip's source identity: mirrors and speed variants belong with their original, and clips
+    """A clip's source identity: mirrors, speed and arm variants belong with their original, and clips
     matching one ``same_split`` regex with equal captured groups belong together."""
-    base = re.sub(r"(_mirror|_x[0-9.]+)+$", "", name)
+    base = re.sub(r"(_mirror|_x[0-9.]+|~arms[0-9]+)+$", "", name)
     for index, pattern in enumerate(same_split):
         match = re.fullmatch(pattern, base)
         if match:
@@ -119,10 +119,13 @@ def layering_parents(clips: list[MotionClip], ood: list[str] | None = None) -> l
 
 def config_splits(config: SynthConfig, body: BodyModel) -> dict[str, list[MotionClip]]:
     """The clips of every split of ``config`` (the library, split by clip group), and in train
-    ``config.layered_clips`` clips layered from the captured training clips (``layered_clips``)."""
+    ``config.arm_variants`` training clips with another carriage of the arms (``arm_variants``)
+    and ``config.layered_clips`` clips layered from the captured training clips (``layered_clips``)."""
     splits = assign_splits(
         motion_library(config, body), config.split_ratio, config.split_seed, config.ood_clips, config
     )
+    if config.arm_variants:
+        splits["train"] += arm_variants(splits["train"], config.arm_variants, body, config.split_seed)
     if config.layered_clips:
         parents = real_clips(splits["train"])  # the ood groups are never in train
 
