@@ -1,10 +1,12 @@
 """Contact sheet of generated everyday activity (``motion/everyday.py``), or with ``--layered``
 of layered clips (``motion/ops.layer``: DeepMimic and the CMU takes, one's legs under another's
-arms): rows of clips, columns of frames, each body seen three-quarter from the front with the floor
-(z = 0) drawn, so that balance and planted feet can be judged by eye.
+arms), or with ``--arms`` of arm variants of those captured clips (``motion/ops.vary_arms``): rows
+of clips, columns of frames, each body seen three-quarter from the front with the floor (z = 0)
+drawn, so that balance and planted feet can be judged by eye.
 
     .venv/bin/python scripts/everyday_sheet.py [--seeds 0,1,2,3,4,5] [--frames 8] [--out FILE.png]
     .venv/bin/python scripts/everyday_sheet.py --layered [--cmu ../shared/mocap/cmu] --out FILE.png
+    .venv/bin/python scripts/everyday_sheet.py --arms [--cmu ../shared/mocap/cmu] --out FILE.png
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from livehps.body import BodyModel  # noqa: E402
-from livehps.motion.catalogue import layered_clips, library_clips  # noqa: E402
+from livehps.motion.catalogue import arm_variants, layered_clips, library_clips  # noqa: E402
 from livehps.motion.everyday import everyday_clip  # noqa: E402
 from livehps.synth.run import clip_group, layering_parents  # noqa: E402
 from livehps.viz.mesh import draw_mesh  # noqa: E402
@@ -43,13 +45,16 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=8)
     parser.add_argument("--out", type=Path, default=Path("docs/results/everyday_sheet.png"))
     parser.add_argument("--layered", action="store_true", help="layered clips (seeded by the first seed)")
+    parser.add_argument("--arms", action="store_true", help="arm variants of captured clips (seeded by the first seed)")
     parser.add_argument("--cmu", default="../shared/mocap/cmu", help="captured clips layered beside DeepMimic's")
     args = parser.parse_args()
     body = BodyModel()
     seeds = [int(s) for s in args.seeds.split(",")]
-    if args.layered:
+    named = args.layered or args.arms
+    if named:
         parents = layering_parents(library_clips(body, 0, clips=[args.cmu]))
-        clips = layered_clips(parents, len(seeds), body, clip_group, seed=seeds[0])
+        clips = (layered_clips(parents, len(seeds), body, clip_group, seed=seeds[0]) if args.layered
+                 else arm_variants(parents, len(seeds), body, seed=seeds[0]))  # fmt: skip
     else:
         clips = [everyday_clip(seed, body) for seed in seeds]
     figure, axes = plt.subplots(len(seeds), args.frames, figsize=(1.6 * args.frames, 2.6 * len(seeds)), squeeze=False)
@@ -62,8 +67,8 @@ def main() -> None:
             ax.plot([-0.8, 0.8], [0.0, 0.0], color="0.3", linewidth=1.0)
             ax.set_xlim(-0.8, 0.8)
             ax.set_ylim(-0.05, 2.1)
-            label = clip.name if args.layered and column == 0 else f"seed {seeds[row]}" if not args.layered else ""
-            ax.set_title(f"{label} {frame / clip.fps:.1f} s".strip(), fontsize=5 if args.layered else 7)
+            label = clip.name if named and column == 0 else f"seed {seeds[row]}" if not named else ""
+            ax.set_title(f"{label} {frame / clip.fps:.1f} s".strip(), fontsize=5 if named else 7)
     figure.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out, dpi=80)

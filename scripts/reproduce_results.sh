@@ -83,6 +83,8 @@ $L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
 .venv/bin/python bench/kpo.py
 # 7. issue 15/16 figures of the latest session (docs/model.md "Training speed", docs/motion.md):
 .venv/bin/python bench/train.py --models small,paper --baseline-ref 9e4dce9
+.venv/bin/python bench/train.py --models small,paper --paths 9  # distinct points and short attention on/off (2026-12-25)
+.venv/bin/python bench/train.py --models small,paper --baseline-ref 7485cdd
 $L train --config default-scratch --out "$D/runs/livehps_pp_scratch_cmu" --data "$TRAIN" --val "$VAL"  # ~1 h here
 $L motion build --everyday 720 --out "$D/library6h"  # generator version 5: 248,931 frames at 10 Hz, ~9 min
 $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720  # docs/motion.md "Generator version 5"
@@ -95,6 +97,9 @@ $L motion coverage $(for t in 06_04 07_02 06_15 60_04 02_09 60_11 60_01 02_06 61
   echo --clips "../shared/mocap/cmu/${t%%_*}/$t.bvh"; done) --everyday 720 --layered 1000  # layered DeepMimic
 .venv/bin/python scripts/everyday_sheet.py --out docs/results/everyday_sheet.png
 .venv/bin/python scripts/everyday_sheet.py --layered --seeds 5,1,2,3,4,0 --out docs/results/layered_sheet.png
+# arm variants (docs/motion.md "Arm variants"): coverage with 1,000 of them, and their contact sheet
+$L motion coverage --leave-one-out 'deepmimic_*' --everyday 720 --library ../shared/mocap/cmu --arm-variants 1000  # ~5 min
+.venv/bin/python scripts/everyday_sheet.py --arms --seeds 0,1,2,3,4,5 --out docs/results/arm_variants_sheet.png
 # 8. the shipped default of this session (docs/model_card.md part 3, docs/results.md): the data with
 #    120 generated everyday clips (generator version 4, cached after the first build) and the CMU
 #    takes (import version 4), ~10 min; the default schedule continued from part 2 (the previous
