@@ -328,6 +328,20 @@ def test_pointnet_on_distinct_points_equals_every_point(training, transforms, mo
         assert torch.allclose(value.double(), state_0[name].double(), atol=1e-12), name
 
 
+def test_counted_statistics_hold_in_float32_far_from_zero():
+    """The packed rows' batch statistics in float32 match BatchNorm's own kernel on the unpacked
+    rows where the mean is 3,000 spreads from zero (E[z^2] - mean^2 would lose the variance)."""
+    from livehps.models.layers import counted_statistics
+
+    generator = torch.Generator().manual_seed(0)
+    rows = torch.randn(4000, 6, generator=generator) * 0.01 + 30.0
+    counts = torch.randint(1, 5, (4000,), generator=generator).float()
+    mean, var = counted_statistics(rows, counts)
+    unpacked = rows.repeat_interleave(counts.long(), 0)
+    reference_mean, reference_var = torch.batch_norm_update_stats(unpacked, None, None, 0.0)
+    assert torch.allclose(mean, reference_mean, atol=1e-4) and torch.allclose(var, reference_var, rtol=1e-3)
+
+
 def test_pointnet_packs_only_batches_of_enough_points(monkeypatch):
     """Under ``PACK_MIN_ROWS`` points (a streamed window) the PointNet runs on every point, at or
     over it on the distinct ones (``forward_distinct``), and never where the points need a gradient."""

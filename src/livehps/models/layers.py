@@ -226,11 +226,12 @@ def distinct_points(x: torch.Tensor) -> DistinctPoints:
 
 def counted_statistics(z: torch.Tensor, counts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-channel mean and biased variance (C,) of (M, C) rows where row j stands for ``counts[j]``
-    equal rows (two GEMVs and one pass over z)."""
+    equal rows (two GEMVs; the variance of the centred rows, not E[z^2] - mean^2, which cancels
+    in float32 where the mean is large against the spread)."""
     total = counts.sum()
     mean = (counts @ z) / total
-    var = ((counts @ (z * z)) / total - mean * mean).clamp_min_(0.0)
-    return mean, var
+    centred = z - mean
+    return mean, (counts @ (centred * centred)) / total
 
 
 def counted_norm_gradient(z: torch.Tensor, counts: torch.Tensor, grad: torch.Tensor | None, scale: torch.Tensor,
