@@ -85,6 +85,7 @@ $L ablate --out "$D/ablation" --data "$TRAIN" --test "$TEST" --config default \
 .venv/bin/python bench/train.py --models small,paper --baseline-ref 9e4dce9
 .venv/bin/python bench/train.py --models small,paper --paths 9  # distinct points and short attention on/off (2026-12-25)
 .venv/bin/python bench/train.py --models small,paper --baseline-ref 7485cdd
+.venv/bin/python bench/error_budget.py "$D/val64/val.h5"  # where the error is made (docs/model.md)
 $L train --config default-scratch --out "$D/runs/livehps_pp_scratch_cmu" --data "$TRAIN" --val "$VAL"  # ~1 h here
 $L motion build --everyday 720 --out "$D/library6h"  # generator version 5: 248,931 frames at 10 Hz, ~9 min
 $L motion coverage --leave-one-out 'deepmimic_*' --everyday 720  # docs/motion.md "Generator version 5"
