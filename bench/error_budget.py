@@ -4,7 +4,8 @@
 - root-relative joint error (mm) of the tracker's joints, the KPO's, and the SMPL joints that the
   solver's rotations give (the pelvis at the origin, the predicted shape);
 - the same solver given the ground-truth joints instead of the KPO's (an oracle for its input),
-  and each joint's rotation read off the joints by swing alone (``bone_swing``, no learning);
+  and the rotations that the BVH importer's IK reads off the joints (no learning:
+  ``retarget.local_rotations_from_positions``, twists from the knees' and elbows' bend);
 - Ang Err (deg) of each, all frames and without the front/back flipped ones (root > 90 deg),
   per joint, and the share of the arm joints' error that is twist about their own bone.
 
@@ -19,65 +20,30 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from livehps.body.skeleton import PARENTS
+from livehps.body.skeleton import children
 from livehps.capture import load_model
 from livehps.eval.metrics import geodesic_deg
 from livehps.models import frames
 from livehps.models.segmenter import segment_inputs
+from livehps.motion.limits import swing_twist_deg
+from livehps.motion.retarget import local_rotations_from_positions
 from livehps.preprocess import fill_missing_loc
 from livehps.rotations import axis_angle_to_matrix
 from livehps.synth.storage import SynthSplit
 
-CHILDREN = [[c for c, p in enumerate(PARENTS) if p == j] for j in range(24)]
-ARMS = (16, 17, 18, 19)  # shoulders and elbows
+ARMS = (16, 17, 18, 19)  # shoulders and elbows (their one child: the elbow, the wrist)
 
 
-def kabsch(source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """(..., K, 3) -> the rotation (..., 3, 3) minimising |R s - t|^2."""
-    u, _, vh = torch.linalg.svd(target.transpose(-1, -2) @ source)
-    fix = torch.ones_like(u[..., 0])
-    fix[..., 2] = torch.where(torch.linalg.det(u @ vh) < 0, -1.0, 1.0)
-    return (u * fix[..., None, :]) @ vh
-
-
-def swing(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """The smallest rotation (..., 3, 3) turning direction a onto b."""
-    a, b = a / a.norm(dim=-1, keepdim=True).clamp_min(1e-8), b / b.norm(dim=-1, keepdim=True).clamp_min(1e-8)
-    v, c = torch.cross(a, b, dim=-1), (a * b).sum(-1).clamp_min(-0.999)
-    zero = torch.zeros_like(c)
-    cross = torch.stack([zero, -v[..., 2], v[..., 1], v[..., 2], zero, -v[..., 0], -v[..., 1], v[..., 0], zero], -1)
-    cross = cross.reshape(*c.shape, 3, 3)
-    return torch.eye(3, dtype=a.dtype) + cross + cross @ cross / (1 + c)[..., None, None]
-
-
-def bone_swing(joints: torch.Tensor, rest: torch.Tensor) -> torch.Tensor:
-    """(..., 24, 3) pelvis-relative joints -> local rotations (..., 24, 3, 3): each joint turns its
-    rest bone onto the observed one by the smallest rotation (Kabsch where it has several
-    children, the identity at the leaves); twist about a bone is left at the parent's."""
-    glob, local = [None] * 24, [None] * 24
-    eye = torch.eye(3, dtype=joints.dtype).expand(*joints.shape[:-2], 3, 3)
-    for joint in range(24):
-        parent = eye if PARENTS[joint] < 0 else glob[PARENTS[joint]]
-        children = CHILDREN[joint]
-        if not children:
-            rotation = parent
-        elif len(children) == 1:
-            bone = (parent @ (rest[children[0]] - rest[joint])[:, None])[..., 0]
-            rotation = swing(bone, joints[..., children[0], :] - joints[..., joint, :]) @ parent
-        else:
-            source = (rest[children] - rest[joint]) @ parent.transpose(-1, -2)
-            rotation = kabsch(source, joints[..., children, :] - joints[..., joint : joint + 1, :]) @ parent
-        glob[joint], local[joint] = rotation, parent.transpose(-1, -2) @ rotation
-    return torch.stack(local, dim=-3)
-
-
-def twist_deg(pred: np.ndarray, gt: np.ndarray, axes: np.ndarray) -> np.ndarray:
-    """(F, J, 3, 3) global rotations, (J, 3) rest bone directions -> (F, J) the twist angle about
-    each bone of the rotation taking the ground truth to the prediction."""
-    relative = np.einsum("fjba,fjbc->fjac", gt, pred)
-    quat = Rotation.from_matrix(relative.reshape(-1, 3, 3)).as_quat().reshape(*relative.shape[:2], 4)
-    along = np.abs(np.einsum("fjk,jk->fj", quat[..., :3], axes))
-    return np.degrees(2 * np.arctan2(along, np.abs(quat[..., 3])))
+def arm_twist_deg(pred: np.ndarray, gt: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """(F, 24, 3, 3) global rotations -> (F, len(ARMS)) |twist| about each arm bone's rest direction
+    of the rotation taking the ground truth to the prediction (``limits.swing_twist_deg``)."""
+    relative = np.einsum("fjba,fjbc->fjac", gt[:, ARMS], pred[:, ARMS])
+    twists = []
+    for column, joint in enumerate(ARMS):
+        bone = rest[children(joint)[0]] - rest[joint]
+        rotvecs = Rotation.from_matrix(relative[:, column]).as_rotvec()
+        twists.append(np.abs(swing_twist_deg(rotvecs, bone / np.linalg.norm(bone))[1]))
+    return np.stack(twists, axis=1)
 
 
 @torch.no_grad()
@@ -86,12 +52,10 @@ def main() -> None:
     model = load_model(mirror=False)
     body, length = model.body, model.config.window
     split = SynthSplit(sys.argv[1])
-    rest = body.rest_joints(torch.zeros(1, body.n_betas))[0]
-    axes = np.stack([(rest[CHILDREN[j][0]] - rest[j]).numpy() if CHILDREN[j] else np.zeros(3) for j in range(24)])
-    axes = axes / np.maximum(np.linalg.norm(axes, axis=1, keepdims=True), 1e-9)
+    rest = body.rest_joints(torch.zeros(1, body.n_betas))[0].double().numpy()
     joint_error = {"tracker joints": [], "KPO joints": []}
-    solved = {name: ([], [], []) for name in ("solver on KPO joints", "solver on GT joints", "swing of KPO joints",
-                                              "swing of GT joints")}  # fmt: skip
+    solved = {name: ([], [], []) for name in ("solver on KPO joints", "solver on GT joints", "IK of KPO joints",
+                                              "IK of GT joints")}  # fmt: skip
     for sequence in range(split.n_sequences):
         n_frames = split.sequence_length(sequence)
         if n_frames < length:
@@ -120,24 +84,26 @@ def main() -> None:
         gt_in_frame = frames.rotate_points(gt_joints, inputs["to_world"].transpose(1, 2))
         for name, (errors, angles, twists) in solved.items():
             joints = inputs["joints_kpo"] if "KPO" in name else gt_in_frame
-            result = model.solve(joints, inputs["translation_kpo"], inputs["feature"])
-            if name.startswith("swing"):
-                result["rotmat"] = bone_swing(joints - joints[:, :, :1], rest)
-            result = frames.outputs_to_world(result, inputs["to_world"])
+            result = frames.outputs_to_world(model.solve(joints, inputs["translation_kpo"], inputs["feature"]),
+                                             inputs["to_world"])  # fmt: skip
+            if name.startswith("IK"):  # the BVH importer's, from the joints in the world
+                world = (out["joints_kpo"] if "KPO" in name else gt_joints).reshape(windows, 24, 3).double().numpy()
+                local = local_rotations_from_positions({joint: world[:, joint] for joint in range(24)}, rest)
+                result["rotmat"] = torch.as_tensor(local, dtype=torch.float32).view(len(starts), length, 24, 3, 3)
             shape = result["betas"][:, None].expand(-1, length, -1).reshape(windows, -1)
             posed = body(result["rotmat"].reshape(windows, 24, 3, 3), shape, torch.zeros(windows, 3))
             joints = posed.joints.reshape(len(starts), length, 24, 3)
             errors.append(1000 * ((joints - joints[:, :, :1]) - gt_local).norm(dim=-1).mean(-1)[seen])
             rotations = posed.joint_rotations.reshape(len(starts), length, 24, 3, 3).double().numpy()
             angles.append(geodesic_deg(rotations, gt_rotations)[seen])
-            twists.append(twist_deg(rotations[seen], gt_rotations[seen], axes))
+            twists.append(arm_twist_deg(rotations[seen], gt_rotations[seen], rest))
     print(f"{split.path}: root-relative joint error (mm), Ang Err (deg), per joint without the flipped frames")
     for name, errors in joint_error.items():
         print(f"  {name:22s} {float(torch.cat(errors).mean()):6.1f} mm")
     for name, (errors, angles, twists) in solved.items():
         angle, twist = np.concatenate(angles), np.concatenate(twists)
         upright = angle[:, 0] <= 90
-        arms = f"{angle[upright][:, ARMS].mean():.1f} deg, twist {twist[upright][:, ARMS].mean():.1f}"
+        arms = f"{angle[upright][:, ARMS].mean():.1f} deg, twist {twist[upright].mean():.1f}"
         print(f"  {name:22s} {float(torch.cat(errors).mean()):6.1f} mm, Ang Err {angle.mean():5.2f} deg "
               f"({angle[upright].mean():5.2f} unflipped, {1 - upright.mean():.1%} flipped); arms {arms}")  # fmt: skip
         print("    per joint:", " ".join(f"{v:.0f}" for v in angle[upright].mean(0)))
