@@ -139,6 +139,11 @@ def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int =
     return sorted(times[1:])[len(times[1:]) // 2] + cache_seconds, flops
 
 
+def vertex_stride(name: str, schedule) -> int:
+    """The vertex loss's subset as the trainer runs it: the schedule's (the paper's config, its own)."""
+    return train_config("paper").vertex_stride if name == "paper" else schedule.vertex_stride
+
+
 def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
     """Per model and stage: seconds per step, windows/s, GFLOP per window, GFLOP/s, utilisation."""
     if keep_freed_memory is not None:
@@ -156,8 +161,7 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
             batch_size = baseline.batch_size
         else:
             model = build_model("livehps++", model_config(name), body=body)
-            # the schedule's vertex loss subset (the paper's config, its own), as the trainer runs it
-            stride = train_config("paper").vertex_stride if name == "paper" else config.vertex_stride
+            stride = vertex_stride(name, config)
             model_stages = stages
             batch_size = PAPER_BATCH if name == "paper" else config.batch_size
         batch = fake_batch(body, batch_size)
@@ -250,7 +254,7 @@ def compare_paths(schedule: str, models: tuple[str, ...], windows: int, pairs: i
     for name in models:
         model = build_model("livehps++", model_config(name), body=body)
         batch = fake_batch(body, PAPER_BATCH if name == "paper" else config.batch_size)
-        stride = train_config("paper").vertex_stride if name == "paper" else config.vertex_stride
+        stride = vertex_stride(name, config)
         size = len(batch["points"])
         print(f"\n{name}: paths on vs off, one step each in turn x {pairs} (medians; ratio = on / off):")
         total = {"on": 0.0, "off": 0.0}
