@@ -12,7 +12,8 @@ many distinct points as the training windows do (``NETWORK_DISTINCT``), tiled to
 ``PYTHONPATH``), alternating the two twice, and prints each stage's speed ratio (ours / theirs):
 this machine's speed swings between runs, a ratio measured side by side does not. Code from before
 a feature runs without it (this script asks for what it finds). ``--paths N``: this code's speed
-paths on and off (``compare_paths``), alternated N times in one process, a steadier ratio.
+paths on and off (``compare_paths``; ``--switch pack,short,keys`` picks which, ``SPEED_PATHS``),
+alternated N times in one process, a steadier ratio.
 
     .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5]
 """
@@ -20,6 +21,7 @@ paths on and off (``compare_paths``), alternated N times in one process, a stead
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import resource
@@ -240,15 +242,40 @@ def compare(ref: str, schedule: str, models: str, windows: int) -> None:
         print(f"  {name} schedule : {ours:6.1f} vs {theirs:6.1f} windows/s, ratio {ours / theirs:5.2f}")
 
 
-def compare_paths(schedule: str, models: tuple[str, ...], windows: int, pairs: int) -> None:
-    """Each stage's step with this code's two speed paths on and off (``layers.PACK_DISTINCT``: each
-    frame's distinct points once; ``layers.SHORT_KEYS``: short attention as two matmuls), one step
-    of each in turn, ``pairs`` times, in this one process on the same model and batch: medians and
-    their ratio (the machine's swings hit both alike). Off is the computation of the code before
-    them (the same numbers up to rounding)."""
-    from livehps.models import layers
+# The speed paths that ``--paths`` turns off, by name: (module, attribute, its value when off).
+# Off is the computation of the code before each (the same numbers up to rounding).
+SPEED_PATHS = {
+    "pack": ("livehps.models.layers", "PACK_DISTINCT", False),  # each frame's distinct points once
+    "short": ("livehps.models.layers", "SHORT_KEYS", -1),  # short attention as two matmuls
+    "keys": ("livehps.models.livehps_pp", "VelocityPredictor.distinct_keys", False),  # NVP over distinct keys
+}
 
-    settings = {"on": (True, layers.SHORT_KEYS), "off": (False, -1)}
+
+def _path_owner(name: str) -> tuple[object, str]:
+    """The object that holds speed path ``name``'s switch, and the switch's attribute name."""
+    module_name, attribute, _ = SPEED_PATHS[name]
+    owner: object = importlib.import_module(module_name)
+    *parents, leaf = attribute.split(".")
+    for parent in parents:
+        owner = getattr(owner, parent)
+    return owner, leaf
+
+
+def set_paths(values: dict[str, object]) -> None:
+    for name, value in values.items():
+        setattr(*_path_owner(name), value)
+
+
+def current_paths(names: tuple[str, ...]) -> dict[str, object]:
+    return {name: getattr(*_path_owner(name)) for name in names}
+
+
+def compare_paths(schedule: str, models: tuple[str, ...], windows: int, pairs: int,
+                  names: tuple[str, ...] = tuple(SPEED_PATHS)) -> None:  # fmt: skip
+    """Each stage's step with the speed paths ``names`` (``SPEED_PATHS``) on and off, one step of
+    each in turn, ``pairs`` times, in this one process on the same model and batch: medians and
+    their ratio (the machine's swings hit both alike)."""
+    settings = {"on": current_paths(names), "off": {name: SPEED_PATHS[name][2] for name in names}}
     body = BodyModel()
     config = train_config(schedule)
     for name in models:
@@ -256,25 +283,25 @@ def compare_paths(schedule: str, models: tuple[str, ...], windows: int, pairs: i
         batch = fake_batch(body, PAPER_BATCH if name == "paper" else config.batch_size)
         stride = vertex_stride(name, config)
         size = len(batch["points"])
-        print(f"\n{name}: paths on vs off, one step each in turn x {pairs} (medians; ratio = on / off):")
+        print(f"\n{name}: paths {','.join(names)} on vs off, one step each in turn x {pairs} (medians; on / off):")
         total = {"on": 0.0, "off": 0.0}
         stages = [stage for stage in config.stages if name != "paper" or stage.name == "finetune"]
         for stage in stages:
             steps, seconds = {}, {"on": [], "off": []}
-            for label, (pack, short_keys) in settings.items():  # each its own cache, built on its path
-                layers.PACK_DISTINCT, layers.SHORT_KEYS = pack, short_keys
+            for label, values in settings.items():  # each its own cache, built on its path
+                set_paths(values)
                 steps[label] = prepared_step(model, batch, stage, stride, windows)
                 steps[label][0]()  # warm-up
             for _ in range(pairs):
-                for label, (pack, short_keys) in settings.items():
-                    layers.PACK_DISTINCT, layers.SHORT_KEYS = pack, short_keys
+                for label, values in settings.items():
+                    set_paths(values)
                     started = time.perf_counter()
                     steps[label][0]()
                     seconds[label].append(time.perf_counter() - started)
             on, off = (sorted(seconds[label])[pairs // 2] + steps[label][1] for label in ("on", "off"))
             total["on"], total["off"] = total["on"] + stage.steps * on, total["off"] + stage.steps * off
             print(f"  {stage.name:9s}: {size / on:6.1f} vs {size / off:6.1f} windows/s, ratio {off / on:5.2f}")
-        layers.PACK_DISTINCT, layers.SHORT_KEYS = settings["on"]
+        set_paths(settings["on"])
         count = sum(stage.steps for stage in stages)
         print(f"  schedule : {size * count / total['on']:6.1f} vs {size * count / total['off']:6.1f} windows/s, "
               f"ratio {total['off'] / total['on']:5.2f}")  # fmt: skip
@@ -288,10 +315,12 @@ def main() -> None:
     parser.add_argument("--json", default="", help="write the figures here (used by --baseline-ref)")
     parser.add_argument("--windows", type=int, default=2324, help="training windows (decides and costs the caching)")
     parser.add_argument("--paths", type=int, default=0, help="alternate the speed paths on/off this many times")
+    parser.add_argument("--switch", default=",".join(SPEED_PATHS), help="which speed paths --paths turns off")
     args = parser.parse_args()
     if args.paths:
         keep_freed_memory()
-        compare_paths(args.schedule, tuple(args.models.split(",")), args.windows, args.paths)
+        compare_paths(args.schedule, tuple(args.models.split(",")), args.windows, args.paths,
+                      tuple(args.switch.split(",")))  # fmt: skip
         return
     figures = measure(args.schedule, tuple(args.models.split(",")), args.windows)
     if args.json:

@@ -1053,6 +1053,42 @@ def test_fast_attention_matches_pytorch_attention():
     assert not torch.allclose(masked, fast(query, keys, keys, need_weights=False)[0], atol=1e-3)
 
 
+def test_attention_over_distinct_keys_equals_attention_over_every_copy():
+    """``FastAttention.forward_distinct``: each frame's distinct keys once, log(copies) on their
+    logits, frames batched by count in ``KEY_BUCKET`` steps, gives the attention over every tiled
+    copy: outputs and the gradients of the queries, the keys and the projections (frames of 1 to
+    all 96 points distinct, in several buckets, out of order)."""
+    from livehps.models.layers import KEY_BUCKET, distinct_points, fast_attention
+
+    torch.manual_seed(0)
+    n_points, counts = 96, torch.tensor([96, 1, 40, KEY_BUCKET, KEY_BUCKET + 1, 7, 64, 3])
+    base = torch.randn(len(counts), n_points, 3, dtype=torch.float64)
+    frames = torch.gather(base, 1, (torch.arange(n_points) % counts[:, None])[..., None].expand(-1, -1, 3))
+    distinct = distinct_points(frames)
+    assert torch.equal(torch.bincount(distinct.frame), counts)
+    attention = fast_attention(torch.nn.Sequential(torch.nn.MultiheadAttention(16, 4, batch_first=True)))[0].double()
+    embed = torch.nn.Linear(3, 16).double()
+    queries = torch.randn(len(counts), 5, 16, dtype=torch.float64, requires_grad=True)
+    results = []
+    for packed in (True, False):
+        attention.zero_grad(), embed.zero_grad()
+        queries.grad = None
+        key_rows = embed(frames.reshape(-1, 3).index_select(0, distinct.index))
+        if packed:
+            out = attention.forward_distinct(queries, key_rows, distinct)
+        else:
+            keys = key_rows.index_select(0, distinct.inverse).view(len(counts), n_points, 16)
+            out = attention(queries, keys, keys, need_weights=False)[0]
+        (out * torch.arange(16.0, dtype=torch.float64)).sin().sum().backward()
+        grads = [queries.grad, embed.weight.grad, attention.in_proj_weight.grad, attention.out_proj.weight.grad]
+        results.append((out.detach(), [grad.clone() for grad in grads]))
+    (out, grads), (out_all, grads_all) = results
+    assert torch.allclose(out, out_all, atol=1e-12)
+    for grad, grad_all in zip(grads, grads_all, strict=True):
+        assert torch.allclose(grad, grad_all, atol=1e-11)
+    assert (out[1] - out_all[0]).abs().max() > 1e-3  # the frames are not alike: order matters
+
+
 FAULTS = """
 import resource, sys, torch
 from livehps.models.layers import PointNet

@@ -485,6 +485,47 @@ class FastAttention(nn.MultiheadAttention):
         attended = attend(q, k, v, self.dropout if self.training else 0.0, is_causal)
         return self.out_proj(attended.transpose(1, 2).reshape(batch, n_query, embed)), None
 
+    def forward_distinct(self, query: torch.Tensor, key_rows: torch.Tensor, distinct: DistinctPoints) -> torch.Tensor:
+        """Cross-attention of (N, Lq, E) queries, one set per frame, over that frame's keys given once
+        per distinct point: ``key_rows`` (M, E) are the keys (and values) of ``distinct``'s rows.
+        The same as ``forward(query, keys, keys)`` over every copy: a point's c copies are one key
+        with log c added to its logits. Frames are batched by their distinct count rounded up to
+        ``KEY_BUCKET`` (padding masked), so a frame of 40 distinct points of 256 costs 64 keys.
+        Returns (N, Lq, E)."""
+        if self.dropout > 0.0 and self.training:
+            raise ValueError("forward_distinct: attention dropout would drop one key for all its copies")
+        embed, heads, n_query = self.embed_dim, self.num_heads, query.shape[1]
+        weight, bias = self.in_proj_weight, self.in_proj_bias
+        q_bias, kv_bias = (None, None) if bias is None else (bias[:embed], bias[embed:])
+        q = F.linear(query, weight[:embed], q_bias)
+        kv = F.linear(key_rows, weight[embed:], kv_bias)  # once per distinct point
+        n_frames = query.shape[0]
+        per_frame = torch.bincount(distinct.frame, minlength=n_frames)
+        start = torch.cumsum(per_frame, 0) - per_frame  # a frame's rows are contiguous, frame by frame
+        width = (per_frame + KEY_BUCKET - 1) // KEY_BUCKET * KEY_BUCKET
+        log_counts = distinct.counts.log()
+        attended, frames_in_order = [], []
+        for bucket in torch.unique(width).tolist():
+            frames = torch.nonzero(width == bucket).squeeze(1)
+            slot = torch.arange(bucket, device=query.device)
+            valid = slot < per_frame[frames, None]
+            rows = torch.where(valid, start[frames, None] + slot, 0)  # (Ng, bucket)
+            k, v = kv.index_select(0, rows.reshape(-1)).view(len(frames), bucket, 2, heads, -1).unbind(2)
+            logit_bias = torch.where(valid, log_counts[rows], float("-inf"))[:, None, None, :]
+            q_frames = q.index_select(0, frames).view(len(frames), n_query, heads, -1).transpose(1, 2)
+            scores = (q_frames * q_frames.shape[-1] ** -0.5) @ k.permute(0, 2, 3, 1) + logit_bias
+            out = torch.softmax(scores, dim=-1) @ v.transpose(1, 2)  # (Ng, H, Lq, E / H)
+            attended.append(out.transpose(1, 2).reshape(len(frames), n_query, embed))
+            frames_in_order.append(frames)
+        order = torch.cat(frames_in_order)
+        back = torch.empty_like(order)
+        back[order] = torch.arange(n_frames, device=order.device)
+        return self.out_proj(torch.cat(attended).index_select(0, back))
+
+
+# ``FastAttention.forward_distinct`` pads each frame's distinct keys to a multiple of this many
+KEY_BUCKET = 32
+
 
 # At most this many keys, attention runs as two matmuls and a softmax: on CPU, PyTorch's flash
 # kernel tiles for long sequences and is 2-4x slower on the solver's 24 joints and 32 frames

@@ -29,6 +29,9 @@ class VelocityPredictor(nn.Module):
     """NVP (Sec. 3.3): each joint and the translation query their frame's points by cross-attention,
     a temporal transformer per token follows, and a head gives K(n, t) = J(n, t+1) - J(n, t)."""
 
+    # on packed points, attend over each frame's distinct points once (``FastAttention.forward_distinct``)
+    distinct_keys = True
+
     def __init__(self, config: ModelConfig, point_dim: int):
         super().__init__()
         d = config.attention_dim
@@ -59,11 +62,14 @@ class VelocityPredictor(nn.Module):
             coordinates = coordinates.index_select(0, point_features.distinct.index)
         keys = linear(rows, weight[:, 3:], self.key.bias)
         keys = keys.addmm_(coordinates, weight[:, :3].T)  # in place: the 3 coordinates' share
-        if packed:
-            keys = keys.index_select(0, point_features.distinct.inverse)
         queries = queries.reshape(batch * length, tokens, -1)
-        keys = keys.view(batch * length, n_points, -1)
-        attended, _ = self.cross(queries, keys, keys, need_weights=False)
+        if packed and self.distinct_keys:
+            attended = self.cross.forward_distinct(queries, keys, point_features.distinct)
+        else:
+            if packed:
+                keys = keys.index_select(0, point_features.distinct.inverse)
+            keys = keys.view(batch * length, n_points, -1)
+            attended, _ = self.cross(queries, keys, keys, need_weights=False)
         attended = (
             (queries + attended).view(batch, length, tokens, -1).transpose(1, 2).reshape(batch * tokens, length, -1)
         )
