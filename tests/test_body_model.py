@@ -226,3 +226,38 @@ def test_skinning_is_each_vertexs_weighted_sum_of_joint_transforms(body):
         moved = torch.einsum("jab,vjb->vja", out.joint_rotations[frame], relative) + out.joints[frame][None]
         expected = (body.weights[ids][..., None] * moved).sum(1)
         torch.testing.assert_close(out.vertices[frame], expected, atol=1e-10, rtol=0)
+
+
+def test_skinning_backward_equals_autograd_over_the_formula(body):
+    """``_BlendSkinning``'s written-out backward gives autograd's gradients of the vertex-by-vertex
+    formula sum_j w_vj (R_j x_v + t_j), for the joint transforms and the rest vertices (random
+    weights: every joint blended into every vertex), and the body's pose and shape gradients with
+    it on are those with it off."""
+    from livehps.body import model
+
+    generator = torch.Generator().manual_seed(5)
+    weights = torch.rand(9, 4, generator=generator, dtype=torch.float64)
+    transforms = torch.randn(3, 4, 3, 4, generator=generator, dtype=torch.float64, requires_grad=True)
+    rest = torch.randn(3, 9, 3, generator=generator, dtype=torch.float64, requires_grad=True)
+    upstream = torch.randn(3, 9, 3, generator=generator, dtype=torch.float64)
+    skinned = model.blend_skinning(weights, transforms, rest)
+    formula = torch.einsum("vj,bjac,bvc->bva", weights, transforms[..., :3], rest) + torch.einsum(
+        "vj,bja->bva", weights, transforms[..., 3]
+    )
+    torch.testing.assert_close(skinned, formula, atol=1e-12, rtol=0)
+    ours = torch.autograd.grad((skinned * upstream).sum(), [transforms, rest])
+    theirs = torch.autograd.grad((formula * upstream).sum(), [transforms, rest])
+    for grad, expected in zip(ours, theirs, strict=True):
+        torch.testing.assert_close(grad, expected, atol=1e-12, rtol=0)
+    pose = (0.3 * torch.randn(4, 24, 3, generator=generator, dtype=torch.float64)).requires_grad_()
+    betas = torch.randn(4, 10, generator=generator, dtype=torch.float64, requires_grad=True)
+    grads = {}
+    for written_out in (True, False):
+        model.SKINNING_BACKWARD = written_out
+        try:
+            out = body(pose, betas, vertex_ids=torch.arange(0, body.n_vertices, 3))
+            grads[written_out] = torch.autograd.grad(out.vertices.sin().sum(), [pose, betas])
+        finally:
+            model.SKINNING_BACKWARD = True
+    for grad, expected in zip(grads[True], grads[False], strict=True):
+        torch.testing.assert_close(grad, expected, atol=1e-10, rtol=1e-10)

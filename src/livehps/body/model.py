@@ -35,6 +35,61 @@ class BodyOutput:
     rest_joints: torch.Tensor
 
 
+def _blend(weights: torch.Tensor, transforms: torch.Tensor, vertices: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """(blended (V, 3, 4, B) per-vertex transforms, rest (V, 3, B) vertices, skinned (B, V, 3)):
+    one (V, J) x (J, 12 B) GEMM blends the whole batch's transforms, then each is applied to
+    (x, y, z, 1) elementwise. The frames are the innermost axis throughout: elementwise products
+    over (3, 4) blocks or (3, 1) x (1, 4) batched matrix products ran 2-4x slower on CPU (forward
+    + backward at 512 frames x 862 vertices: 25 vs 45 ms, docs/model.md)."""
+    batch, n_joints = transforms.shape[:2]
+    blended = (weights @ transforms.permute(1, 2, 3, 0).reshape(n_joints, 12 * batch)).view(-1, 3, 4, batch)
+    rest = vertices.permute(1, 2, 0).contiguous()  # (V, 3, B)
+    skinned = blended[:, :, 3].clone()
+    for axis in range(3):
+        skinned.addcmul_(blended[:, :, axis], rest[:, None, axis])
+    return blended, rest, skinned.permute(2, 0, 1).contiguous()
+
+
+class _BlendSkinning(torch.autograd.Function):
+    """``_blend``'s skinned vertices with the backward in the same frames-innermost layout (autograd
+    over the strided views was slower); the same numbers as autograd (tested)."""
+
+    @staticmethod
+    def forward(ctx, weights, transforms, vertices):  # noqa: ANN001, ANN205
+        blended, rest, skinned = _blend(weights, transforms, vertices)
+        ctx.save_for_backward(weights, blended, rest)
+        return skinned
+
+    @staticmethod
+    def backward(ctx, grad_skinned):  # noqa: ANN001, ANN205
+        weights, blended, rest = ctx.saved_tensors
+        n_vertices, n_joints, batch = weights.shape[0], weights.shape[1], rest.shape[2]
+        grad = grad_skinned.permute(1, 2, 0).contiguous()  # (V, 3, B)
+        grad_transforms = grad_vertices = None
+        if ctx.needs_input_grad[1]:  # the outer products grad x (x, y, z, 1), blended back to the joints
+            outer = grad.new_empty(n_vertices, 3, 4, batch)
+            outer[:, :, 3] = grad
+            torch.mul(grad[:, :, None], rest[:, None], out=outer[:, :, :3])
+            grad_transforms = (weights.T @ outer.view(n_vertices, 12 * batch)).view(n_joints, 3, 4, batch)
+            grad_transforms = grad_transforms.permute(3, 0, 1, 2)
+        if ctx.needs_input_grad[2]:
+            grad_vertices = (blended[:, :, :3] * grad[:, :, None]).sum(1).permute(2, 0, 1)
+        return None, grad_transforms, grad_vertices
+
+
+# training runs ``_BlendSkinning``'s written-out backward (False: autograd over ``_blend``)
+SKINNING_BACKWARD = True
+
+
+def blend_skinning(weights: torch.Tensor, transforms: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
+    """Linear blend skinning: (V, J) weights, (B, J, 3, 4) joint transforms [R | t] relative to the
+    rest pose, (B, V, 3) rest-posed vertices -> (B, V, 3) posed vertices (metres)."""
+    needs_grad = torch.is_grad_enabled() and (transforms.requires_grad or vertices.requires_grad)
+    if SKINNING_BACKWARD and needs_grad and not weights.requires_grad:
+        return _BlendSkinning.apply(weights, transforms, vertices)
+    return _blend(weights, transforms, vertices)[2]
+
+
 class BodyModel(nn.Module):
     """Batched, differentiable SMPL-format body model (float32/float64, CPU/CUDA)."""
 
@@ -151,12 +206,7 @@ class BodyModel(nn.Module):
         # rigid transform of each joint relative to the rest pose: x -> R x + (J_posed - R J_rest)
         offsets = joints - (global_rotations @ rest_joints.unsqueeze(-1)).squeeze(-1)
         transforms = torch.cat([global_rotations, offsets.unsqueeze(-1)], dim=-1)  # (B, J, 3, 4)
-        # one (V, J) x (J, B * 12) GEMM blends the whole batch's transforms (vertex-major), each applied
-        # to (x, y, z, 1): forward + backward 1.8x faster than B small GEMMs and a sliced 3 x 3 product
-        blended = (weights @ transforms.permute(1, 0, 2, 3).reshape(self.n_joints, batch * 12)).view(-1, 3, 4)
-        homogeneous = torch.cat([vertices, vertices.new_ones(vertices.shape[:-1] + (1,))], dim=-1)
-        homogeneous = homogeneous.transpose(0, 1).reshape(-1, 4, 1)  # (V * B, 4, 1)
-        vertices = (blended @ homogeneous).view(-1, batch, 3).transpose(0, 1).contiguous()
+        vertices = blend_skinning(weights, transforms, vertices)
         if transl is not None:
             transl = transl.to(dtype)
             vertices = vertices + transl[:, None]
