@@ -1055,13 +1055,13 @@ def test_fast_attention_matches_pytorch_attention():
 
 def test_attention_over_distinct_keys_equals_attention_over_every_copy():
     """``FastAttention.forward_distinct``: each frame's distinct keys once, log(copies) on their
-    logits, frames batched by count in ``KEY_BUCKET`` steps, gives the attention over every tiled
+    logits, frames batched by count in ``FRAME_BUCKET`` steps, gives the attention over every tiled
     copy: outputs and the gradients of the queries, the keys and the projections (frames of 1 to
     all 96 points distinct, in several buckets, out of order)."""
-    from livehps.models.layers import KEY_BUCKET, distinct_points, fast_attention
+    from livehps.models.layers import FRAME_BUCKET, distinct_points, fast_attention
 
     torch.manual_seed(0)
-    n_points, counts = 96, torch.tensor([96, 1, 40, KEY_BUCKET, KEY_BUCKET + 1, 7, 64, 3])
+    n_points, counts = 96, torch.tensor([96, 1, 40, FRAME_BUCKET, FRAME_BUCKET + 1, 7, 64, 3])
     base = torch.randn(len(counts), n_points, 3, dtype=torch.float64)
     frames = torch.gather(base, 1, (torch.arange(n_points) % counts[:, None])[..., None].expand(-1, -1, 3))
     distinct = distinct_points(frames)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import torch
 import torch.nn.functional as F
@@ -181,6 +182,37 @@ class DistinctPoints:
     inverse: torch.Tensor
     n_frames: int
 
+    @cached_property
+    def buckets(self) -> list[FrameBucket]:
+        """The frames grouped by their distinct count rounded up to ``FRAME_BUCKET``, each group's
+        rows padded to that width (a frame's rows are contiguous, frame by frame)."""
+        per_frame = torch.bincount(self.frame, minlength=self.n_frames)
+        start = torch.cumsum(per_frame, 0) - per_frame
+        width = (per_frame + FRAME_BUCKET - 1) // FRAME_BUCKET * FRAME_BUCKET
+        buckets = []
+        for bucket in torch.unique(width).tolist():
+            frames = torch.nonzero(width == bucket).squeeze(1)
+            slot = torch.arange(bucket, device=self.frame.device)
+            valid = slot < per_frame[frames, None]
+            rows = torch.where(valid, start[frames, None] + slot, start[frames, None])
+            buckets.append(FrameBucket(frames, rows, valid))
+        return buckets
+
+
+# frames are batched by distinct count in steps of this many rows (``DistinctPoints.buckets``)
+FRAME_BUCKET = 32
+
+
+@dataclass(frozen=True)
+class FrameBucket:
+    """Frames of about one distinct count: ``frames`` (G,), ``rows`` (G, W) the packed row in each
+    slot (a padding slot repeats the frame's first row), ``valid`` (G, W) the slots that are not
+    padding."""
+
+    frames: torch.Tensor
+    rows: torch.Tensor
+    valid: torch.Tensor
+
 
 @dataclass(frozen=True)
 class PackedRows:
@@ -297,23 +329,24 @@ def counted_pointwise(layers: nn.Sequential, rows: torch.Tensor, counts: torch.T
     return rows
 
 
-def segment_extremes(rows: torch.Tensor, frame: torch.Tensor, n_frames: int,
+def segment_extremes(rows: torch.Tensor, distinct: DistinctPoints,
                      upward: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
-    """(M, C) rows of ``frame`` (M,) -> each frame's max per channel (n_frames, C) (the min in the
-    channels where ``upward`` is False) and the row it was taken from (the first of equal ones,
-    as ``max`` picks)."""
+    """(M, C) packed rows of ``distinct`` -> each frame's max per channel (n_frames, C) (the min in
+    the channels where ``upward`` is False) and the row it was taken from (the first of equal ones,
+    as ``max`` picks). One ``max`` over each bucket of frames padded with their own first row
+    (``DistinctPoints.buckets``): 3x faster on CPU than scattering into the frames."""
     with torch.no_grad():
-        index = frame[:, None].expand_as(rows)
-        extremes = rows.new_full((n_frames, rows.shape[1]), float("-inf"))
-        extremes.scatter_reduce_(0, index, rows, "amax", include_self=True)
-        if upward is not None and not bool(upward.all()):
-            lows = rows.new_full(extremes.shape, float("inf")).scatter_reduce_(0, index, rows, "amin")
-            extremes = torch.where(upward, extremes, lows)
-        row_ids = torch.arange(len(rows), device=rows.device, dtype=torch.int32)[:, None].expand_as(rows)
-        candidates = torch.where(rows == extremes.index_select(0, frame), row_ids, len(rows))
-        selected = torch.full_like(extremes, len(rows), dtype=torch.int32)
-        selected.scatter_reduce_(0, index, candidates, "amin", include_self=True)
-    return extremes, selected.long()
+        sign = None if upward is None or bool(upward.all()) else torch.where(upward, 1.0, -1.0).to(rows.dtype)
+        extremes = rows.new_empty(distinct.n_frames, rows.shape[1])
+        selected = torch.empty(extremes.shape, dtype=torch.long, device=rows.device)
+        for bucket in distinct.buckets:
+            block = rows.index_select(0, bucket.rows.reshape(-1)).view(*bucket.rows.shape, -1)
+            if sign is not None:  # the min as minus the max of minus: exact
+                block.mul_(sign)
+            values, slot = block.max(dim=1)
+            extremes[bucket.frames] = values if sign is None else values * sign
+            selected[bucket.frames] = torch.gather(bucket.rows, 1, slot)
+    return extremes, selected
 
 
 class _CountedPooledBatchNorm(torch.autograd.Function):
@@ -322,11 +355,12 @@ class _CountedPooledBatchNorm(torch.autograd.Function):
     unpacked points; the normalised rows are never written."""
 
     @staticmethod
-    def forward(ctx, z, counts, frame, n_frames, weight, bias, eps):  # noqa: ANN001, ANN205
+    def forward(ctx, z, distinct, weight, bias, eps):  # noqa: ANN001, ANN205
+        counts = distinct.counts
         mean, var = counted_statistics(z, counts)
         rstd = torch.rsqrt(var + eps)
         scale = weight * rstd
-        extremes, selected = segment_extremes(z, frame, n_frames, scale >= 0)
+        extremes, selected = segment_extremes(z, distinct, scale >= 0)
         ctx.save_for_backward(z, counts, weight, mean, rstd, extremes, selected)
         ctx.mark_non_differentiable(mean, var)
         return (extremes - mean) * scale + bias, mean, var
@@ -341,7 +375,7 @@ class _CountedPooledBatchNorm(torch.autograd.Function):
             scale = weight * rstd
             grad_z = counted_norm_gradient(z, counts, None, scale, mean, rstd, grad_bias, grad_weight)
             grad_z.scatter_add_(0, selected, grad * scale)
-        return grad_z, None, None, None, grad_weight, grad_bias, None
+        return grad_z, None, grad_weight, grad_bias, None
 
 
 def counted_pooled(layers: nn.Sequential, rows: torch.Tensor, distinct: DistinctPoints) -> torch.Tensor:
@@ -351,12 +385,10 @@ def counted_pooled(layers: nn.Sequential, rows: torch.Tensor, distinct: Distinct
     if not (layers.training and len(layers) == 2 and isinstance(linear_layer, nn.Linear) and batch_norm):
         out = apply_pointwise(layers, rows)
         if torch.is_grad_enabled() and out.requires_grad:  # the gradient to the selected rows, as max gives it
-            return torch.gather(out, 0, segment_extremes(out, distinct.frame, distinct.n_frames)[1])
-        index = distinct.frame[:, None].expand_as(out)
-        return out.new_full((distinct.n_frames, out.shape[1]), float("-inf")).scatter_reduce_(0, index, out, "amax")
+            return torch.gather(out, 0, segment_extremes(out, distinct)[1])
+        return segment_extremes(out, distinct)[0]
     z = F.linear(rows, linear_layer.weight, linear_layer.bias)
-    pooled, mean, var = _CountedPooledBatchNorm.apply(z, distinct.counts, distinct.frame, distinct.n_frames,
-                                                      norm.weight, norm.bias, norm.eps)  # fmt: skip
+    pooled, mean, var = _CountedPooledBatchNorm.apply(z, distinct, norm.weight, norm.bias, norm.eps)
     update_running_statistics(norm, mean, var, int(distinct.counts.sum().round()))
     return pooled
 
@@ -388,7 +420,7 @@ class TNet(nn.Module):
     def forward_distinct(self, rows: torch.Tensor, distinct: DistinctPoints) -> torch.Tensor:
         """``forward`` on packed (M, k) rows -> (n_frames, k, k)."""
         features = counted_pointwise(self.features, rows, distinct.counts)
-        pooled = torch.gather(features, 0, segment_extremes(features, distinct.frame, distinct.n_frames)[1])
+        pooled = torch.gather(features, 0, segment_extremes(features, distinct)[1])
         transform = self.head(pooled).view(-1, self.k, self.k)
         return transform + torch.eye(self.k, device=rows.device, dtype=transform.dtype)
 
@@ -489,8 +521,8 @@ class FastAttention(nn.MultiheadAttention):
         """Cross-attention of (N, Lq, E) queries, one set per frame, over that frame's keys given once
         per distinct point: ``key_rows`` (M, E) are the keys (and values) of ``distinct``'s rows.
         The same as ``forward(query, keys, keys)`` over every copy: a point's c copies are one key
-        with log c added to its logits. Frames are batched by their distinct count rounded up to
-        ``KEY_BUCKET`` (padding masked), so a frame of 40 distinct points of 256 costs 64 keys.
+        with log c added to its logits. Frames are batched by their distinct count
+        (``DistinctPoints.buckets``, padding masked): a frame of 40 distinct points costs 64 keys.
         Returns (N, Lq, E)."""
         if self.dropout > 0.0 and self.training:
             raise ValueError("forward_distinct: attention dropout would drop one key for all its copies")
@@ -499,32 +531,21 @@ class FastAttention(nn.MultiheadAttention):
         q_bias, kv_bias = (None, None) if bias is None else (bias[:embed], bias[embed:])
         q = F.linear(query, weight[:embed], q_bias)
         kv = F.linear(key_rows, weight[embed:], kv_bias)  # once per distinct point
-        n_frames = query.shape[0]
-        per_frame = torch.bincount(distinct.frame, minlength=n_frames)
-        start = torch.cumsum(per_frame, 0) - per_frame  # a frame's rows are contiguous, frame by frame
-        width = (per_frame + KEY_BUCKET - 1) // KEY_BUCKET * KEY_BUCKET
         log_counts = distinct.counts.log()
         attended, frames_in_order = [], []
-        for bucket in torch.unique(width).tolist():
-            frames = torch.nonzero(width == bucket).squeeze(1)
-            slot = torch.arange(bucket, device=query.device)
-            valid = slot < per_frame[frames, None]
-            rows = torch.where(valid, start[frames, None] + slot, 0)  # (Ng, bucket)
-            k, v = kv.index_select(0, rows.reshape(-1)).view(len(frames), bucket, 2, heads, -1).unbind(2)
-            logit_bias = torch.where(valid, log_counts[rows], float("-inf"))[:, None, None, :]
-            q_frames = q.index_select(0, frames).view(len(frames), n_query, heads, -1).transpose(1, 2)
+        for bucket in distinct.buckets:
+            n_group, width = bucket.rows.shape
+            k, v = kv.index_select(0, bucket.rows.reshape(-1)).view(n_group, width, 2, heads, -1).unbind(2)
+            logit_bias = torch.where(bucket.valid, log_counts[bucket.rows], float("-inf"))[:, None, None, :]
+            q_frames = q.index_select(0, bucket.frames).view(n_group, n_query, heads, -1).transpose(1, 2)
             scores = (q_frames * q_frames.shape[-1] ** -0.5) @ k.permute(0, 2, 3, 1) + logit_bias
-            out = torch.softmax(scores, dim=-1) @ v.transpose(1, 2)  # (Ng, H, Lq, E / H)
-            attended.append(out.transpose(1, 2).reshape(len(frames), n_query, embed))
-            frames_in_order.append(frames)
+            out = torch.softmax(scores, dim=-1) @ v.transpose(1, 2)  # (G, H, Lq, E / H)
+            attended.append(out.transpose(1, 2).reshape(n_group, n_query, embed))
+            frames_in_order.append(bucket.frames)
         order = torch.cat(frames_in_order)
         back = torch.empty_like(order)
-        back[order] = torch.arange(n_frames, device=order.device)
+        back[order] = torch.arange(len(order), device=order.device)
         return self.out_proj(torch.cat(attended).index_select(0, back))
-
-
-# ``FastAttention.forward_distinct`` pads each frame's distinct keys to a multiple of this many
-KEY_BUCKET = 32
 
 
 # At most this many keys, attention runs as two matmuls and a softmax: on CPU, PyTorch's flash
