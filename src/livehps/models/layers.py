@@ -531,18 +531,21 @@ class FastAttention(nn.MultiheadAttention):
         q_bias, kv_bias = (None, None) if bias is None else (bias[:embed], bias[embed:])
         q = F.linear(query, weight[:embed], q_bias)
         kv = F.linear(key_rows, weight[embed:], kv_bias)  # once per distinct point
-        log_counts = distinct.counts.log()
-        attended, frames_in_order = [], []
-        for bucket in distinct.buckets:
+        log_counts, buckets = distinct.counts.log(), distinct.buckets
+        order = torch.cat([bucket.frames for bucket in buckets])
+        # one gather each for all buckets: a gather's backward zero-fills its whole source
+        kv_slots = kv.index_select(0, torch.cat([bucket.rows.reshape(-1) for bucket in buckets]))
+        kv_slots = kv_slots.split([bucket.rows.numel() for bucket in buckets])
+        q_slots = q.index_select(0, order).split([len(bucket.frames) for bucket in buckets])
+        attended = []
+        for bucket, kv_bucket, q_bucket in zip(buckets, kv_slots, q_slots, strict=True):
             n_group, width = bucket.rows.shape
-            k, v = kv.index_select(0, bucket.rows.reshape(-1)).view(n_group, width, 2, heads, -1).unbind(2)
+            k, v = kv_bucket.view(n_group, width, 2, heads, -1).unbind(2)
             logit_bias = torch.where(bucket.valid, log_counts[bucket.rows], float("-inf"))[:, None, None, :]
-            q_frames = q.index_select(0, bucket.frames).view(n_group, n_query, heads, -1).transpose(1, 2)
+            q_frames = q_bucket.view(n_group, n_query, heads, -1).transpose(1, 2)
             scores = (q_frames * q_frames.shape[-1] ** -0.5) @ k.permute(0, 2, 3, 1) + logit_bias
             out = torch.softmax(scores, dim=-1) @ v.transpose(1, 2)  # (G, H, Lq, E / H)
             attended.append(out.transpose(1, 2).reshape(n_group, n_query, embed))
-            frames_in_order.append(bucket.frames)
-        order = torch.cat(frames_in_order)
         back = torch.empty_like(order)
         back[order] = torch.arange(len(order), device=order.device)
         return self.out_proj(torch.cat(attended).index_select(0, back))

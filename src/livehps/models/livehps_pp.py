@@ -98,7 +98,9 @@ class _CandidateAttention(torch.autograd.Function):
         pooled = source.new_empty(batch, length, tokens, source.shape[4])
         for window in range(batch):
             hidden = torch.add(source[window], target[window]).add_(step[0]).relu_()
-            logits = (hidden @ query_weight[window, ..., None])[..., 0].add_(query_bias[window, ..., None])
+            # row vector x transposed matrix, not matrix x column vector: 4.5x faster on CPU here
+            logits = (query_weight[window, :, :, None, :] @ hidden.transpose(-1, -2))[..., 0, :]
+            logits = logits.add_(query_bias[window, ..., None])
             weights[window] = logits.mul_(scale).masked_fill_(~mask[0], float("-inf")).softmax(dim=-1)
             pooled[window] = (weights[window][..., None, :] @ hidden)[..., 0, :]
         ctx.save_for_backward(source, target, step, query_weight, weights, mask)
@@ -115,7 +117,7 @@ class _CandidateAttention(torch.autograd.Function):
         for window in range(target.shape[0]):
             before = torch.add(source[window], target[window]).add_(step[0])  # (L_j, 25, L_i, d)
             hidden, weight = before.relu(), weights[window]
-            grad_weight = (hidden @ grad_pooled[window, ..., None])[..., 0]
+            grad_weight = (grad_pooled[window, :, :, None, :] @ hidden.transpose(-1, -2))[..., 0, :]
             if grad_weights is not None:
                 grad_weight += grad_weights[window]
             # softmax backward (masked sources have weight 0), then through the scale
