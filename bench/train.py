@@ -11,25 +11,35 @@ many distinct points as the training windows do (``NETWORK_DISTINCT``), tiled to
 ``--baseline-ref GIT_REF`` also runs this same bench on the code of ``GIT_REF`` (a git worktree on
 ``PYTHONPATH``), alternating the two twice, and prints each stage's speed ratio (ours / theirs):
 this machine's speed swings between runs, a ratio measured side by side does not. Code from before
-a feature runs without it (this script asks for what it finds). ``--paths N``: this code's speed
-paths on and off (``compare_paths``; ``--switch pack,short,keys`` picks which, ``SPEED_PATHS``),
-alternated N times in one process, a steadier ratio.
+a feature runs without it (this script asks for what it finds). With ``--same-process PAIRS`` the
+two run in this one process instead, one step of each in turn (``compare_in_process``: ``GIT_REF``'s
+package imported beside this one as ``livehps_ref``), on the same fake batch: the steadier ratio.
+``--paths N``: this code's speed paths on and off (``compare_paths``; ``--switch pack,short,keys``
+picks which, ``SPEED_PATHS``), alternated N times in one process.
 
-    .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5]
+    .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5 [--same-process 7]]
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
+import io
 import json
 import os
+import re
 import resource
+import statistics
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
+from types import ModuleType
 
 import torch
 
@@ -270,41 +280,129 @@ def current_paths(names: tuple[str, ...]) -> dict[str, object]:
     return {name: getattr(*_path_owner(name)) for name in names}
 
 
+def alternated(stages: list[Stage], variants: dict[str, Callable[[Stage], tuple[Callable[[], None], float]]],
+               pairs: int) -> dict[str, list[float]]:  # fmt: skip
+    """Seconds per step of each variant at each stage: ``variants[label](stage)`` prepares a step
+    (and the caching seconds it carries, ``prepared_step``); one step of each in turn, ``pairs``
+    times, in this one process, so the machine's swings hit every variant alike; medians."""
+    seconds: dict[str, list[float]] = {label: [] for label in variants}
+    for stage in stages:
+        steps = {label: prepare(stage) for label, prepare in variants.items()}
+        times: dict[str, list[float]] = {label: [] for label in steps}
+        for step, _ in steps.values():
+            step()  # warm-up
+        for _ in range(pairs):
+            for label, (step, _) in steps.items():
+                started = time.perf_counter()
+                step()
+                times[label].append(time.perf_counter() - started)
+        for label, (_, cache_seconds) in steps.items():
+            seconds[label].append(statistics.median(times[label]) + cache_seconds)
+    return seconds
+
+
+def print_ratios(stages: list[Stage], seconds: dict[str, list[float]], size: int, ours: str, theirs: str) -> None:
+    """Each stage's and the schedule's windows/s of ``ours`` and ``theirs`` and their ratio."""
+    for stage, mine, other in zip(stages, seconds[ours], seconds[theirs], strict=True):
+        print(f"  {stage.name:9s}: {size / mine:6.1f} vs {size / other:6.1f} windows/s, ratio {other / mine:5.2f}")
+    count = sum(stage.steps for stage in stages)
+    mine, other = (sum(stage.steps * t for stage, t in zip(stages, seconds[k], strict=True)) for k in (ours, theirs))
+    print(f"  schedule : {size * count / mine:6.1f} vs {size * count / other:6.1f} windows/s, "
+          f"ratio {other / mine:5.2f}")  # fmt: skip
+
+
+def prepare_on_path(values: dict[str, object], model, batch, stride: int, windows: int,
+                    stage: Stage) -> tuple[Callable[[], None], float]:  # fmt: skip
+    """``prepared_step`` with the speed paths set to ``values`` (its cache built on them), and a
+    step that sets them before it runs."""
+    set_paths(values)
+    step, cache_seconds = prepared_step(model, batch, stage, stride, windows)
+    return partial(run_on_path, values, step), cache_seconds
+
+
+def run_on_path(values: dict[str, object], step: Callable[[], None]) -> None:
+    set_paths(values)
+    step()
+
+
+def by_name(prepare: Callable, stages: list, stage: Stage) -> tuple[Callable[[], None], float]:
+    """``prepare`` on the stage of ``stages`` (another version's ``Stage`` objects) named as ``stage``."""
+    return prepare({other.name: other for other in stages}[stage.name])
+
+
 def compare_paths(schedule: str, models: tuple[str, ...], windows: int, pairs: int,
                   names: tuple[str, ...] = tuple(SPEED_PATHS)) -> None:  # fmt: skip
-    """Each stage's step with the speed paths ``names`` (``SPEED_PATHS``) on and off, one step of
-    each in turn, ``pairs`` times, in this one process on the same model and batch: medians and
-    their ratio (the machine's swings hit both alike)."""
+    """Each stage's step with the speed paths ``names`` (``SPEED_PATHS``) on and off (``alternated``)
+    on the same model and batch: medians and their ratio."""
     settings = {"on": current_paths(names), "off": {name: SPEED_PATHS[name][2] for name in names}}
     body = BodyModel()
     config = train_config(schedule)
     for name in models:
         model = build_model("livehps++", model_config(name), body=body)
         batch = fake_batch(body, PAPER_BATCH if name == "paper" else config.batch_size)
-        stride = vertex_stride(name, config)
-        size = len(batch["points"])
-        print(f"\n{name}: paths {','.join(names)} on vs off, one step each in turn x {pairs} (medians; on / off):")
-        total = {"on": 0.0, "off": 0.0}
+        variants = {label: partial(prepare_on_path, values, model, batch, vertex_stride(name, config), windows)
+                    for label, values in settings.items()}  # fmt: skip
         stages = [stage for stage in config.stages if name != "paper" or stage.name == "finetune"]
-        for stage in stages:
-            steps, seconds = {}, {"on": [], "off": []}
-            for label, values in settings.items():  # each its own cache, built on its path
-                set_paths(values)
-                steps[label] = prepared_step(model, batch, stage, stride, windows)
-                steps[label][0]()  # warm-up
-            for _ in range(pairs):
-                for label, values in settings.items():
-                    set_paths(values)
-                    started = time.perf_counter()
-                    steps[label][0]()
-                    seconds[label].append(time.perf_counter() - started)
-            on, off = (sorted(seconds[label])[pairs // 2] + steps[label][1] for label in ("on", "off"))
-            total["on"], total["off"] = total["on"] + stage.steps * on, total["off"] + stage.steps * off
-            print(f"  {stage.name:9s}: {size / on:6.1f} vs {size / off:6.1f} windows/s, ratio {off / on:5.2f}")
+        print(f"\n{name}: paths {','.join(names)} on vs off, one step each in turn x {pairs} (medians):")
+        seconds = alternated(stages, variants, pairs)
         set_paths(settings["on"])
-        count = sum(stage.steps for stage in stages)
-        print(f"  schedule : {size * count / total['on']:6.1f} vs {size * count / total['off']:6.1f} windows/s, "
-              f"ratio {total['off'] / total['on']:5.2f}")  # fmt: skip
+        print_ratios(stages, seconds, len(batch["points"]), "on", "off")
+
+
+def reference_bench(ref: str, folder: Path) -> ModuleType:
+    """``ref``'s ``bench/train.py`` on ``ref``'s package, importable in this process beside this
+    checkout's: ``git archive`` into ``folder``, the package renamed ``livehps_ref`` and the imports
+    of it rewritten."""
+    root = Path(__file__).resolve().parents[1]
+    archive = subprocess.run(["git", "-C", str(root), "archive", ref, "src/livehps", "bench/train.py"],
+                             check=True, capture_output=True).stdout  # fmt: skip
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(folder, filter="data")
+    (folder / "src" / "livehps").rename(folder / "livehps_ref")
+    for path in [*(folder / "livehps_ref").rglob("*.py"), folder / "bench" / "train.py"]:
+        text = re.sub(r"^(\s*)import livehps$", r"\1import livehps_ref as livehps", path.read_text(), flags=re.M)
+        text = re.sub(r"\bfrom livehps\b", "from livehps_ref", text).replace('"livehps.', '"livehps_ref.')
+        path.write_text(text)
+    sys.path.insert(0, str(folder))
+    spec = importlib.util.spec_from_file_location("train_ref", folder / "bench" / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["train_ref"] = module
+    spec.loader.exec_module(module)
+    for needed in ("prepared_step", "model_config", "train_config", "build_model", "BodyModel"):
+        if not hasattr(module, needed):
+            raise SystemExit(f"{ref}: its bench/train.py has no {needed}; use --baseline-ref without --same-process")
+    return module
+
+
+def compare_in_process(ref: str, schedule: str, models: tuple[str, ...], windows: int, pairs: int,
+                       only: tuple[str, ...] = ()) -> None:  # fmt: skip
+    """Each stage's step on this code and on ``ref``'s (``reference_bench``), alternated in this one
+    process (``alternated``) on the same fake batch, each on its own model of the same seed
+    (``only``: those stages)."""
+    from livehps.config import CONFIG_ROOT, named_yaml
+
+    schedule = str(named_yaml(CONFIG_ROOT / "train", schedule, "train config").resolve())  # the same stages for both
+    config = train_config(schedule)
+    with tempfile.TemporaryDirectory() as folder:
+        theirs = reference_bench(ref, Path(folder))
+        their_config = theirs.train_config(schedule)
+        for name in models:
+            body, their_body = BodyModel(), theirs.BodyModel()
+            batch = fake_batch(body, PAPER_BATCH if name == "paper" else config.batch_size)
+            torch.manual_seed(0)
+            model = build_model("livehps++", model_config(name), body=body)
+            torch.manual_seed(0)
+            their_model = theirs.build_model("livehps++", theirs.model_config(name), body=their_body)
+            stride = vertex_stride(name, config)
+            variants = {
+                "ours": partial(prepared_step, model, batch, vertex_stride=stride, windows=windows),
+                "ref": partial(by_name, partial(theirs.prepared_step, their_model, batch, vertex_stride=stride,
+                                                windows=windows), their_config.stages),
+            }  # fmt: skip
+            stages = [stage for stage in config.stages if name != "paper" or stage.name == "finetune"]
+            stages = [stage for stage in stages if not only or stage.name in only]
+            print(f"\n{name}: this code vs {ref}, in one process, one step each in turn x {pairs} (medians):")
+            print_ratios(stages, alternated(stages, variants, pairs), len(batch["points"]), "ours", "ref")
 
 
 def main() -> None:
@@ -316,7 +414,15 @@ def main() -> None:
     parser.add_argument("--windows", type=int, default=2324, help="training windows (decides and costs the caching)")
     parser.add_argument("--paths", type=int, default=0, help="alternate the speed paths on/off this many times")
     parser.add_argument("--switch", default=",".join(SPEED_PATHS), help="which speed paths --paths turns off")
+    parser.add_argument("--stages", default="", help="with --same-process: only these stages (comma-separated)")
+    parser.add_argument("--same-process", type=int, default=0, metavar="PAIRS",
+                        help="--baseline-ref in this one process, alternated this many times")  # fmt: skip
     args = parser.parse_args()
+    if args.baseline_ref and args.same_process:
+        keep_freed_memory()
+        compare_in_process(args.baseline_ref, args.schedule, tuple(args.models.split(",")), args.windows,
+                           args.same_process, tuple(filter(None, args.stages.split(","))))  # fmt: skip
+        return
     if args.paths:
         keep_freed_memory()
         compare_paths(args.schedule, tuple(args.models.split(",")), args.windows, args.paths,
