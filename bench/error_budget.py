@@ -9,12 +9,17 @@
 - Ang Err (deg) of each, all frames and without the front/back flipped ones (root > 90 deg),
   per joint, and the share of the arm joints' error that is twist about their own bone.
 
-    .venv/bin/python bench/error_budget.py runs/d4/val64/val.h5
+``--solver PATH``: also the solver of that checkpoint on the same joints and frame feature (with
+``--zero-feature``, a feature of zeros: ``scripts/solver_pretrain.py``'s solver, trained on
+body-model samples alone, never saw one).
+
+    .venv/bin/python bench/error_budget.py runs/d4/val64/val.h5 [--solver PATH [--zero-feature]]
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -24,6 +29,7 @@ from livehps.body.skeleton import children
 from livehps.capture import load_model
 from livehps.eval.metrics import geodesic_deg
 from livehps.models import frames
+from livehps.models.checkpoint import model_from_checkpoint
 from livehps.models.segmenter import segment_inputs
 from livehps.motion.limits import swing_twist_deg
 from livehps.motion.retarget import local_rotations_from_positions
@@ -48,14 +54,22 @@ def arm_twist_deg(pred: np.ndarray, gt: np.ndarray, rest: np.ndarray) -> np.ndar
 
 @torch.no_grad()
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("split", type=Path)
+    parser.add_argument("--solver", type=Path, help="also this checkpoint's solver")
+    parser.add_argument("--zero-feature", action="store_true", help="--solver reads a frame feature of zeros")
+    args = parser.parse_args()
     torch.set_num_threads(2)
     model = load_model(mirror=False)
     body, length = model.body, model.config.window
-    split = SynthSplit(sys.argv[1])
+    other = model_from_checkpoint(args.solver, body).eval() if args.solver else None
+    split = SynthSplit(args.split)
     rest = body.rest_joints(torch.zeros(1, body.n_betas))[0].double().numpy()
     joint_error = {"tracker joints": [], "KPO joints": []}
-    solved = {name: ([], [], []) for name in ("solver on KPO joints", "solver on GT joints", "IK of KPO joints",
-                                              "IK of GT joints")}  # fmt: skip
+    names = ["solver on KPO joints", "solver on GT joints", "IK of KPO joints", "IK of GT joints"]
+    if other is not None:
+        names += ["--solver on KPO joints", "--solver on GT joints"]
+    solved = {name: ([], [], []) for name in names}
     for sequence in range(split.n_sequences):
         n_frames = split.sequence_length(sequence)
         if n_frames < length:
@@ -84,8 +98,12 @@ def main() -> None:
         gt_in_frame = frames.rotate_points(gt_joints, inputs["to_world"].transpose(1, 2))
         for name, (errors, angles, twists) in solved.items():
             joints = inputs["joints_kpo"] if "KPO" in name else gt_in_frame
-            result = frames.outputs_to_world(model.solve(joints, inputs["translation_kpo"], inputs["feature"]),
-                                             inputs["to_world"])  # fmt: skip
+            solver, feature = (other, inputs["feature"]) if name.startswith("--") else (model, inputs["feature"])
+            if name.startswith("--") and args.zero_feature:
+                feature = torch.zeros_like(feature)
+            result = frames.outputs_to_world(
+                solver.solve(joints, inputs["translation_kpo"], feature), inputs["to_world"]
+            )
             if name.startswith("IK"):  # the BVH importer's, from the joints in the world
                 world = (out["joints_kpo"] if "KPO" in name else gt_joints).reshape(windows, 24, 3).double().numpy()
                 local = local_rotations_from_positions({joint: world[:, joint] for joint in range(24)}, rest)

@@ -347,3 +347,20 @@ $L train-segmenter --config segmenter-motion-precise --out "$D/runs/segmenter5" 
 $L eval --no-refine --no-mirror --segmenter "$D/runs/segmenter5/segmenter.pt" \
   --checkpoint "part 23 + segmenter 5=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part23_segmenter5_val"
+
+# 22. the solver trained on body-model samples (docs/model.md "The solver trained on body-model
+#     samples"; tried, not kept): 22 min of pre-training, then the solver stage alone from it and
+#     from the shipped model (~7 min each here, on 900 + 300 new training scenes, ~8 min), each scored
+#     on val64 by bench/error_budget.py (~1 min each).
+.venv/bin/python scripts/solver_pretrain.py --out "$D/runs/solver_pretrain/solver.pt" --clips "$CMU" --everyday 120 --minutes 22
+.venv/bin/python bench/error_budget.py "$D/val64/val.h5" --solver "$D/runs/solver_pretrain/solver.pt" --zero-feature
+$L synth --config noisemotion --everyday 120 --out "$D/d7/noisemotion" --workers 2 --sequences train=900 --clips "$CMU"
+$L synth --config clean --everyday 120 --out "$D/d7/clean" --workers 2 --sequences train=300 --clips "$CMU"
+D7TRAIN="$D/d7/noisemotion/train.h5,$D/d7/clean/train.h5"
+$L train --config solver-finetune --init "$D/runs/solver_pretrain/solver.pt" --out "$D/runs/solver_ft_pretrained" \
+  --data "$D7TRAIN" --val "$EVAL"
+$L train --config solver-finetune --init src/livehps/models/weights/livehps_pp_small.pt --out "$D/runs/solver_ft_shipped" \
+  --data "$D7TRAIN" --val "$EVAL"
+for R in solver_ft_pretrained solver_ft_shipped; do
+  .venv/bin/python bench/error_budget.py "$D/val64/val.h5" --solver "$D/runs/$R/checkpoint.pt"
+done

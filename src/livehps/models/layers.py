@@ -334,7 +334,7 @@ def segment_extremes(rows: torch.Tensor, distinct: DistinctPoints,
     """(M, C) packed rows of ``distinct`` -> each frame's max per channel (n_frames, C) (the min in
     the channels where ``upward`` is False) and the row it was taken from (the first of equal ones,
     as ``max`` picks). One ``max`` over each bucket of frames padded with their own first row
-    (``DistinctPoints.buckets``): 3x faster on CPU than scattering into the frames."""
+    (``DistinctPoints.buckets``): 1.7x faster on CPU than scattering into the frames."""
     with torch.no_grad():
         sign = None if upward is None or bool(upward.all()) else torch.where(upward, 1.0, -1.0).to(rows.dtype)
         extremes = rows.new_empty(distinct.n_frames, rows.shape[1])
