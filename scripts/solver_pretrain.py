@@ -10,6 +10,8 @@ translation, and a frame feature of zeros (there are no points). It trains on th
 losses (rotations, SMPL joints, every 8th vertex, shape). Only the two solver blocks train; the
 model is otherwise the ``--checkpoint``'s (the shipped one by default), saved whole so that
 ``bench/error_budget.py --solver PATH`` can score its solver beside the shipped one.
+``--noise-from TRAIN.h5``: the noise is the shipped network's own KPO error instead, windows of it
+measured on that training split (``kpo_residuals``).
 
     .venv/bin/python scripts/solver_pretrain.py --out runs/solver_pretrain/solver.pt \\
         --clips ../shared/mocap/cmu --everyday 120 --minutes 20
@@ -25,12 +27,16 @@ import numpy as np
 import torch
 
 from livehps.body import BodyModel
-from livehps.capture import DEFAULT_CHECKPOINT
+from livehps.capture import DEFAULT_CHECKPOINT, load_model
+from livehps.models import frames
 from livehps.models.blocks import SolverBlock
 from livehps.models.checkpoint import model_from_checkpoint, save_model
+from livehps.models.segmenter import segment_inputs
 from livehps.motion.ops import resample, sample_betas
+from livehps.preprocess import fill_missing_loc
 from livehps.rotations import axis_angle_to_matrix, matrix_to_rot6d
 from livehps.synth.run import config_splits, load_synth_config
+from livehps.synth.storage import SynthSplit
 from livehps.train.loop import set_trainable
 from livehps.train.losses import LossWeights, network_losses
 
@@ -45,9 +51,39 @@ def training_clips(config_name: str, clips: list[str], everyday: int, body: Body
     return [pose for pose in poses if len(pose) >= length]
 
 
+@torch.no_grad()
+def kpo_residuals(path: Path, length: int, max_windows: int) -> torch.Tensor:
+    """(W, L, 24, 3) the shipped network's KPO joints minus the GT joints, root-relative, in the
+    network's sensor frame (x along the line of sight), over up to ``max_windows`` non-overlapping
+    windows of a (training) split, behind the shipped segmenter: its own error, to add as noise."""
+    model = load_model(mirror=False)
+    split, residuals = SynthSplit(path), []
+    for sequence in range(split.n_sequences):
+        n_frames = split.sequence_length(sequence)
+        window = split.window(sequence, 0, n_frames, ("points", "loc", "valid", "joints", "n_human"))
+        loc = fill_missing_loc(window["loc"], window["valid"])
+        points, loc, _ = segment_inputs(model, window["points"], loc, window["valid"])
+        for start in range(0, n_frames - length + 1, length):
+            if (window["n_human"][start : start + length] == 0).any():
+                continue
+            cut = slice(start, start + length)
+            inputs = model.solver_inputs(torch.as_tensor(points[None, cut], dtype=torch.float32),
+                                         torch.as_tensor(loc[None, cut], dtype=torch.float32))  # fmt: skip
+            gt = torch.as_tensor(window["joints"][None, cut], dtype=torch.float32)
+            gt = frames.rotate_points(gt, inputs["to_world"].transpose(1, 2))
+            kpo = inputs["joints_kpo"]
+            residuals.append((kpo - kpo[:, :, :1]) - (gt - gt[:, :, :1]))
+        if len(residuals) >= max_windows:
+            break
+    return torch.cat(residuals)[:max_windows]
+
+
 def sample_batch(clips: list[np.ndarray], body: BodyModel, batch: int, length: int, noise_m: float,
-                 rng: np.random.Generator, vertex_ids: torch.Tensor) -> tuple[dict, dict]:  # fmt: skip
-    """(solver inputs, targets) of ``batch`` random windows (see the module docstring)."""
+                 rng: np.random.Generator, vertex_ids: torch.Tensor,
+                 residuals: torch.Tensor | None = None) -> tuple[dict, dict]:  # fmt: skip
+    """(solver inputs, targets) of ``batch`` random windows (see the module docstring); with
+    ``residuals``, each window's noise is a random window of them instead (``kpo_residuals``: the
+    window's heading then stands for its heading relative to the sensor)."""
     poses = []
     for _ in range(batch):
         clip = clips[rng.integers(len(clips))]
@@ -69,6 +105,8 @@ def sample_batch(clips: list[np.ndarray], body: BodyModel, batch: int, length: i
     generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
     noisy = joints + scale * (torch.randn(joints.shape, generator=generator)
                               + 0.5 * torch.randn(batch, 1, 24, 3, generator=generator))  # fmt: skip
+    if residuals is not None:
+        noisy = joints + residuals[torch.as_tensor(rng.integers(len(residuals), size=batch))]
     inputs = {"joints": noisy, "translation": noisy[:, :, 0]}
     targets = {
         "joints": joints, "rot6d": matrix_to_rot6d(rotations), "betas": betas,
@@ -91,6 +129,10 @@ def main() -> None:
     parser.add_argument("--noise", type=float, default=0.06, help="largest joint noise scale (m)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--fps", type=float, default=10.0, help="the scans' frame rate (Hz)")
+    parser.add_argument(
+        "--noise-from", type=Path, help="a training split: the shipped network's own KPO error as noise"
+    )
+    parser.add_argument("--noise-windows", type=int, default=2000)
     args = parser.parse_args()
     torch.manual_seed(args.seed)
     torch.set_num_threads(2)
@@ -105,10 +147,14 @@ def main() -> None:
     length, vertex_ids = config.window, torch.arange(0, body.n_vertices, 8)
     clips = training_clips(args.synth_config, args.clips, args.everyday, body, length, args.fps)
     print(f"{len(clips)} training clips, {sum(len(c) for c in clips)} frames")
+    residuals = kpo_residuals(args.noise_from, length, args.noise_windows) if args.noise_from else None
+    if residuals is not None:
+        print(f"noise: the KPO's error over {len(residuals)} windows of {args.noise_from}, "
+              f"{1000 * float(residuals.norm(dim=-1).mean()):.1f} mm a joint")  # fmt: skip
     weights, started, step, log = LossWeights(), time.perf_counter(), 0, []
     deadline = started + 60 * args.minutes
     while time.perf_counter() < deadline:
-        inputs, targets = sample_batch(clips, body, args.batch, length, args.noise, rng, vertex_ids)
+        inputs, targets = sample_batch(clips, body, args.batch, length, args.noise, rng, vertex_ids, residuals)
         feature = torch.zeros(args.batch, length, config.feature_dim)
         out = model.solve(inputs["joints"], inputs["translation"], feature, vertex_ids)
         losses = network_losses(out, targets, targets["vertices"], weights, {"smpl"}, None)
