@@ -364,3 +364,7 @@ $L train --config solver-finetune --init src/livehps/models/weights/livehps_pp_s
 for R in solver_ft_pretrained solver_ft_shipped; do
   .venv/bin/python bench/error_budget.py "$D/val64/val.h5" --solver "$D/runs/$R/checkpoint.pt"
 done
+# the same with the shipped network's own KPO error as the noise (~2 min to measure it, 15 min of training)
+.venv/bin/python scripts/solver_pretrain.py --out "$D/runs/solver_pretrain_kpo/solver.pt" --clips "$CMU" --everyday 120 \
+  --minutes 15 --noise-from "$D/d7/noisemotion/train.h5" --noise-windows 2000
+.venv/bin/python bench/error_budget.py "$D/val64/val.h5" --solver "$D/runs/solver_pretrain_kpo/solver.pt" --zero-feature
