@@ -42,7 +42,7 @@ from livehps.motion import procedural
 from livehps.motion.clip import MotionClip
 from livehps.motion.limits import clamp_to_limits
 from livehps.motion.ops import _slerp, blend
-from livehps.motion.retarget import posed_heights
+from livehps.motion.retarget import floor_lift, posed_heights
 
 VERSIONS = (4, 5)  # what a seed generates (cache key, ``SynthConfig.everyday_version``); 4 made the shipped data
 LATEST = max(VERSIONS)
@@ -566,5 +566,5 @@ def everyday_clip(seed: int, body: BodyModel, seconds: float = 30.0, version: in
             segment = action_segment(rng, body, float(rng.uniform(4, 10)), version=version)
         clip = segment if clip is None else blend(clip, segment, body, frames=max(2, int(0.5 * FPS)))
     trans = clip.trans.copy()  # a cross-fade between a crouched run and a stand can dip into the floor: lift it
-    trans[:, 2] += np.maximum(-posed_heights(clip, body)[0].min(1), 0.0)
+    trans[:, 2] += floor_lift(clip, body)
     return replace(clip, trans=trans, name=f"everyday_{seed}", source="procedural", licence=LICENCE)

@@ -13,7 +13,7 @@ from livehps.body import BodyModel
 from livehps.body.skeleton import MIRROR
 from livehps.motion.clip import MotionClip
 from livehps.motion.limits import clamp_to_limits
-from livehps.motion.retarget import ground, posed_heights
+from livehps.motion.retarget import floor_lift, ground
 
 # SMPL joints of the upper body (spine, neck, head, collars, arms, hands): ``layer`` takes them
 # from one clip; the pelvis (global orientation), legs, feet and path come from the other
@@ -141,7 +141,7 @@ def layer(lower: MotionClip, upper: MotionClip, body: BodyModel, speed: float = 
     poses[:, UPPER_BODY] = Rotation.from_quat(mixed.reshape(-1, 4)).as_rotvec().reshape(n_frames, -1, 3)
     clip = replace(lower, poses=poses, trans=lower.trans[:n_frames].copy(), name=f"{lower.name}+{upper.name}",
                    source="layered", licence=f"{lower.licence}; {upper.licence}")  # fmt: skip
-    clip.trans[:, 2] += np.maximum(-posed_heights(clip, body)[0].min(1), 0.0)
+    clip.trans[:, 2] += floor_lift(clip, body)
     return clip
 
 
@@ -171,5 +171,5 @@ def vary_arms(clip: MotionClip, body: BodyModel, seed: int, scale: float = 1.0, 
         poses[:, joint] = (Rotation.from_rotvec(poses[:, joint]) * Rotation.from_rotvec(offset)).as_rotvec()
     poses[:, joints] = clamp_to_limits(poses)[:, joints]
     varied = replace(clip, poses=poses, trans=clip.trans.copy(), name=f"{clip.name}~arms{seed}", source="arms")
-    varied.trans[:, 2] += np.maximum(-posed_heights(varied, body)[0].min(1), 0.0)
+    varied.trans[:, 2] += floor_lift(varied, body)
     return varied

@@ -618,6 +618,12 @@ def posed_heights(clip: MotionClip, body: BodyModel, batch: int = 256) -> tuple[
     return np.concatenate(heights), np.concatenate(joints)
 
 
+def floor_lift(clip: MotionClip, body: BodyModel) -> np.ndarray:
+    """(T,) how far (m) each frame must rise so that no vertex is below the floor (z = 0): 0 where
+    none is."""
+    return np.maximum(-posed_heights(clip, body)[0].min(1), 0.0)
+
+
 def sole_heights(clip: MotionClip, body: BodyModel, batch: int = 256, posed: tuple[np.ndarray, np.ndarray] | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Per frame: (T, 2) height of each foot's lowest vertex (left, right; ``foot_vertices``),
