@@ -14,7 +14,7 @@ this machine's speed swings between runs, a ratio measured side by side does not
 a feature runs without it (this script asks for what it finds). With ``--same-process PAIRS`` the
 two run in this one process instead, one step of each in turn (``compare_in_process``: ``GIT_REF``'s
 package imported beside this one as ``livehps_ref``), on the same fake batch: the steadier ratio.
-``--paths N``: this code's speed paths on and off (``compare_paths``; ``--switch pack,short,keys``
+``--paths N``: this code's speed paths on and off (``compare_paths``; ``--switch pack,short,keys,covariance``
 picks which, ``SPEED_PATHS``), alternated N times in one process.
 
     .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5 [--same-process 7]]
@@ -258,6 +258,7 @@ SPEED_PATHS = {
     "pack": ("livehps.models.layers", "PACK_DISTINCT", False),  # each frame's distinct points once
     "short": ("livehps.models.layers", "SHORT_KEYS", -1),  # short attention as two matmuls
     "keys": ("livehps.models.livehps_pp", "VelocityPredictor.distinct_keys", False),  # NVP over distinct keys
+    "covariance": ("livehps.models.layers", "POOLED_FROM_COVARIANCE", False),  # pooled layer from the rows' covariance
 }
 
 

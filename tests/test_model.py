@@ -342,6 +342,46 @@ def test_counted_statistics_hold_in_float32_far_from_zero():
     assert torch.allclose(mean, reference_mean, atol=1e-4) and torch.allclose(var, reference_var, rtol=1e-3)
 
 
+def test_pooled_layer_from_the_rows_covariance_holds_in_float32(monkeypatch):
+    """The PointNet's pooled layer in training from the rows' covariance (``POOLED_FROM_COVARIANCE``)
+    against the Linear's output and ``_CountedPooledBatchNorm`` in float64: pooled features, the
+    running statistics and every gradient, in float32, with rows 30 spreads from zero, channels of
+    either BatchNorm sign and one whose weight lies along the rows' smallest spread."""
+    import copy
+    import dataclasses
+
+    from livehps.models import layers
+
+    generator = torch.Generator().manual_seed(3)
+    frames = (tiled_frames(40, 64, channels=6, seed=1) * 0.5 + 15.0).float()  # every channel far from zero
+    distinct = layers.distinct_points(frames)
+    rows = frames.reshape(-1, 6).index_select(0, distinct.index)
+    layer = layers.pointwise(6, 10, activation=False).train()
+    with torch.no_grad():
+        layer[1].weight.copy_(torch.randn(10, generator=generator))  # negative scales pool the min
+        layer[0].weight[0] = torch.linalg.svd(rows - rows.mean(0)).Vh[-1] * 2.0  # the thinnest direction
+    results = {}
+    for covariance, dtype in ((True, torch.float32), (False, torch.float64)):
+        model, inputs = copy.deepcopy(layer).to(dtype), rows.clone().to(dtype).requires_grad_()
+        monkeypatch.setattr(layers, "POOLED_FROM_COVARIANCE", covariance)
+        pooled = layers.counted_pooled(model, inputs, dataclasses.replace(distinct, counts=distinct.counts.to(dtype)))
+        (pooled.sin() * torch.arange(10, dtype=dtype)).sum().backward()
+        results[covariance] = (pooled, inputs.grad, {k: p.grad for k, p in model.named_parameters()},
+                               model.state_dict())  # fmt: skip
+    (pooled, grad, grads, state), (pooled_0, grad_0, grads_0, state_0) = results[True], results[False]
+
+    def close(ours: torch.Tensor, theirs: torch.Tensor, what: str, rtol: float = 1e-4) -> None:
+        error = float((ours.detach().double() - theirs.detach()).abs().max())
+        assert error <= rtol * max(float(theirs.detach().abs().max()), 1e-3), (what, error)
+
+    close(pooled, pooled_0, "pooled")
+    close(grad, grad_0, "rows' gradient")
+    for name in ("0.weight", "1.weight", "1.bias"):
+        close(grads[name], grads_0[name], name)
+    for name in ("1.running_mean", "1.running_var"):
+        close(state[name], state_0[name], name)
+
+
 def test_pointnet_packs_only_batches_of_enough_points(monkeypatch):
     """Under ``PACK_MIN_ROWS`` points (a streamed window) the PointNet runs on every point, at or
     over it on the distinct ones (``forward_distinct``), and never where the points need a gradient."""

@@ -378,6 +378,81 @@ class _CountedPooledBatchNorm(torch.autograd.Function):
         return grad_z, None, grad_weight, grad_bias, None
 
 
+def selected_rows(values: torch.Tensor, selected: torch.Tensor, n_rows: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The sparse (n_rows, C) matrix that holds ``values[f, c]`` (n_frames, C) at row
+    ``selected[f, c]`` of column c, as its nonzero rows: (U, C) and their indices (U,), ascending.
+    Each (row, channel) pair occurs once (a row is one frame's), so no sums are needed; the frames'
+    maxima share rows (~17,700 of 65,536 at 512 frames x 128 channels)."""
+    flat = selected.reshape(-1)
+    touched = torch.zeros(n_rows, dtype=torch.bool, device=flat.device)
+    touched[flat] = True
+    hit = torch.nonzero(touched).squeeze(1)
+    position = torch.cumsum(touched, 0).sub_(1)[flat].view(selected.shape)
+    dense = values.new_zeros(len(hit), values.shape[1])
+    dense[position, torch.arange(values.shape[1], device=flat.device)] = values
+    return dense, hit
+
+
+class _CountedPooledLinearNorm(torch.autograd.Function):
+    """``_CountedPooledBatchNorm`` of ``F.linear(rows, W, b)`` with the Linear inside: (M, K) packed
+    rows -> (n_frames, C) each frame's max of BatchNorm(rows W^T + b), without a pass over the
+    (M, C) output beyond the max. z's statistics are the Linear's image of the rows' own:
+    mean W m + b, variance diag(W Sigma W^T) with Sigma the rows' (K, K) count-weighted covariance
+    (one GEMM over the centred rows; the quadratic form in float64). Backward: with the BatchNorm
+    gradient dz_j = c_j (a + beta' * (W (r_j - m))) + S_j (S: the pooled gradient at each frame's
+    selected rows; N the copies in all), dW = N (a m^T + beta' * (W Sigma)) + S^T R and
+    dr_j = c_j (r_j - m) (W^T diag(beta') W) + c_j W^T a + W^T S_j: (K, K) GEMMs and gathers of the
+    selected rows replace the (M, C) gradient and the Linear's two (M, C, K) GEMMs."""
+
+    @staticmethod
+    def forward(ctx, rows, distinct, weight, bias, norm_weight, norm_bias, eps):  # noqa: ANN001, ANN205
+        counts = distinct.counts
+        total = counts.sum()
+        row_mean = (counts @ rows) / total
+        centred_rows = rows - row_mean
+        weighted = centred_rows * counts[:, None]
+        covariance = (weighted.T @ centred_rows) / total
+        var = ((weight.double() @ covariance.double()) * weight.double()).sum(1).to(rows.dtype)
+        projected_mean = weight @ row_mean  # the mean of rows W^T, without the bias
+        rstd = torch.rsqrt(var + eps)
+        scale = norm_weight * rstd
+        extremes, selected = segment_extremes(F.linear(rows, weight), distinct, scale >= 0)
+        centred = extremes - projected_mean  # = the max of z minus z's mean
+        ctx.save_for_backward(rows, counts, weighted, covariance, row_mean, weight, norm_weight, rstd, centred,
+                              selected)  # fmt: skip
+        mean = projected_mean + bias
+        ctx.mark_non_differentiable(mean, var)
+        return centred * scale + norm_bias, mean, var
+
+    @staticmethod
+    def backward(ctx, grad, _grad_mean, _grad_var):  # noqa: ANN001, ANN205
+        rows, counts, weighted, covariance, row_mean, weight, norm_weight, rstd, centred, selected = ctx.saved_tensors
+        total = counts.sum()
+        grad_norm_bias = grad.sum(0)
+        grad_norm_weight = (grad * centred * rstd).sum(0)
+        scale = norm_weight * rstd
+        slope = -scale * rstd * grad_norm_weight / total  # beta': dz_j's share of (z_j - mean)
+        shift = -scale * grad_norm_bias / total  # a: dz_j's share per copy
+        at_selected, hit = selected_rows(grad * scale, selected, len(rows))  # S on the rows it touches
+        grad_rows = grad_weight = grad_bias = None
+        if ctx.needs_input_grad[0]:
+            grad_rows = weighted @ (weight.T @ (slope[:, None] * weight))
+            grad_rows.addr_(counts, weight.T @ shift)
+            grad_rows.index_add_(0, hit, at_selected @ weight)
+        if ctx.needs_input_grad[2]:
+            grad_weight = at_selected.T @ rows.index_select(0, hit)
+            grad_weight += total * (torch.outer(shift, row_mean) + slope[:, None] * (weight @ covariance))
+        if ctx.needs_input_grad[3]:
+            grad_bias = total * shift + grad.mul(scale).sum(0)
+        return grad_rows, None, grad_weight, grad_bias, grad_norm_weight, grad_norm_bias, None
+
+
+# The PointNet's pooled layer on packed rows in training from the rows' covariance
+# (``_CountedPooledLinearNorm``); False: the Linear's output and ``_CountedPooledBatchNorm`` (the
+# same numbers up to rounding).
+POOLED_FROM_COVARIANCE = True
+
+
 def counted_pooled(layers: nn.Sequential, rows: torch.Tensor, distinct: DistinctPoints) -> torch.Tensor:
     """``pooled_pointwise`` on packed rows: (M, C_in) -> (n_frames, C_out), each frame's max."""
     linear_layer, norm = layers[0], layers[-1]
@@ -387,8 +462,12 @@ def counted_pooled(layers: nn.Sequential, rows: torch.Tensor, distinct: Distinct
         if torch.is_grad_enabled() and out.requires_grad:  # the gradient to the selected rows, as max gives it
             return torch.gather(out, 0, segment_extremes(out, distinct)[1])
         return segment_extremes(out, distinct)[0]
-    z = F.linear(rows, linear_layer.weight, linear_layer.bias)
-    pooled, mean, var = _CountedPooledBatchNorm.apply(z, distinct, norm.weight, norm.bias, norm.eps)
+    if POOLED_FROM_COVARIANCE and linear_layer.bias is not None:
+        pooled, mean, var = _CountedPooledLinearNorm.apply(rows, distinct, linear_layer.weight, linear_layer.bias,
+                                                           norm.weight, norm.bias, norm.eps)  # fmt: skip
+    else:
+        z = F.linear(rows, linear_layer.weight, linear_layer.bias)
+        pooled, mean, var = _CountedPooledBatchNorm.apply(z, distinct, norm.weight, norm.bias, norm.eps)
     update_running_statistics(norm, mean, var, int(distinct.counts.sum().round()))
     return pooled
 
