@@ -24,7 +24,7 @@ from livehps.body import BodyModel, posed
 from livehps.body.skeleton import JOINT_NAMES
 from livehps.motion.bvh import detect_mapping, import_bvh, load_mapping, parse_bvh, source_motion
 from livehps.motion.clip import save_clip
-from livehps.motion.limits import excess_deg
+from livehps.motion.limits import LIMITS_DEG, excess_deg
 from livehps.motion.quality import measure
 from livehps.motion.retarget import (
     IMPORT_OPTIONS,
@@ -68,6 +68,45 @@ def bone_errors(source, index: dict[str, int], clip, body: BodyModel, mapping: d
     return np.stack(angles, 1)
 
 
+# The hinges whose two bones the bone check measures: joint -> (the parent bone's start, the child
+# bone's end). Inside the table a hinge bends its two bones by at most ``table_bend_deg``, so a
+# source bent further by e degrees forces one of the two bones e / 2 off its source in any import
+# that keeps every rotation inside the table.
+HINGES = {18: (16, 20), 19: (17, 21), 4: (1, 7), 5: (2, 8)}  # elbows, knees
+
+
+def table_bend_deg(body: BodyModel, joint: int, start: int, end: int, step_deg: float = 1.0) -> float:
+    """The largest angle between a hinge's two bones (the SMPL rest bones, the child one turned by the
+    joint's rotation) over the joint's Euler box in ``LIMITS_DEG``, on a ``step_deg`` grid."""
+    from scipy.spatial.transform import Rotation
+
+    rest = body.J_template.double().numpy()
+    upper, lower = rest[joint] - rest[start], rest[end] - rest[joint]
+    axes = [np.arange(low, high + step_deg / 2, step_deg) for low, high in LIMITS_DEG[joint]]
+    angles = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    turned = Rotation.from_euler("XYZ", angles, degrees=True).apply(lower)
+    cos = turned @ upper / np.linalg.norm(turned, axis=-1) / np.linalg.norm(upper)
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max())
+
+
+def forced_bone_error(source, index: dict[str, int], mapping: dict[int, str], step: int, n_frames: int,
+                      most: dict[int, float]) -> np.ndarray:  # fmt: skip
+    """(T, hinges) the bone error (deg) that the joint limits force on any import: half of what the
+    source's elbow or knee bends past ``most`` (``table_bend_deg`` per hinge); 0 where it does not,
+    or where the rig lacks one of the bones."""
+    positions = source.positions()[::step][:n_frames]
+    forced = np.zeros((len(positions), len(HINGES)))
+    for column, (joint, (start, end)) in enumerate(HINGES.items()):
+        if not all(j in mapping for j in (start, joint, end)):
+            continue
+        upper = positions[:, index[mapping[joint]]] - positions[:, index[mapping[start]]]
+        lower = positions[:, index[mapping[end]]] - positions[:, index[mapping[joint]]]
+        cos = (upper * lower).sum(-1) / np.linalg.norm(upper, axis=-1) / np.linalg.norm(lower, axis=-1)
+        bend = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        forced[:, column] = np.maximum(bend - most[joint], 0.0) / 2
+    return forced
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cmu", type=Path, default=Path("../shared/mocap/cmu"))
@@ -78,6 +117,8 @@ def main() -> None:
     body = BodyModel()
     args.out.mkdir(parents=True, exist_ok=True)
     rows, per_joint = [], defaultdict(list)
+    most_bend = {joint: table_bend_deg(body, joint, *bones) for joint, bones in HINGES.items()}
+    print("largest bend inside the table: " + ", ".join(f"{JOINT_NAMES[j]} {v:.1f} deg" for j, v in most_bend.items()))
     described = {row["file"]: row["description"] for row in csv.DictReader((args.cmu / "clips.csv").open())}
     for path in sorted(args.cmu.glob("*/*.bvh")):
         if path.parent.name == "01":
@@ -93,6 +134,7 @@ def main() -> None:
         save_clip(clip, args.out / f"{path.stem}.npz")
         source, index = source_motion(path)
         errors = bone_errors(source, index, clip, body, mapping, step)
+        forced = forced_bone_error(source, index, mapping, step, clip.n_frames, most_bend)
         positions = source.positions()
         points = {j: positions[:, index[mapping[j]]] for j in driven_joints(source, mapping)}
         reference = IMPORT_OPTIONS[args.import_version].foot_reference
@@ -111,6 +153,8 @@ def main() -> None:
         rows.append({"clip": path.stem, "rig": rig, "frames": clip.n_frames,
                      "bone_median_deg": float(np.median(errors)), "bone_p99_deg": float(np.percentile(errors, 99)),
                      "bone_max_deg": float(errors.max()), "bone_over_5_deg": float((errors > 5.0).mean()),
+                     "forced_over_5_deg_frames": int((forced > 5.0).any(-1).sum()),
+                     "forced_max_deg": float(forced.max()),
                      "twisted_joint_frames": report.get("twisted", 0), "clamped_joint_frames": report.get("clamped", 0),
                      "clamped_max_deg": report.get("clamped_max_deg", 0.0),
                      "limit_violations": float(outside.mean()), "outside_joint_frames": int(outside.sum()),
@@ -162,6 +206,11 @@ def main() -> None:
         f"{100 * np.average([r['bone_over_5_deg'] for r in mine], weights=[r['frames'] for r in mine]):.2f} % "
         f"({max(r['bone_max_deg'] for r in mine):.1f})"
         for subject, mine in sorted(subjects.items())))  # fmt: skip
+    forced = [row for row in rows if row["forced_over_5_deg_frames"]]
+    print("frames where the table forces a bone more than 5 deg off on any import (an elbow or knee bent more "
+          "than 10 deg past the table's largest bend): " + (", ".join(
+        f"{row['clip']} {row['forced_over_5_deg_frames']} ({row['forced_max_deg']:.1f} deg)" for row in forced)
+          or "none"))  # fmt: skip
     contact = np.array([row["contact_within_3cm"] for row in rows])
     floats = np.array([row["lowest_grounding_float_mm"] for row in rows])
     print(f"\nfeet at contact within 3 cm of the floor: {100 * contact.mean():.1f} % of contact foot-frames on "
