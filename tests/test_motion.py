@@ -130,7 +130,8 @@ def test_real_style_cmu_bvh_with_zero_length_bones_imports(tmp_path, body32):
     """CMU files put LowerBack on Hips and Neck on Spine1 (zero offsets) and run at 120 fps: the
     zero-length bones take the direction of the next real bone; every mapped bone within 5 deg
     (import version 6: twists resolved, joints where they were). This file's random rotations
-    leave the limits; version 7 (the default) clamps them in and says how many."""
+    leave the limits; version 7 clamps them in, version 8 (the default) re-solves those frames inside
+    them with the bones kept nearer than the clamp keeps them, and each says how many."""
     from livehps.motion.bvh import source_motion
 
     path = write_cmu_bvh(tmp_path / "real.bvh", body32, n_frames=24, zero_offsets=(3, 12), frame_time="0.0083333")
@@ -142,15 +143,20 @@ def test_real_style_cmu_bvh_with_zero_length_bones_imports(tmp_path, body32):
     assert bone_angle_error_deg(clip, body32, source, mapping) <= 5.0
     assert violations(clip.poses).any()
     report: dict = {}
-    clamped = import_bvh(path, body32, "cmu", report=report)
+    clamped = import_bvh(path, body32, "cmu", report=report, import_version=7)
     assert not violations(clamped.poses).any() and report["clamped"] > 0 and report["twisted"] > 0
     assert report["outside"] == 0 and report["clamped_max_deg"] >= report["clamped_median_deg"] > 0
+    spread_report: dict = {}
+    spread = import_bvh(path, body32, "cmu", report=spread_report)
+    assert not violations(spread.poses).any() and spread_report["spread"] > 0 and spread_report["outside"] == 0
+    clamp_error = bone_angle_error_deg(clamped, body32, source, mapping)
+    assert bone_angle_error_deg(spread, body32, source, mapping) < clamp_error
     from typer.testing import CliRunner
 
     from livehps.cli import app
 
     said = CliRunner().invoke(app, ["motion", "import", str(path), "--out", str(tmp_path / "real.npz")]).output
-    assert f"{report['clamped']} clamped into the limits" in said and "left outside" not in said
+    assert f"{spread_report['spread']} frames re-solved inside them" in said and "left outside" not in said
     kept = CliRunner().invoke(app, ["motion", "import", str(path), "--out", str(tmp_path / "real6.npz"),
                                     "--import-version", "6"]).output  # fmt: skip
     assert "none clamped" in kept and "left outside them" in kept
@@ -562,6 +568,62 @@ def test_twists_resolved_by_the_limits_keep_every_joint_where_it_was(body):
     assert np.allclose(final, clamped) and report["clamped"] == 1
     assert report["clamped_max_deg"] == pytest.approx(15.0, abs=1e-3)
     assert np.array_equal(into_limits(poses, rest, IMPORT_OPTIONS[5]), poses)
+
+
+def test_spreading_into_the_limits_keeps_the_bones_the_clamp_moves(body):
+    """``spread_into_limits`` (import version 8): a deep bend with both hips flexed 150 degrees
+    (the table's 130; the spine straight) is re-solved inside the table with every kept bone
+    within 5 degrees of where it was (the pelvis tips forward), where the clamp moves each thigh
+    20 degrees; an elbow bent 175 degrees opens by moving both arm bones about half the 20
+    degrees of excess; an upper arm twisted 10 degrees past its swing-twist cone and far outside
+    the Euler box comes back inside the cone by its twist alone (no bone moves; the clamp into the
+    box moves them); a pose inside the table is left exactly as it was."""
+    import torch
+
+    from livehps.motion.limits import (
+        LIMITS_DEG,
+        SHOULDER_AXES,
+        euler_xyz,
+        excess_deg,
+        other_solution,
+        project_into_limits,
+    )
+    from livehps.motion.retarget import FOOT_BONES, KEPT_BONES, _bone_directions, spread_into_limits
+
+    rest = body.J_template.double().numpy()
+    poses = np.zeros((4, 24, 3))
+    poses[:, 0] = Rotation.from_euler("x", 90, degrees=True).as_rotvec()
+    poses[1, [1, 2]] = Rotation.from_euler("x", -150, degrees=True).as_rotvec()  # both thighs up and forward
+    poses[2, 18] = [0.0, -np.radians(175.0), 0.0]
+    axis = SHOULDER_AXES[16]  # the left upper arm's rest direction
+    across = np.cross(axis, np.cross([0.0, 0.0, 1.0], axis))
+    swing = Rotation.from_rotvec(np.radians(100.0) * across / np.linalg.norm(across))
+    poses[3, 16] = (swing * Rotation.from_rotvec(np.radians(110.0) * axis)).as_rotvec()  # twisted 10 past the cone
+    before = excess_deg(poses)
+    assert before[0].max() == 0.0 and before[1, [1, 2]].min() > 19 and before[2, 18] > 19 and before[3, 16] > 0
+
+    def bone_change_deg(moved: np.ndarray) -> np.ndarray:
+        def directions(p: np.ndarray) -> np.ndarray:
+            local = [torch.as_tensor(Rotation.from_rotvec(p[:, j]).as_matrix()) for j in range(24)]
+            return _bone_directions(local, torch.as_tensor(rest), KEPT_BONES + FOOT_BONES)[0].numpy()
+
+        cos = (directions(moved) * directions(poses)).sum(-1)[:, : len(KEPT_BONES)]
+        return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+    spread, count = spread_into_limits(poses, rest)
+    clamped, _ = project_into_limits(poses)
+    assert count == 3 and np.array_equal(spread[0], poses[0])
+    assert excess_deg(spread).max() == 0.0
+    change, clamp_change = bone_change_deg(spread), bone_change_deg(clamped)
+    assert clamp_change[1].max() > 19 and change[1].max() < 5.0  # the deep bend
+    tipped = (Rotation.from_rotvec(spread[1, 0]).inv() * Rotation.from_rotvec(poses[1, 0])).magnitude()
+    assert np.degrees(tipped) > 10  # the pelvis tipped forward
+    assert clamp_change[2].max() > 19 and 9.0 < change[2].max() < 11.0  # the elbow: half the excess each
+    assert change[3].max() < 1.0 < clamp_change[3].max()  # the twist about the arm moves no bone
+    low, high = LIMITS_DEG[16, :, 0], LIMITS_DEG[16, :, 1]
+    angles = euler_xyz(spread[3:4])[0, 16]
+    in_box = [bool(np.all((low <= a) & (a <= high))) for a in (angles, other_solution(angles))]
+    assert excess_deg(spread[3:4])[0, 16] == 0.0 and not any(in_box)  # inside by the cone, not the box
 
 
 def test_runs_fly_walks_go_backwards_and_side_steps_travel_sideways(body32):

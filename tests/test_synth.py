@@ -59,7 +59,7 @@ def test_import_version_of_shipped_configs_and_old_manifests(tmp_path):
 
     assert load_synth_config("noisemotion").import_version == load_synth_config("clean").import_version == 4
     assert load_synth_config("noisemotion").everyday_version == load_synth_config("clean").everyday_version == 4
-    assert SynthConfig().import_version == LATEST_IMPORT == 7
+    assert SynthConfig().import_version == LATEST_IMPORT == 8
     assert SynthConfig().everyday_version == everyday.LATEST == 5
     old = asdict(load_synth_config("noisemotion"))
     del old["import_version"], old["everyday_version"]

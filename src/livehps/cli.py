@@ -180,13 +180,15 @@ def motion_import(
     clip = import_motion(source, _load_body(body_model), mapping, import_version=import_version or LATEST_IMPORT,
                          report=report)  # fmt: skip
     typer.echo(f"wrote {save_clip(clip, out)}: {clip.n_frames} frames at {clip.fps:g} Hz")
-    if report.get("twisted") or report.get("clamped") or report.get("outside"):
+    if report.get("twisted") or report.get("spread") or report.get("clamped") or report.get("outside"):
+        spread = (f"{report['spread']} frames re-solved inside them with their bones kept (the excess spread over "
+                  "the neighbouring joints), " if report.get("spread") else "")  # fmt: skip
         clamped = (f"{report['clamped']} clamped into the limits (by up to {report['clamped_max_deg']:.1f} deg, "
                    f"median {report['clamped_median_deg']:.1f})" if report["clamped"] else "none clamped")  # fmt: skip
         left = (f"; {report['outside']} left outside them (by up to {report['outside_max_deg']:.1f} deg; import "
-                "version 7 clamps them)" if report["outside"] else "")  # fmt: skip
+                "versions 7 and 8 bring them inside)" if report["outside"] else "")  # fmt: skip
         typer.echo(f"joint limits: {report['twisted']} joint-frames turned about their bone (joint positions kept), "
-                   f"{clamped}{left}")  # fmt: skip
+                   f"{spread}{clamped}{left}")  # fmt: skip
 
 
 @motion_app.command("build")

@@ -56,6 +56,9 @@ class ImportOptions:
     clamp_to_limits: what no twist brings inside (a swing past the table: an elbow bent past 155
     degrees, an ankle dorsiflexed past 45) is clipped into it (``limits.project_into_limits``;
     version 7 on): the limbs below such a joint move; ``retarget``'s ``report`` counts it.
+    spread_to_limits: before that clamp, each frame still outside the table is re-solved inside it
+    with its bones kept as near as the table allows (``spread_into_limits``; version 8): the excess
+    moves to the neighbouring joints and the pelvis instead of the limb below the joint.
     """
 
     folded_limbs: bool = True
@@ -63,6 +66,7 @@ class ImportOptions:
     foot_reference: str = "floor"
     twist_to_limits: bool = True
     clamp_to_limits: bool = True
+    spread_to_limits: bool = False
 
     def __post_init__(self) -> None:
         if not set(self.source_twist) <= set(TWIST_JOINTS.values()):
@@ -78,6 +82,7 @@ IMPORT_OPTIONS = {
     5: ImportOptions(twist_to_limits=False, clamp_to_limits=False),
     6: ImportOptions(clamp_to_limits=False),
     7: ImportOptions(),
+    8: ImportOptions(spread_to_limits=True),
 }  # by import version
 LATEST_IMPORT = max(IMPORT_OPTIONS)
 
@@ -399,6 +404,186 @@ def twist_into_limits(poses: np.ndarray, smpl_rest: np.ndarray, step_deg: float 
     return out, int(changed.sum())
 
 
+# The bones whose directions the importer keeps (the import check's: every limb bone, the spine
+# from pelvis to neck as one segment; the feet are calibrated, not copied, and weigh less).
+KEPT_BONES = tuple((j, c) for j, c in MAIN_CHILD.items() if j not in (0, 3, 6, 9, 7, 8)) + ((0, 12),)
+FOOT_BONES = ((7, 10), (8, 11))
+SPREAD_TARGET_DEG = 4.0  # bones further off than this are pushed hard (the check's bound is 5)
+FEET = [7, 8, 10, 11]  # ankles and toes: where they stood relative to the pelvis is kept too
+FEET_WEIGHT = 10.0  # per m^2: a 2 cm shift weighs as a bone 4 degrees off
+
+
+def _euler_matrix(angles: torch.Tensor) -> torch.Tensor:
+    """(..., 3) intrinsic XYZ Euler angles (radians) -> (..., 3, 3) Rx(a) Ry(b) Rz(c) (scipy's "XYZ")."""
+    cos, sin = angles.cos(), angles.sin()
+    one, zero = torch.ones_like(cos[..., 0]), torch.zeros_like(cos[..., 0])
+
+    def matrix(rows: list[list[torch.Tensor]]) -> torch.Tensor:
+        return torch.stack([torch.stack(row, -1) for row in rows], -2)
+
+    ca, cb, cc = cos.unbind(-1)
+    sa, sb, sc = sin.unbind(-1)
+    rx = matrix([[one, zero, zero], [zero, ca, -sa], [zero, sa, ca]])
+    ry = matrix([[cb, zero, sb], [zero, one, zero], [-sb, zero, cb]])
+    rz = matrix([[cc, -sc, zero], [sc, cc, zero], [zero, zero, one]])
+    return rx @ ry @ rz
+
+
+def _bone_directions(local: list[torch.Tensor], smpl_rest: torch.Tensor,
+                     bones: tuple) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """24 local rotations (n, 3, 3) -> (n, len(bones), 3) unit world directions of ``bones`` (joint,
+    end), the end's position minus the joint's, and (n, 24, 3) the joints relative to the pelvis
+    (metres): forward kinematics of the rest offsets."""
+    world: list[torch.Tensor] = []
+    position: list[torch.Tensor] = []
+    for joint, parent in enumerate(PARENTS):
+        if parent < 0:
+            world.append(local[0])
+            position.append(torch.zeros_like(local[0][:, :, 0]))
+        else:
+            world.append(world[parent] @ local[joint])
+            position.append(position[parent] + world[parent] @ (smpl_rest[joint] - smpl_rest[parent]))
+    directions = torch.stack([position[end] - position[joint] for joint, end in bones], 1)
+    return directions / directions.norm(dim=-1, keepdim=True), torch.stack(position, 1)
+
+
+def _rotation_matrix(rotvec: torch.Tensor) -> torch.Tensor:
+    """(n, 3) axis-angle -> (n, 3, 3), differentiable (the exponential of its cross-product matrix)."""
+    x, y, z = rotvec.unbind(-1)
+    zero = torch.zeros_like(x)
+    skew = torch.stack([torch.stack([zero, -z, y], -1), torch.stack([z, zero, -x], -1),
+                        torch.stack([-y, x, zero], -1)], -2)  # fmt: skip
+    return torch.linalg.matrix_exp(skew)
+
+
+def _cone_basis(axis: np.ndarray) -> np.ndarray:
+    """Two unit vectors (2, 3) orthogonal to ``axis`` and to each other."""
+    helper = np.array([0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    first = np.cross(axis, helper)
+    first /= np.linalg.norm(first)
+    return np.stack([first, np.cross(axis, first)])
+
+
+def _cone_matrix(parameters: torch.Tensor, axis: np.ndarray) -> torch.Tensor:
+    """(n, 3) free parameters -> (n, 3, 3) swing * twist inside ``limits.SHOULDER_SWING_TWIST_DEG``
+    (less half a degree): twist tanh(p0) x its bound about ``axis``, then a swing whose direction
+    is (p1, p2) in the plane across ``axis`` and whose angle is tanh(|(p1, p2)|) x its bound."""
+    from livehps.motion.limits import SHOULDER_SWING_TWIST_DEG
+
+    max_swing, max_twist = (np.radians(bound - 0.5) for bound in SHOULDER_SWING_TWIST_DEG)
+    axis_t = torch.as_tensor(axis, dtype=parameters.dtype)
+    basis = torch.as_tensor(_cone_basis(axis), dtype=parameters.dtype)
+    twist = _rotation_matrix((max_twist * torch.tanh(parameters[:, :1])) * axis_t)
+    plane = parameters[:, 1:] @ basis  # (n, 3) across the axis
+    length = plane.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    swing = _rotation_matrix(plane / length * (max_swing * torch.tanh(length)))
+    return swing @ twist
+
+
+def _cone_start(rotvecs: np.ndarray, axis: np.ndarray) -> torch.Tensor:
+    """(n, 3) shoulder rotations -> ``_cone_matrix``'s parameters of the nearest rotation inside the
+    cone (swing and twist clipped to their bounds less a degree), as a leaf tensor to optimise."""
+    from livehps.motion.limits import SHOULDER_SWING_TWIST_DEG, swing_twist_deg
+
+    max_swing, max_twist = (np.radians(bound - 0.5) for bound in SHOULDER_SWING_TWIST_DEG)
+    swing_deg, twist_deg = swing_twist_deg(rotvecs, axis)
+    twist = np.clip(np.radians(twist_deg), -(max_twist - 0.0087), max_twist - 0.0087)
+    swung = Rotation.from_rotvec(rotvecs).apply(axis)  # where the swing takes the axis
+    across = np.cross(axis, swung)
+    norm = np.linalg.norm(across, axis=-1, keepdims=True)
+    direction = np.where(norm > 1e-9, across / np.maximum(norm, 1e-12), _cone_basis(axis)[0])
+    angle = np.clip(np.radians(swing_deg), 1e-6, max_swing - 0.0087)
+    plane = (direction @ _cone_basis(axis).T) * np.arctanh(angle / max_swing)[:, None]
+    return torch.tensor(np.concatenate([np.arctanh(twist / max_twist)[:, None], plane], 1), requires_grad=True)
+
+
+def spread_into_limits(poses: np.ndarray, smpl_rest: np.ndarray, iterations: int = 600,
+                       learning_rate: float = 0.03) -> tuple[np.ndarray, int]:  # fmt: skip
+    """(T, 24, 3) axis-angle with every frame that leaves the table re-solved inside it, its bones
+    kept where they were as far as the table allows: what a twist cannot mend is spread over the
+    neighbouring joints (a hip flexed past 130 degrees in a deep bend becomes a pelvis tipped
+    forward, the spine straightened to keep the torso, both hips less flexed; an elbow bent past
+    155 degrees opens by moving both arm bones half the excess). Every non-root joint of such a
+    frame is an Euler angle triple inside the table (squashed into its box by tanh, started from the
+    ``limits.project_into_limits`` clip half a degree inside the bounds); a shoulder that starts
+    outside its box is a swing and a twist inside its cone (``_cone_matrix``); the pelvis turns
+    freely. Adam (cosine learning rate) minimises the squared angles between each ``KEPT_BONES``
+    direction and its direction before (those past ``SPREAD_TARGET_DEG`` 100 times harder; the feet
+    at a tenth), where the ankles and toes stood relative to the pelvis (``FEET_WEIGHT``), and a
+    small pull of every joint back to its start; each frame keeps its best iterate by its largest
+    bone angle (the first is the clip). Returns the poses (every re-solved joint inside the table
+    by construction) and the number of frames re-solved."""
+    from livehps.motion.limits import LIMITS_DEG, SHOULDER_AXES, euler_xyz, excess_deg, other_solution
+
+    frames = np.nonzero((excess_deg(poses) > 1e-6).any(1))[0]  # past float rounding: the clamp takes that
+    if not len(frames):
+        return poses, 0
+    rest = torch.as_tensor(smpl_rest, dtype=torch.float64)
+    bones = KEPT_BONES + FOOT_BONES
+    weights = torch.tensor([1.0] * len(KEPT_BONES) + [0.1] * len(FOOT_BONES), dtype=torch.float64)
+    start_local = [torch.as_tensor(Rotation.from_rotvec(poses[frames, j]).as_matrix()) for j in range(24)]
+    with torch.no_grad():
+        targets, start_positions = _bone_directions(start_local, rest, bones)
+    # each joint's start inside its box: the Euler solution that needs the least clipping, half a
+    # degree inside the bound (tanh's inverse stays finite)
+    low, high = np.radians(LIMITS_DEG[:, :, 0]), np.radians(LIMITS_DEG[:, :, 1])
+    middle, half = (high + low) / 2, (high - low) / 2
+    angles = np.radians(euler_xyz(poses[frames]))
+    first, second = angles, np.radians(other_solution(np.degrees(angles)))
+    first_clip, second_clip = np.clip(first, low, high), np.clip(second, low, high)
+    use_second = np.abs(second_clip - second).sum(-1) < np.abs(first_clip - first).sum(-1)
+    clipped = np.where(use_second[..., None], second_clip, first_clip)
+    inset = 1.0 - np.radians(0.5) / half
+    unconstrained = torch.tensor(np.arctanh(np.clip((clipped - middle) / half, -inset, inset)), requires_grad=True)
+    middle_t, half_t = torch.as_tensor(middle), torch.as_tensor(half)
+    # a shoulder whose start is outside the Euler box moves inside its swing-twist cone instead
+    # (an arm lowered in front of the body is only there): swing and twist squashed by tanh
+    in_box = (np.abs(first_clip - first).sum(-1) < 1e-9) | (np.abs(second_clip - second).sum(-1) < 1e-9)
+    cone = {joint: ~in_box[:, joint] for joint in SHOULDER_AXES}
+    cone_parameters = {joint: _cone_start(poses[frames, joint], axis) for joint, axis in SHOULDER_AXES.items()}
+    root = torch.zeros(len(frames), 3, dtype=torch.float64, requires_grad=True)  # a turn of the pelvis
+    optimizer = torch.optim.Adam([unconstrained, root, *cone_parameters.values()], lr=learning_rate)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations, eta_min=learning_rate / 30)
+    start_angles = best = None
+    best_score = torch.full((len(frames),), float("inf"), dtype=torch.float64)
+
+    def locals_now() -> tuple[list[torch.Tensor], torch.Tensor]:
+        inside = middle_t + half_t * torch.tanh(unconstrained)  # (n, 24, 3) radians, inside every box
+        matrices = _euler_matrix(inside)
+        local = [_rotation_matrix(root) @ start_local[0]]
+        for joint in range(1, 24):
+            if joint in cone:
+                in_cone = _cone_matrix(cone_parameters[joint], SHOULDER_AXES[joint])
+                local.append(torch.where(torch.as_tensor(cone[joint])[:, None, None], in_cone, matrices[:, joint]))
+            else:
+                local.append(matrices[:, joint])
+        return local, inside
+
+    for _ in range(iterations + 1):
+        local, inside = locals_now()
+        if start_angles is None:
+            start_angles = inside.detach()
+        directions, positions = _bone_directions(local, rest, bones)
+        angle = torch.acos((directions * targets).sum(-1).clamp(-1.0, 1.0 - 1e-12))
+        with torch.no_grad():  # each frame keeps its best iterate (the first: the clip)
+            score = angle[:, : len(KEPT_BONES)].amax(1)
+            better = score < best_score
+            best_score = torch.where(better, score, best_score)
+            current = torch.stack(local, 1)
+            best = current if best is None else torch.where(better[:, None, None, None], current, best)
+        past = torch.relu(angle - np.radians(SPREAD_TARGET_DEG))
+        feet = (positions[:, FEET] - start_positions[:, FEET]).square().sum()
+        loss = (weights * (angle.square() + 100.0 * past.square())).sum() + FEET_WEIGHT * feet
+        loss = loss + 1e-3 * (inside - start_angles).square().sum()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        schedule.step()
+    out = poses.copy()
+    out[frames] = Rotation.from_matrix(best.reshape(-1, 3, 3).numpy()).as_rotvec().reshape(len(frames), 24, 3)
+    return out, len(frames)
+
+
 def into_limits(poses: np.ndarray, smpl_rest: np.ndarray, options: ImportOptions,
                 report: dict | None = None) -> np.ndarray:  # fmt: skip
     """``poses`` (T, 24, 3) with ``options``' twist resolution and clamping (``twist_into_limits``,
@@ -409,15 +594,19 @@ def into_limits(poses: np.ndarray, smpl_rest: np.ndarray, options: ImportOptions
 
     twisted = clamped = 0
     clipped = np.zeros(0)
+    spread = 0
     if options.twist_to_limits:
         poses, twisted = twist_into_limits(poses, smpl_rest)
+    if options.spread_to_limits:
+        poses, spread = spread_into_limits(poses, smpl_rest)
     if options.clamp_to_limits:
         poses, excess = project_into_limits(poses)
         clipped = excess[excess > 0]
         clamped = len(clipped)
     if report is not None:
         left = excess_deg(poses)
-        report.update(twisted=twisted, clamped=clamped, clamped_max_deg=float(clipped.max()) if clamped else 0.0,
+        report.update(twisted=twisted, spread=spread, clamped=clamped,
+                      clamped_max_deg=float(clipped.max()) if clamped else 0.0,
                       clamped_median_deg=float(np.median(clipped)) if clamped else 0.0,
                       outside=int((left > 1e-6).sum()), outside_max_deg=float(left.max()))  # fmt: skip
     return poses

@@ -64,7 +64,7 @@ class SynthConfig:
     clips: list[str] = field(default_factory=list)
     clips_test: list[str] = field(default_factory=list)  # motion files that form the test split, and only it
     # how BVH files are retargeted (motion/retarget.IMPORT_OPTIONS); the shipped configs keep 4, their model's data
-    import_version: int = 7
+    import_version: int = 8
     # clip groups (fnmatch patterns) that only train: synthetic coverage, not an activity to score
     train_only_clips: list[str] = field(default_factory=list)
     # regexes: clips whose names match one with equal captured groups share a split (e.g. dance partners)
