@@ -115,8 +115,8 @@ class _CandidateAttention(torch.autograd.Function):
         grad_query_weight = torch.empty_like(query_weight)
         grad_query_bias = query_weight.new_empty(query_weight.shape[:3])
         for window in range(target.shape[0]):
-            before = torch.add(source[window], target[window]).add_(step[0])  # (L_j, 25, L_i, d)
-            hidden, weight = before.relu(), weights[window]
+            hidden = torch.add(source[window], target[window]).add_(step[0]).relu_()  # (L_j, 25, L_i, d)
+            weight = weights[window]
             grad_weight = (grad_pooled[window, :, :, None, :] @ hidden.transpose(-1, -2))[..., 0, :]
             if grad_weights is not None:
                 grad_weight += grad_weights[window]
@@ -125,7 +125,9 @@ class _CandidateAttention(torch.autograd.Function):
             grad_query_bias[window] = grad_logits.sum(-1)
             grad_query_weight[window] = (grad_logits[..., None, :] @ hidden)[..., 0, :]
             grad_hidden = weight[..., None] * grad_pooled[window][:, :, None, :]
-            grad_hidden.addcmul_(grad_logits[..., None], query_weight[window][:, :, None, :]).mul_(before > 0)
+            grad_hidden.addcmul_(grad_logits[..., None], query_weight[window][:, :, None, :])
+            # ReLU's backward as autograd takes it: one pass, no (hidden > 0) mask to convert and multiply
+            grad_hidden = torch.ops.aten.threshold_backward(grad_hidden, hidden, 0.0)
             grad_source[window] = grad_hidden.sum(0)
             grad_target[window] = grad_hidden.sum(2, keepdim=True)
             grad_step += grad_hidden.sum(1, keepdim=True)
