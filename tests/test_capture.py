@@ -395,19 +395,27 @@ def test_cli_stream_from_a_folder(frames, checkpoint, tmp_path):
     assert f"{posed} frames posed of 10 received" in result.output and 1 <= posed <= 10 and last == 9
 
 
-def test_stream_fast_path_equals_the_whole_window_run(model, frames):
-    """Streaming runs the segmenter's per-point head on the new frames only and poses the newest
-    frame alone (``infer(frames=...)``): the same pose as segmenting the whole window and running
-    the network on it in full, frame after frame, with a segmenter that drops points."""
+@pytest.mark.parametrize("motion_features", [False, True])
+def test_stream_fast_path_equals_the_whole_window_run(model, frames, motion_features):
+    """Streaming runs the segmenter's per-point head on the new frames only, takes its motion
+    features from each frame's distances to the one before, computed once as it arrived, and poses
+    the newest frame alone (``infer(frames=...)``): the same pose as segmenting the whole window and
+    running the network on it in full, frame after frame, with a segmenter that drops points."""
     from livehps.capture.stream import StreamCapture
     from livehps.models.segmenter import HumanSegmenter, SegmenterConfig, human_probability, keep_human
     from livehps.models.windowing import NO_VERTICES
+    from livehps.preprocess import normalise_frame
 
     torch.manual_seed(1)
-    segmenter = HumanSegmenter(SegmenterConfig(window=model.config.window)).eval()
+    segmenter = HumanSegmenter(SegmenterConfig(window=model.config.window, motion_features=motion_features)).eval()
+    window = [normalise_frame(frame, 256) for frame in frames[:32]]
+    centred, loc = np.stack([w[0] for w in window]).astype(np.float32), np.stack([w[1] for w in window])
+    with torch.no_grad():  # the median point at the threshold: the segmenter keeps about half
+        segmenter.logit.bias -= torch.logit(torch.as_tensor(np.median(human_probability(segmenter, centred, loc))))
     model.use_segmenter(segmenter)
     try:
         capture = StreamCapture(model)
+        assert len(capture.pairs) == 0
         kept_total = 0
         for k in range(36):
             pose = capture.push(frames[k], k / 10, k)
@@ -420,6 +428,7 @@ def test_stream_fast_path_equals_the_whole_window_run(model, frames):
                                                   probability[-1:], segmenter.config.threshold)  # fmt: skip
             newest = capture.segmented[-1]
             np.testing.assert_allclose(newest[0], points[0], atol=1e-6)
+            assert len(capture.pairs) == (len(capture.points) if motion_features else 0)
             kept_total += int(kept[0])
             seg_points = np.stack([capture.segmented[0][0]] * pad + [s[0] for s in capture.segmented])
             seg_loc = np.stack([capture.segmented[0][1]] * pad + [s[1] for s in capture.segmented])

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from livehps.capture.io import MAX_POINTS, CaptureInputError, checked_points, frame_suffixes, read_frame
-from livehps.models.segmenter import keep_human
+from livehps.models.segmenter import keep_human, motion_from_pairs, pair_distances
 from livehps.models.windowing import NO_VERTICES
 from livehps.preprocess import normalise_frame
 
@@ -83,6 +83,9 @@ class StreamCapture:
         # with a segmenter: each frame's kept points, loc and validity, segmented once, at the first
         # network run after it arrived (from the window up to then: causal); None until then
         self.segmented: deque[tuple[np.ndarray, np.ndarray, bool] | None] = deque(maxlen=self.length)
+        # with a motion-feature segmenter: each frame's ``pair_distances`` to the frame before it
+        # (None for the first), computed once as it arrives; they do not depend on the window
+        self.pairs: deque[tuple[torch.Tensor, torch.Tensor] | None] = deque(maxlen=self.length)
         self.last_loc: np.ndarray | None = None
 
     def add(self, points: np.ndarray) -> None:
@@ -91,10 +94,29 @@ class StreamCapture:
         if not valid:  # an empty frame: hold the last known position (Loc interpolation is not causal)
             loc = self.last_loc if self.last_loc is not None else loc
         self.last_loc = loc
+        segmenter = self.model.segmenter
+        if segmenter is not None and segmenter.config.motion_features:
+            self.pairs.append(self.pair(self.points[-1], self.loc[-1], centred, loc) if self.points else None)
         self.points.append(centred.astype(np.float32))
         self.loc.append(loc)
         self.valid.append(valid)
         self.segmented.append(None)
+
+    @staticmethod
+    def pair(points_before: np.ndarray, loc_before: np.ndarray, points: np.ndarray,
+             loc: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+        """``segmenter.pair_distances`` of two consecutive frames (P, 3) centred, (3,) Loc -> (to the
+        frame before, to the frame after), each (1, 1, P), as the window's own run computes them."""
+        window = torch.as_tensor(np.stack([points_before, points]).astype(np.float32))[None]
+        return pair_distances(window, torch.as_tensor(np.stack([loc_before, loc]), dtype=torch.float32)[None])
+
+    def window_motion(self, pad: int) -> torch.Tensor:
+        """The window's ``frame_motion`` (1, L, P, 2) from the frames' cached pair distances: the
+        padding's copies of the first frame pair with themselves."""
+        pairs = list(self.pairs)[1:]
+        if pad:
+            pairs = [self.pair(self.points[0], self.loc[0], self.points[0], self.loc[0])] * pad + pairs
+        return motion_from_pairs(torch.cat([pair[0] for pair in pairs], 1), torch.cat([pair[1] for pair in pairs], 1))
 
     @torch.no_grad()
     def segment_new_frames(self, window_points: np.ndarray, window_loc: np.ndarray) -> None:
@@ -105,7 +127,9 @@ class StreamCapture:
         first = pad + new[0]
         window = (torch.as_tensor(window_points, dtype=torch.float32)[None],
                   torch.as_tensor(window_loc, dtype=torch.float32)[None])  # fmt: skip
-        logits = self.model.segmenter(*window, slice(first, None))
+        cached = self.model.segmenter.config.motion_features and len(self.pairs) == len(self.points)
+        motion = self.window_motion(pad) if cached else None  # None: the segmenter computes it
+        logits = self.model.segmenter(*window, slice(first, None), motion=motion)
         probability = torch.sigmoid(logits[0]).double().numpy()
         for index in new:
             frame, row = slice(pad + index, pad + index + 1), slice(index - new[0], index - new[0] + 1)
