@@ -447,13 +447,25 @@ def _bone_directions(local: list[torch.Tensor], smpl_rest: torch.Tensor,
     return directions / directions.norm(dim=-1, keepdim=True), torch.stack(position, 1)
 
 
-def _rotation_matrix(rotvec: torch.Tensor) -> torch.Tensor:
-    """(n, 3) axis-angle -> (n, 3, 3), differentiable (the exponential of its cross-product matrix)."""
-    x, y, z = rotvec.unbind(-1)
+def _skew(vector: torch.Tensor) -> torch.Tensor:
+    """(n, 3) -> (n, 3, 3) cross-product matrices."""
+    x, y, z = vector.unbind(-1)
     zero = torch.zeros_like(x)
-    skew = torch.stack([torch.stack([zero, -z, y], -1), torch.stack([z, zero, -x], -1),
+    return torch.stack([torch.stack([zero, -z, y], -1), torch.stack([z, zero, -x], -1),
                         torch.stack([-y, x, zero], -1)], -2)  # fmt: skip
-    return torch.linalg.matrix_exp(skew)
+
+
+def _rotation_matrix(rotvec: torch.Tensor) -> torch.Tensor:
+    """(n, 3) axis-angle -> (n, 3, 3) by Rodrigues' formula I + a K + b K^2 (K the cross-product
+    matrix of the vector, a = sin t / t, b = (1 - cos t) / t^2 of its angle t; their series near 0),
+    differentiable everywhere: autograd through ``matrix_exp`` cost half the fit's time."""
+    squared = rotvec.square().sum(-1)[:, None, None]
+    small = squared < 1e-8
+    angle = squared.clamp_min(1e-8).sqrt()
+    a = torch.where(small, 1.0 - squared / 6.0, torch.sin(angle) / angle)
+    b = torch.where(small, 0.5 - squared / 24.0, (1.0 - torch.cos(angle)) / angle.square())
+    skew = _skew(rotvec)
+    return torch.eye(3, dtype=rotvec.dtype) + a * skew + b * (skew @ skew)
 
 
 def _cone_basis(axis: np.ndarray) -> np.ndarray:
