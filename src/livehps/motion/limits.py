@@ -116,17 +116,24 @@ def violations(poses: np.ndarray, margin_deg: float = 0.0) -> np.ndarray:
     return excess_deg(poses) > margin_deg
 
 
+def nearest_inside(angles: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 24, 3) XYZ Euler degrees -> each rotation's angles clipped into ``table`` (24, 3, 2), of
+    its two solutions the one that needs the least clipping (the first of equal ones), and that
+    clipping (T, 24), degrees summed over the axes (0: inside)."""
+    low, high = table[None, :, :, 0], table[None, :, :, 1]
+    first, second = angles, other_solution(angles)
+    first_clipped, second_clipped = np.clip(first, low, high), np.clip(second, low, high)
+    first_moved, second_moved = np.abs(first_clipped - first).sum(-1), np.abs(second_clipped - second).sum(-1)
+    use_second = second_moved < first_moved
+    return np.where(use_second[..., None], second_clipped, first_clipped), np.minimum(first_moved, second_moved)
+
+
 def clamp_to_limits(poses: np.ndarray, table: np.ndarray = GENERATION_LIMITS_DEG) -> np.ndarray:
     """(T, 24, 3) axis-angle with every local (non-root) rotation clipped into ``table`` ((24, 3,
     2) degrees; by default ``GENERATION_LIMITS_DEG``): of the two Euler solutions, the one that
     needs the least clipping (an elbow bent past 90 degrees keeps its bend instead of being
     clipped in scipy's solution)."""
-    angles = euler_xyz(poses)
-    low, high = table[None, :, :, 0], table[None, :, :, 1]
-    first, second = angles, other_solution(angles)
-    first_clipped, second_clipped = np.clip(first, low, high), np.clip(second, low, high)
-    use_second = np.abs(second_clipped - second).sum(-1) < np.abs(first_clipped - first).sum(-1)
-    clipped = np.where(use_second[..., None], second_clipped, first_clipped)
+    clipped, _ = nearest_inside(euler_xyz(poses), table)
     out = Rotation.from_euler("XYZ", clipped.reshape(-1, 3), degrees=True).as_rotvec().reshape(poses.shape)
     out[:, 0] = poses[:, 0]
     return out

@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from livehps.body import BodyModel
 from livehps.body.skeleton import PARENTS
 from livehps.motion.clip import MotionClip
+from livehps.rotations import axis_angle_to_matrix
 
 # each SMPL joint's main child (the bone whose direction is matched)
 MAIN_CHILD = {0: 3, 3: 6, 6: 9, 9: 12, 12: 15, 1: 4, 4: 7, 7: 10, 2: 5, 5: 8, 8: 11,
@@ -414,7 +415,8 @@ FEET_WEIGHT = 10.0  # per m^2: a 2 cm shift weighs as a bone 4 degrees off
 
 
 def _euler_matrix(angles: torch.Tensor) -> torch.Tensor:
-    """(..., 3) intrinsic XYZ Euler angles (radians) -> (..., 3, 3) Rx(a) Ry(b) Rz(c) (scipy's "XYZ")."""
+    """(..., 3) intrinsic XYZ Euler angles (radians) -> (..., 3, 3) Rx(a) Ry(b) Rz(c) (scipy's "XYZ";
+    ``roma.euler_to_rotmat("XYZ", ...)`` computes the same, 4.5x slower forward and backward)."""
     cos, sin = angles.cos(), angles.sin()
     one, zero = torch.ones_like(cos[..., 0]), torch.zeros_like(cos[..., 0])
 
@@ -447,27 +449,6 @@ def _bone_directions(local: list[torch.Tensor], smpl_rest: torch.Tensor,
     return directions / directions.norm(dim=-1, keepdim=True), torch.stack(position, 1)
 
 
-def _skew(vector: torch.Tensor) -> torch.Tensor:
-    """(n, 3) -> (n, 3, 3) cross-product matrices."""
-    x, y, z = vector.unbind(-1)
-    zero = torch.zeros_like(x)
-    return torch.stack([torch.stack([zero, -z, y], -1), torch.stack([z, zero, -x], -1),
-                        torch.stack([-y, x, zero], -1)], -2)  # fmt: skip
-
-
-def _rotation_matrix(rotvec: torch.Tensor) -> torch.Tensor:
-    """(n, 3) axis-angle -> (n, 3, 3) by Rodrigues' formula I + a K + b K^2 (K the cross-product
-    matrix of the vector, a = sin t / t, b = (1 - cos t) / t^2 of its angle t; their series near 0),
-    differentiable everywhere: autograd through ``matrix_exp`` cost half the fit's time."""
-    squared = rotvec.square().sum(-1)[:, None, None]
-    small = squared < 1e-8
-    angle = squared.clamp_min(1e-8).sqrt()
-    a = torch.where(small, 1.0 - squared / 6.0, torch.sin(angle) / angle)
-    b = torch.where(small, 0.5 - squared / 24.0, (1.0 - torch.cos(angle)) / angle.square())
-    skew = _skew(rotvec)
-    return torch.eye(3, dtype=rotvec.dtype) + a * skew + b * (skew @ skew)
-
-
 def _cone_basis(axis: np.ndarray) -> np.ndarray:
     """Two unit vectors (2, 3) orthogonal to ``axis`` and to each other."""
     helper = np.array([0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
@@ -485,10 +466,10 @@ def _cone_matrix(parameters: torch.Tensor, axis: np.ndarray) -> torch.Tensor:
     max_swing, max_twist = (np.radians(bound - 0.5) for bound in SHOULDER_SWING_TWIST_DEG)
     axis_t = torch.as_tensor(axis, dtype=parameters.dtype)
     basis = torch.as_tensor(_cone_basis(axis), dtype=parameters.dtype)
-    twist = _rotation_matrix((max_twist * torch.tanh(parameters[:, :1])) * axis_t)
+    twist = axis_angle_to_matrix((max_twist * torch.tanh(parameters[:, :1])) * axis_t)
     plane = parameters[:, 1:] @ basis  # (n, 3) across the axis
     length = plane.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    swing = _rotation_matrix(plane / length * (max_swing * torch.tanh(length)))
+    swing = axis_angle_to_matrix(plane / length * (max_swing * torch.tanh(length)))
     return swing @ twist
 
 
@@ -525,7 +506,7 @@ def spread_into_limits(poses: np.ndarray, smpl_rest: np.ndarray, iterations: int
     small pull of every joint back to its start; each frame keeps its best iterate by its largest
     bone angle (the first is the clip). Returns the poses (every re-solved joint inside the table
     by construction) and the number of frames re-solved."""
-    from livehps.motion.limits import LIMITS_DEG, SHOULDER_AXES, euler_xyz, excess_deg, other_solution
+    from livehps.motion.limits import LIMITS_DEG, SHOULDER_AXES, euler_xyz, excess_deg, nearest_inside
 
     frames = np.nonzero((excess_deg(poses) > 1e-6).any(1))[0]  # past float rounding: the clamp takes that
     if not len(frames):
@@ -540,29 +521,25 @@ def spread_into_limits(poses: np.ndarray, smpl_rest: np.ndarray, iterations: int
     # degree inside the bound (tanh's inverse stays finite)
     low, high = np.radians(LIMITS_DEG[:, :, 0]), np.radians(LIMITS_DEG[:, :, 1])
     middle, half = (high + low) / 2, (high - low) / 2
-    angles = np.radians(euler_xyz(poses[frames]))
-    first, second = angles, np.radians(other_solution(np.degrees(angles)))
-    first_clip, second_clip = np.clip(first, low, high), np.clip(second, low, high)
-    use_second = np.abs(second_clip - second).sum(-1) < np.abs(first_clip - first).sum(-1)
-    clipped = np.where(use_second[..., None], second_clip, first_clip)
+    clipped_deg, moved = nearest_inside(euler_xyz(poses[frames]), LIMITS_DEG)
+    clipped = np.radians(clipped_deg)
     inset = 1.0 - np.radians(0.5) / half
     unconstrained = torch.tensor(np.arctanh(np.clip((clipped - middle) / half, -inset, inset)), requires_grad=True)
     middle_t, half_t = torch.as_tensor(middle), torch.as_tensor(half)
     # a shoulder whose start is outside the Euler box moves inside its swing-twist cone instead
     # (an arm lowered in front of the body is only there): swing and twist squashed by tanh
-    in_box = (np.abs(first_clip - first).sum(-1) < 1e-9) | (np.abs(second_clip - second).sum(-1) < 1e-9)
-    cone = {joint: ~in_box[:, joint] for joint in SHOULDER_AXES}
+    cone = {joint: moved[:, joint] > 1e-9 for joint in SHOULDER_AXES}
     cone_parameters = {joint: _cone_start(poses[frames, joint], axis) for joint, axis in SHOULDER_AXES.items()}
     root = torch.zeros(len(frames), 3, dtype=torch.float64, requires_grad=True)  # a turn of the pelvis
     optimizer = torch.optim.Adam([unconstrained, root, *cone_parameters.values()], lr=learning_rate)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, iterations, eta_min=learning_rate / 30)
-    start_angles = best = None
+    best = None
     best_score = torch.full((len(frames),), float("inf"), dtype=torch.float64)
 
     def locals_now() -> tuple[list[torch.Tensor], torch.Tensor]:
         inside = middle_t + half_t * torch.tanh(unconstrained)  # (n, 24, 3) radians, inside every box
         matrices = _euler_matrix(inside)
-        local = [_rotation_matrix(root) @ start_local[0]]
+        local = [axis_angle_to_matrix(root) @ start_local[0]]
         for joint in range(1, 24):
             if joint in cone:
                 in_cone = _cone_matrix(cone_parameters[joint], SHOULDER_AXES[joint])
@@ -571,10 +548,9 @@ def spread_into_limits(poses: np.ndarray, smpl_rest: np.ndarray, iterations: int
                 local.append(matrices[:, joint])
         return local, inside
 
+    start_angles = (middle_t + half_t * torch.tanh(unconstrained)).detach()
     for _ in range(iterations + 1):
         local, inside = locals_now()
-        if start_angles is None:
-            start_angles = inside.detach()
         directions, positions = _bone_directions(local, rest, bones)
         angle = torch.acos((directions * targets).sum(-1).clamp(-1.0, 1.0 - 1e-12))
         with torch.no_grad():  # each frame keeps its best iterate (the first: the clip)
