@@ -14,7 +14,7 @@ this machine's speed swings between runs, a ratio measured side by side does not
 a feature runs without it (this script asks for what it finds). With ``--same-process PAIRS`` the
 two run in this one process instead, one step of each in turn (``compare_in_process``: ``GIT_REF``'s
 package imported beside this one as ``livehps_ref``), on the same fake batch: the steadier ratio.
-``--paths N``: this code's speed paths on and off (``compare_paths``; ``--switch pack,short,keys,covariance``
+``--paths N``: this code's speed paths on and off (``compare_paths``; ``--switch pack,short,keys,covariance,skinning``
 picks which, ``SPEED_PATHS``), alternated N times in one process.
 
     .venv/bin/python bench/train.py [--schedule default-scratch] [--baseline-ref HEAD~5 [--same-process 7]]
@@ -61,6 +61,10 @@ try:
     from livehps.train.loop import cacheable, collate, frozen_outputs
 except ImportError:
     cacheable = None
+try:  # a later stage takes an earlier stage's cache while its sources are unchanged
+    from livehps.train.loop import cache_sources
+except ImportError:
+    cache_sources = None
 
 
 class FakeWindows:
@@ -111,19 +115,25 @@ def fake_batch(body: BodyModel, batch: int, length: int = 32) -> dict[str, torch
     }
 
 
-def prepared_step(model, batch, stage: Stage, vertex_stride: int = 1, windows: int = 0):
+def prepared_step(model, batch, stage: Stage, vertex_stride: int = 1, windows: int = 0,
+                  reused: frozenset[str] = frozenset()):  # fmt: skip
     """(one training step of ``stage`` as a function, the seconds of frozen-output caching it
     carries): the trainer's cache of frozen outputs where it would build one for ``windows``
-    training windows, its time per window x ``windows`` / the stage's steps charged to each step."""
+    training windows, its time per window x ``windows`` / the stage's steps charged to each step,
+    except for the kinds ``reused`` from an earlier stage."""
     parameters = set_trainable(model, stage.train)
     optimizer = torch.optim.AdamW(parameters, lr=1e-4)
     batch_size = len(batch["points"])
     cache_seconds, options = 0.0, {}
-    if cacheable is not None and stage.steps * batch_size >= windows and cacheable(model, stage):
-        frozen_outputs(model, FakeWindows(batch), cacheable(model, stage))  # warm-up, as the steps get
-        started = time.perf_counter()
-        cache = frozen_outputs(model, FakeWindows(batch), cacheable(model, stage))
-        cache_seconds = (time.perf_counter() - started) / batch_size * windows / stage.steps
+    if caches(model, stage, batch_size, windows):
+        kinds = cacheable(model, stage)
+        frozen_outputs(model, FakeWindows(batch), kinds)  # warm-up, as the steps get
+        cache = {}
+        for kind in kinds:
+            started = time.perf_counter()
+            cache.update(frozen_outputs(model, FakeWindows(batch), {kind}))
+            if kind not in reused:
+                cache_seconds += (time.perf_counter() - started) / batch_size * windows / stage.steps
         batch = collate(FakeWindows(batch), list(range(batch_size)))
         options = {"cache": cache}
 
@@ -137,11 +147,29 @@ def prepared_step(model, batch, stage: Stage, vertex_stride: int = 1, windows: i
     return step, cache_seconds
 
 
+def caches(model, stage: Stage, batch_size: int, windows: int) -> bool:
+    """Whether the trainer caches frozen outputs for ``stage`` (it draws at least ``windows``)."""
+    return cacheable is not None and stage.steps * batch_size >= windows and bool(cacheable(model, stage))
+
+
+def still_cached(model, stages: list[Stage], batch_size: int, windows: int) -> dict[str, frozenset[str]]:
+    """Per stage (by name), the cached kinds it takes from an earlier stage, as the trainer does:
+    built by a stage before it and none of their ``cache_sources`` trained since (none for code
+    without)."""
+    valid, reused = set(), {}
+    for stage in stages:
+        kinds = cacheable(model, stage) if caches(model, stage, batch_size, windows) else set()
+        reused[stage.name] = frozenset(kinds & valid if cache_sources is not None else ())
+        valid = {kind for kind in valid | kinds if cache_sources is not None
+                 and not set(stage.train) & set(cache_sources(model, kind))}  # fmt: skip
+    return reused
+
+
 def step_time(model, batch, stage: Stage, vertex_stride: int = 1, repeats: int = 3,
-              windows: int = 0) -> tuple[float, int]:  # fmt: skip
+              windows: int = 0, reused: frozenset[str] = frozenset()) -> tuple[float, int]:  # fmt: skip
     """(median seconds of a training step, FLOPs of one step's forward and backward); with the
     trainer's cache of frozen outputs where it would build one (``prepared_step``)."""
-    step, cache_seconds = prepared_step(model, batch, stage, vertex_stride, windows)
+    step, cache_seconds = prepared_step(model, batch, stage, vertex_stride, windows, reused)
     _, flops = count_flops(lambda: step(update=False))
     times = []
     for _ in range(repeats + 1):
@@ -180,10 +208,12 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
         rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {},
                                 "batch": batch_size}  # fmt: skip
         total_steps = total_seconds = total_flops = 0.0
+        reused = still_cached(model, list(model_stages.values()), batch_size, windows)
         for label, stage in model_stages.items():
             if name == "paper" and label != "finetune":
                 continue
-            seconds, flops = step_time(model, batch, stage, stride, 1 if name == "paper" else 5, windows)
+            seconds, flops = step_time(model, batch, stage, stride, 1 if name == "paper" else 5, windows,
+                                       reused[label])  # fmt: skip
             total_steps, total_seconds, total_flops = (total_steps + stage.steps, total_seconds + stage.steps * seconds,
                                                        total_flops + stage.steps * flops)  # fmt: skip
             rows["stages"][label] = {"seconds": seconds, "windows_per_s": batch_size / seconds,
@@ -259,6 +289,7 @@ SPEED_PATHS = {
     "short": ("livehps.models.layers", "SHORT_KEYS", -1),  # short attention as two matmuls
     "keys": ("livehps.models.livehps_pp", "VelocityPredictor.distinct_keys", False),  # NVP over distinct keys
     "covariance": ("livehps.models.layers", "POOLED_FROM_COVARIANCE", False),  # pooled layer from the rows' covariance
+    "skinning": ("livehps.body.model", "SHARED_SHAPE_SKINNING", False),  # a window's frames skinned by one GEMM
 }
 
 
@@ -324,6 +355,12 @@ def prepare_on_path(values: dict[str, object], model, batch, stride: int, window
 def run_on_path(values: dict[str, object], step: Callable[[], None]) -> None:
     set_paths(values)
     step()
+
+
+def prepare_in_schedule(prepare: Callable, reused: dict[str, frozenset[str]],
+                        stage: Stage) -> tuple[Callable[[], None], float]:  # fmt: skip
+    """``prepare`` (``prepared_step``) with the kinds ``stage`` takes from an earlier stage's cache."""
+    return prepare(stage, reused=reused[stage.name])
 
 
 def by_name(prepare: Callable, stages: list, stage: Stage) -> tuple[Callable[[], None], float]:
@@ -395,8 +432,10 @@ def compare_in_process(ref: str, schedule: str, models: tuple[str, ...], windows
             torch.manual_seed(0)
             their_model = theirs.build_model("livehps++", theirs.model_config(name), body=their_body)
             stride = vertex_stride(name, config)
+            reused = still_cached(model, config.stages, len(batch["points"]), windows)
             variants = {
-                "ours": partial(prepared_step, model, batch, vertex_stride=stride, windows=windows),
+                "ours": partial(prepare_in_schedule, partial(prepared_step, model, batch, vertex_stride=stride,
+                                                             windows=windows), reused),
                 "ref": partial(by_name, partial(theirs.prepared_step, their_model, batch, vertex_stride=stride,
                                                 windows=windows), their_config.stages),
             }  # fmt: skip

@@ -261,3 +261,35 @@ def test_skinning_backward_equals_autograd_over_the_formula(body):
             model.SKINNING_BACKWARD = True
     for grad, expected in zip(grads[True], grads[False], strict=True):
         torch.testing.assert_close(grad, expected, atol=1e-10, rtol=1e-10)
+
+
+def test_a_shapes_frames_skinned_by_one_gemm_equal_the_per_frame_skinning(body):
+    """Windows' betas (G, S) for G x L frames: ``shared_shape_skinning`` (each shape's frames in one
+    GEMM) gives the vertices, joints and the pose, shape and translation gradients of the per-frame
+    path with the betas repeated; a (1, S) shape and no translation too."""
+    from livehps.body import model
+
+    generator = torch.Generator().manual_seed(11)
+    groups, length = 3, 4
+    pose = (0.4 * torch.randn(groups * length, 24, 3, generator=generator, dtype=torch.float64)).requires_grad_()
+    betas = torch.randn(groups, 10, generator=generator, dtype=torch.float64, requires_grad=True)
+    transl = torch.randn(groups * length, 3, generator=generator, dtype=torch.float64, requires_grad=True)
+    ids = torch.arange(0, body.n_vertices, 6)
+    upstream = torch.randn(groups * length, len(ids), 3, generator=generator, dtype=torch.float64)
+    results = {}
+    for shared in (True, False):
+        model.SHARED_SHAPE_SKINNING = shared
+        try:
+            frame_betas = betas if shared else betas.repeat_interleave(length, 0)
+            out = body(pose, frame_betas, transl, vertex_ids=ids)
+            loss = (out.vertices * upstream).sum() + out.joints.square().sum()
+            results[shared] = (out.vertices, out.joints, *torch.autograd.grad(loss, [pose, betas, transl]))
+            single = body(pose, betas[:1] if shared else betas[:1].expand(groups * length, -1))
+            results[shared] += (single.vertices,)
+        finally:
+            model.SHARED_SHAPE_SKINNING = True
+    for ours, theirs in zip(results[True], results[False], strict=True):
+        torch.testing.assert_close(ours, theirs, atol=1e-12, rtol=0)
+    assert results[True][3].abs().max() > 1e-3  # the shape gradient reaches the betas through the GEMM
+    with pytest.raises(ValueError, match="G dividing 12"):
+        body(pose, betas[:, :5].repeat(5, 1)[:5])

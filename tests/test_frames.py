@@ -51,6 +51,15 @@ def test_sensor_frame_model_is_equivariant_to_turning_the_scene_about_the_sensor
     # SMPL trans follows the posed pelvis: the body posed from (rotmat, betas, smpl_trans) is the output
     rest_pelvis = body.rest_joints(out["betas"])[:, 0]
     assert torch.allclose(turned["smpl_trans"] + rest_pelvis[:, None], turned["smpl_joints"][:, :, 0], atol=1e-4)
+    # posed in the world (LiveHPS++: the rotation on the root and pelvis) as the frame's body turned
+    posed = body(out["rotmat"].flatten(0, 1), out["betas"], out["smpl_trans"].flatten(0, 1))
+    assert torch.allclose(posed.vertices.view_as(out["vertices"]), out["vertices"], atol=1e-4)
+    with torch.no_grad():
+        in_frame_points, in_frame_loc, to_world = model.to_model_frame(points, loc)
+        in_frame = model.forward_in_frame(in_frame_points, in_frame_loc, None, "smpl")
+        turned_after = frames.outputs_to_world(in_frame, to_world)
+    for key in frames.POSED_KEYS:
+        assert torch.allclose(turned_after[key], out[key], atol=1e-4), key
     drift = (frames.rotate_points(world_out["smpl_joints"], turn) - world_turned["smpl_joints"]).abs().max()
     assert drift > 1e-2  # the world-frame model is not equivariant: the test can tell them apart
 

@@ -1006,16 +1006,25 @@ def test_refreshing_duplicate_units_keeps_the_outputs_and_leaves_no_duplicates(s
         assert duplicate_units(_unit_rows(state, layer), 0.1) == {}, layer
 
 
-def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, sequences):
+def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, sequences, monkeypatch):
     """A stage that trains the solver alone reads the cached solver inputs, a distillation stage the
     cached teacher feature: the weights equal those of the uncached run (to float rounding), and a
-    run stopped inside a cached stage resumes bit-identical to the uninterrupted one."""
+    run stopped inside a cached stage resumes bit-identical to the uninterrupted one. A later
+    distillation stage takes the earlier stage's teacher cache while the guidance network is
+    unchanged, and builds it again after a stage that trains it."""
+    from livehps.train import loop
     from livehps.train.data import WindowDataset
     from livehps.train.loop import cacheable, frozen_outputs, train, train_config
 
     data = make_split(tmp_path, sequences)
+    distill = {"losses": ["distill", "tbt"], "train": ["tracker"], "steps": 6}
     stages = [{"name": "solver", "steps": 6, "losses": ["smpl"], "train": ["rotation", "shape"]},
-              {"name": "tbt", "steps": 6, "losses": ["distill", "tbt"], "train": ["tracker"]}]  # fmt: skip
+              {"name": "tbt", **distill}, {"name": "tbt_again", **distill},
+              {"name": "guidance", "steps": 6, "losses": ["guidance"], "train": ["guidance"]},
+              {"name": "tbt_last", **distill}]  # fmt: skip
+    built = []
+    monkeypatch.setattr(loop, "frozen_outputs", lambda *args, **kw: built.append(sorted(args[2])) or
+                        frozen_outputs(*args, **kw))  # fmt: skip
 
     def config(cache: bool):
         overrides = {"batch_size": 2, "warmup_steps": 1, "checkpoint_every": 1, "validate_every": 100,
@@ -1032,6 +1041,8 @@ def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, seque
         runs[name] = torch.load(tmp_path / name / "checkpoint.pt", weights_only=True)["model"]
     for key, value in runs["cached"].items():
         assert torch.equal(value, runs["resumed"][key]), key
+    # the cached run ("tbt_again" reuses "tbt"'s), the run stopped inside "tbt", its resumption
+    assert built == [["solver_inputs"], ["teacher"], ["teacher"]] + [["solver_inputs"], ["teacher"]] + [["teacher"]] * 2
     dataset = WindowDataset([str(data)], 8, stride=2)
     batch = {key: torch.stack([dataset[i][key] for i in (4, 1)]) for key in dataset[0]}
     # compared by what they compute: weights no loss sees (a bias before BatchNorm, an attention
@@ -1049,7 +1060,7 @@ def test_frozen_outputs_are_cached_and_train_as_the_full_forward(tmp_path, seque
     assert torch.allclose(outputs["plain tracker"], outputs["cached tracker"], atol=1e-4)
 
     kinds = [cacheable(model, Stage(**stage)) for stage in stages]
-    assert kinds == [{"solver_inputs"}, {"teacher"}]
+    assert kinds == [{"solver_inputs"}, {"teacher"}, {"teacher"}, set(), {"teacher"}]
     set_trainable(model, ["rotation", "shape"])
     cache = frozen_outputs(model, dataset, {"teacher", "solver_inputs"}, chunk=3)
     with torch.no_grad():

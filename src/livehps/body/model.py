@@ -90,6 +90,27 @@ def blend_skinning(weights: torch.Tensor, transforms: torch.Tensor, vertices: to
     return _blend(weights, transforms, vertices)[2]
 
 
+def shared_shape_skinning(weights: torch.Tensor, transforms: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
+    """Linear blend skinning of G shapes posed L times each: (V, J) weights, (G, L, J, 3, 4) joint
+    transforms [R | t], (G, V, 3) rest vertices -> (G, L, V, 3) posed vertices (metres; a view
+    of the (G, V, L, 3) product).
+
+    With the rest vertices shared by a shape's frames, sum_j w_vj (R_j x_v + t_j) is one
+    (V, 4 J) x (4 J, 3 L) GEMM per shape: the rows are w_vj (x_v, 1), the columns each frame's
+    transforms. Its output is a quarter of ``blend_skinning``'s blended (V, 12 B) transforms and
+    nothing elementwise follows (forward + backward at 16 windows x 32 frames x 862 vertices:
+    docs/model.md). Autograd's backward is two GEMMs of the same size."""
+    groups, length, n_joints = transforms.shape[:3]
+    homogeneous = torch.cat([vertices, vertices.new_ones(*vertices.shape[:2], 1)], dim=-1)  # (G, V, 4)
+    rows = (weights[None, :, :, None] * homogeneous[:, :, None]).reshape(groups, -1, 4 * n_joints)
+    columns = transforms.permute(0, 2, 4, 1, 3).reshape(groups, 4 * n_joints, 3 * length)  # (j, c) x (l, a)
+    return torch.bmm(rows, columns).view(groups, -1, length, 3).transpose(1, 2)  # a strided view
+
+
+# a shape's frames skinned by one GEMM (``shared_shape_skinning``); False: ``blend_skinning`` per frame
+SHARED_SHAPE_SKINNING = True
+
+
 class BodyModel(nn.Module):
     """Batched, differentiable SMPL-format body model (float32/float64, CPU/CUDA)."""
 
@@ -139,16 +160,18 @@ class BodyModel(nn.Module):
         return self.v_template.shape[0]
 
     def _check_betas(self, betas: torch.Tensor | None, batch: int) -> torch.Tensor:
+        """(G, n_betas) betas, G dividing ``batch``: each run of batch / G frames shares one shape."""
         if betas is None:
-            return self.v_template.new_zeros(batch, self.n_betas)
-        if betas.dim() != 2 or betas.shape[0] not in (1, batch) or betas.shape[1] > self.n_betas:
+            return self.v_template.new_zeros(1, self.n_betas)
+        if betas.dim() != 2 or betas.shape[0] == 0 or batch % betas.shape[0] or betas.shape[1] > self.n_betas:
             raise ValueError(
-                f"betas has shape {tuple(betas.shape)}; expected ({batch}, <= {self.n_betas}) or (1, <= {self.n_betas})"
+                f"betas has shape {tuple(betas.shape)}; expected ({batch}, <= {self.n_betas}), (1, <= {self.n_betas}) "
+                f"or (G, <= {self.n_betas}) with G dividing {batch} (each {batch} / G frames in a row share a shape)"
             )
         betas = betas.to(self.v_template.dtype)
         if betas.shape[1] < self.n_betas:
             betas = torch.cat([betas, betas.new_zeros(betas.shape[0], self.n_betas - betas.shape[1])], dim=1)
-        return betas.expand(batch, -1)
+        return betas
 
     def rest_joints(self, betas: torch.Tensor) -> torch.Tensor:
         """(B, S) betas -> (B, J, 3) unposed joint positions."""
@@ -183,7 +206,8 @@ class BodyModel(nn.Module):
         """Pose the body.
 
         pose: (B, J, 3) / (B, 3J) axis-angle radians, (B, J, 6) / (B, 6J) 6D or (B, J, 3, 3),
-        global orientation first; betas: (B, S) or (1, S), S <= n_betas, zero-padded;
+        global orientation first; betas: (B, S), (1, S) or (G, S) with G dividing B (each B / G
+        frames in a row share a shape: a window's frames), S <= n_betas, zero-padded;
         transl: (B, 3) metres; vertex_ids: (K,) to pose only those vertices (joints are exact).
         """
         dtype = self.v_template.dtype
@@ -192,24 +216,33 @@ class BodyModel(nn.Module):
         betas = self._check_betas(betas, batch)
         if transl is not None and tuple(transl.shape) != (batch, 3):
             raise ValueError(f"transl has shape {tuple(transl.shape)}; expected ({batch}, 3)")
-        rest_joints = self.rest_joints(betas)
-        vertices = self.shaped_vertices(betas, vertex_ids)
+        groups, length = betas.shape[0], batch // betas.shape[0]
+        rest_joints = self.rest_joints(betas)[:, None].expand(-1, length, -1, -1).reshape(batch, -1, 3)
+        vertices = self.shaped_vertices(betas, vertex_ids)  # (G, V, 3)
         weights = self.weights if vertex_ids is None else self.weights[vertex_ids]
-        if self.posedirs is not None:
-            eye = torch.eye(3, dtype=dtype, device=rotations.device)
-            pose_feature = (rotations[:, 1:] - eye).reshape(batch, -1)
-            posedirs = self.posedirs
-            if vertex_ids is not None:
-                posedirs = posedirs.view(posedirs.shape[0], -1, 3)[:, vertex_ids].reshape(posedirs.shape[0], -1)
-            vertices = vertices + (pose_feature @ posedirs).reshape(batch, -1, 3)
         global_rotations, joints = self.forward_kinematics(rotations, rest_joints)
         # rigid transform of each joint relative to the rest pose: x -> R x + (J_posed - R J_rest)
         offsets = joints - (global_rotations @ rest_joints.unsqueeze(-1)).squeeze(-1)
         transforms = torch.cat([global_rotations, offsets.unsqueeze(-1)], dim=-1)  # (B, J, 3, 4)
-        vertices = blend_skinning(weights, transforms, vertices)
+        transl = None if transl is None else transl.to(dtype)
+        if self.posedirs is None and SHARED_SHAPE_SKINNING and groups < batch:
+            skinned = shared_shape_skinning(weights, transforms.view(groups, length, -1, 3, 4), vertices)
+            vertices = skinned.contiguous().view(batch, -1, 3)
+            if transl is not None:
+                vertices.add_(transl[:, None])  # in place on the fresh layout: no second allocation
+        else:
+            vertices = vertices[:, None].expand(-1, length, -1, -1).reshape(batch, -1, 3)
+            if self.posedirs is not None:
+                eye = torch.eye(3, dtype=dtype, device=rotations.device)
+                pose_feature = (rotations[:, 1:] - eye).reshape(batch, -1)
+                posedirs = self.posedirs
+                if vertex_ids is not None:
+                    posedirs = posedirs.view(posedirs.shape[0], -1, 3)[:, vertex_ids].reshape(posedirs.shape[0], -1)
+                vertices = vertices + (pose_feature @ posedirs).reshape(batch, -1, 3)
+            vertices = blend_skinning(weights, transforms, vertices)
+            if transl is not None:
+                vertices = vertices + transl[:, None]
         if transl is not None:
-            transl = transl.to(dtype)
-            vertices = vertices + transl[:, None]
             joints = joints + transl[:, None]
         return BodyOutput(vertices, joints, global_rotations, rest_joints)
 

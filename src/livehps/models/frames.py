@@ -73,13 +73,21 @@ POSITION_KEYS = ("joints_tbt", "translation_tbt", "joints_kpo", "translation_kpo
 VECTOR_KEYS = ("offset_tbt", "offset_kpo", "velocity", "velocity_translation")
 
 
-def outputs_to_world(out: dict[str, torch.Tensor], rotation: torch.Tensor) -> dict[str, torch.Tensor]:
+# the outputs of ``pose_body``: posed in the world already when it was given the rotation
+POSED_KEYS = ("rot6d", "rotmat", "smpl_trans", "smpl_joints", "vertices")
+
+
+def outputs_to_world(out: dict[str, torch.Tensor], rotation: torch.Tensor,
+                     posed_in_world: bool = False) -> dict[str, torch.Tensor]:  # fmt: skip
     """A forward dict computed in a window-rotated frame -> the world frame, given the (B, 3, 3)
-    rotation from that frame to the world: positions, vectors, the root rotation and SMPL trans."""
+    rotation from that frame to the world: positions, vectors, the root rotation and SMPL trans
+    (``posed_in_world``: the ``POSED_KEYS`` are in the world already and kept)."""
     world = dict(out)
     for key in POSITION_KEYS + VECTOR_KEYS:
-        if key in out:
+        if key in out and not (posed_in_world and key in POSED_KEYS):
             world[key] = rotate_points(out[key], rotation)
+    if posed_in_world:
+        return world
     if "rotmat" in out:
         world["rotmat"] = rotate_root(out["rotmat"], rotation)
         world["rot6d"] = torch.cat([matrix_to_rot6d(world["rotmat"][:, :, :1]), out["rot6d"][:, :, 1:]], dim=2)

@@ -122,14 +122,23 @@ class BodyModelHead(nn.Module):
         return torch.cat([matrix_to_rot6d(root)[:, :, None], rot6d[:, :, 1:]], dim=2)
 
     def pose_body(self, rot6d: torch.Tensor, betas: torch.Tensor, translation: torch.Tensor,
-                  vertex_ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+                  vertex_ids: torch.Tensor | None = None,
+                  to_world: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        """SMPL joints and vertices of (B, L, 24, 6) rotations, (B, 10) betas and the (B, L, 3) pelvis;
+        with ``to_world`` (B, 3, 3), the rotations and pelvis given in a window's frame are posed in
+        the world: the rotation turns the root and the pelvis, not every vertex after skinning
+        (``frames.outputs_to_world(..., posed_in_world=True)`` then leaves these outputs alone)."""
         batch, length = rot6d.shape[:2]
         rotmat = rot6d_to_matrix(rot6d)
-        frames = batch * length
-        betas_frames = betas[:, None].expand(-1, length, -1).reshape(frames, -1)
-        pelvis_rest = self.body.rest_joints(betas_frames.to(self.body.v_template.dtype))[:, 0]
-        smpl_trans = translation.reshape(frames, 3) - pelvis_rest.to(translation.dtype)
-        posed = self.body(rotmat.reshape(frames, N_JOINTS, 3, 3), betas_frames, smpl_trans, vertex_ids)
+        if to_world is not None:
+            rotmat = frames.rotate_root(rotmat, to_world)
+            rot6d = torch.cat([matrix_to_rot6d(rotmat[:, :, :1]), rot6d[:, :, 1:]], dim=2)
+            translation = frames.rotate_points(translation, to_world)
+        n_frames = batch * length
+        pelvis_rest = self.body.rest_joints(betas.to(self.body.v_template.dtype))[:, 0]  # (B, 3)
+        smpl_trans = (translation - pelvis_rest[:, None].to(translation.dtype)).reshape(n_frames, 3)
+        # the window's betas, not each frame's: its frames share one shape (one skinning GEMM each)
+        posed = self.body(rotmat.reshape(n_frames, N_JOINTS, 3, 3), betas, smpl_trans, vertex_ids)
         return {
             "rot6d": rot6d, "rotmat": rotmat, "betas": betas, "smpl_trans": smpl_trans.view(batch, length, 3),
             "smpl_joints": posed.joints.view(batch, length, N_JOINTS, 3),

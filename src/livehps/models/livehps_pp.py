@@ -282,12 +282,13 @@ class LiveHPSPlusPlus(BodyModelHead):
         newest, in streaming); the modules before it still run on the whole window."""
         if solver_inputs is not None:
             out = {key: value for key, value in solver_inputs.items() if key != "to_world"}
-            out.update(self.solve(out["joints_kpo"], out["translation_kpo"], out["feature"], vertex_ids, only_frames))
             to_world = solver_inputs.get("to_world")
+            out.update(self.solve(out["joints_kpo"], out["translation_kpo"], out["feature"], vertex_ids, only_frames,
+                                  to_world))  # fmt: skip
         else:
             points, loc, to_world = self.to_model_frame(points, loc)
-            out = self.forward_in_frame(points, loc, vertex_ids, until, only_frames)
-        return out if to_world is None else frames.outputs_to_world(out, to_world)
+            out = self.forward_in_frame(points, loc, vertex_ids, until, only_frames, to_world)
+        return out if to_world is None else frames.outputs_to_world(out, to_world, posed_in_world=True)
 
     def solver_inputs(self, points: torch.Tensor, loc: torch.Tensor) -> dict[str, torch.Tensor]:
         """What the SMPL solver reads, in the model's frame: ``feature`` (B, L, F), ``joints_kpo``
@@ -298,8 +299,10 @@ class LiveHPSPlusPlus(BodyModelHead):
         return inputs if to_world is None else inputs | {"to_world": to_world}
 
     def forward_in_frame(self, points: torch.Tensor, loc: torch.Tensor, vertex_ids: torch.Tensor | None,
-                         until: str, only_frames: slice | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
-        """``forward`` in the model's own frame (``to_model_frame``)."""
+                         until: str, only_frames: slice | None = None,
+                         to_world: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        """``forward`` in the model's own frame (``to_model_frame``); the body posed in the world
+        with ``to_world`` (``pose_body``)."""
         tracked = self.track(points, loc)
         ref, feature = tracked["ref"], tracked["feature"]
         joints = tracked["joints"] + ref[:, :, None]
@@ -329,7 +332,7 @@ class LiveHPSPlusPlus(BodyModelHead):
         out.update(joints_kpo=joints, translation_kpo=translation, offset_kpo=translation_offset(loc, translation))
         if until == "kpo":
             return out
-        out.update(self.solve(joints, translation, feature, vertex_ids, only_frames))
+        out.update(self.solve(joints, translation, feature, vertex_ids, only_frames, to_world))
         return out
 
     def estimate_translation(self, points: torch.Tensor, loc: torch.Tensor, joints: torch.Tensor,
@@ -342,13 +345,14 @@ class LiveHPSPlusPlus(BodyModelHead):
         return loc - self.translation(joints - loc[:, :, None], points, tracked["feature"])
 
     def solve(self, joints: torch.Tensor, translation: torch.Tensor, feature: torch.Tensor,
-              vertex_ids: torch.Tensor | None = None,
-              only_frames: slice | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+              vertex_ids: torch.Tensor | None = None, only_frames: slice | None = None,
+              to_world: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
         """SMPL solver + body model: 24 x 6D rotations and one beta per window from the refined joints
-        (rotations and the posed body for ``only_frames``, when given)."""
+        (rotations and the posed body for ``only_frames``, when given; posed in the world with
+        ``to_world``, ``pose_body``)."""
         local, torso = self.solver_joints(joints)
         if only_frames is not None:
             torso = torso[:, only_frames] if torso is not None else None
             translation = translation[:, only_frames]
         rot6d = self.root_from_torso(self.rotation(local, feature, only_frames), torso)
-        return self.pose_body(rot6d, self.shape(local, feature), translation, vertex_ids)
+        return self.pose_body(rot6d, self.shape(local, feature), translation, vertex_ids, to_world)

@@ -10,6 +10,7 @@ Batches are a pure function of (seed, global step, rank): a resumed run sees the
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -124,6 +125,26 @@ def cacheable(model: nn.Module, stage: Stage) -> set[str]:
     return kinds
 
 
+def cache_sources(model: nn.Module, kind: str) -> list[str]:
+    """The modules whose outputs a ``cacheable`` kind holds: ``teacher`` the guidance network's,
+    ``solver_inputs`` every module before the solver's."""
+    core = unwrap(model)
+    if kind == "teacher":
+        return ["guidance"]
+    return [name for name, _ in core.named_children() if name not in (*core.solver_modules, "guidance", "body")]
+
+
+def sources_digest(model: nn.Module, kind: str) -> str:
+    """A digest of the weights and buffers of ``cache_sources``: a kind cached by an earlier stage
+    is still exact while it is unchanged (the guidance network, frozen after its own stage)."""
+    core = unwrap(model)
+    digest = hashlib.blake2b(digest_size=16)
+    for name in cache_sources(core, kind):
+        for tensor in getattr(core, name).state_dict().values():
+            digest.update(tensor.detach().cpu().contiguous().view(-1).view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
+
+
 @torch.no_grad()
 def frozen_outputs(model: nn.Module, dataset: WindowDataset, kinds: set[str], chunk: int = 64) -> dict[str, dict]:
     """``kinds`` (``cacheable``) for every window of ``dataset``, in index order and fixed chunks, so a
@@ -147,9 +168,9 @@ def gt_vertices(
 ) -> torch.Tensor:
     batch_size, length = batch["poses"].shape[:2]
     frames = batch_size * length
-    with torch.no_grad():
-        betas = batch["betas"][:, None].expand(-1, length, -1).reshape(frames, -1)
-        out = body(batch["poses"].reshape(frames, 24, 3), betas, batch["smpl_trans"].reshape(frames, 3), vertex_ids)
+    with torch.no_grad():  # (B, S) betas: a window's frames share its shape
+        out = body(batch["poses"].reshape(frames, 24, 3), batch["betas"], batch["smpl_trans"].reshape(frames, 3),
+                   vertex_ids)  # fmt: skip
     return out.vertices.view(batch_size, length, -1, 3)
 
 
@@ -347,6 +368,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
     last: dict[str, float] = {}
     bar = tqdm(total=total, initial=step, desc="train", disable=not progress or rank != 0)
     current_stage, optimizer, cache = -1, None, {}
+    stage_caches: dict[str, tuple[str, dict]] = {}  # kind -> (sources_digest, frozen_outputs), across stages
     while step < total:
         index, local_step = stage_at(config.stages, step)
         stage = config.stages[index]
@@ -355,7 +377,11 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             optimizer = torch.optim.AdamW(parameters, lr=stage.lr, weight_decay=config.weight_decay)
             cache, started = {}, time.perf_counter()
             if config.cache_frozen and stage.steps * config.batch_size >= len(dataset):  # pays: fewer windows run
-                cache = frozen_outputs(wrapped, dataset, cacheable(wrapped, stage))
+                for kind in cacheable(wrapped, stage):  # an earlier stage's cache while its sources are unchanged
+                    digest = sources_digest(wrapped, kind)
+                    if kind not in stage_caches or stage_caches[kind][0] != digest:
+                        stage_caches[kind] = digest, frozen_outputs(wrapped, dataset, {kind})[kind]
+                    cache[kind] = stage_caches[kind][1]
             throughput.record(stage.name, 0, time.perf_counter() - started)  # the stage's speed counts the caching
             if optimizer_state is not None:
                 optimizer.load_state_dict(optimizer_state)

@@ -8,6 +8,7 @@ Eq. 6 needs positive, normalised features, which the softmax gives.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -52,6 +53,10 @@ def masked_mean(values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor
 
 def sse(prediction: torch.Tensor, target: torch.Tensor, dims: int, mask: torch.Tensor | None = None) -> torch.Tensor:
     """Squared error summed over the last ``dims`` axes, averaged over the (masked) rest."""
+    if mask is None:  # one fused pass forward and backward (the vertex loss: 2.8 vs 6-7 ms at 16 windows)
+        prediction, target = torch.broadcast_tensors(prediction, target)
+        frames = math.prod(prediction.shape[: prediction.dim() - dims])
+        return functional.mse_loss(prediction, target, reduction="sum") / frames
     error = (prediction - target).square()
     return masked_mean(error.flatten(error.dim() - dims).sum(-1), mask)
 
