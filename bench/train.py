@@ -65,6 +65,10 @@ try:  # a later stage takes an earlier stage's cache while its sources are uncha
     from livehps.train.loop import cache_sources
 except ImportError:
     cache_sources = None
+try:  # the optimiser the trainer runs
+    from livehps.train.loop import FUSED_ADAM
+except ImportError:
+    FUSED_ADAM = False
 
 
 class FakeWindows:
@@ -122,7 +126,7 @@ def prepared_step(model, batch, stage: Stage, vertex_stride: int = 1, windows: i
     training windows, its time per window x ``windows`` / the stage's steps charged to each step,
     except for the kinds ``reused`` from an earlier stage."""
     parameters = set_trainable(model, stage.train)
-    optimizer = torch.optim.AdamW(parameters, lr=1e-4)
+    optimizer = torch.optim.AdamW(parameters, lr=1e-4, fused=FUSED_ADAM)
     batch_size = len(batch["points"])
     cache_seconds, options = 0.0, {}
     if caches(model, stage, batch_size, windows):

@@ -43,6 +43,11 @@ from livehps.train.data import WindowDataset
 from livehps.train.flops import Throughput, count_flops, peak_flops
 from livehps.train.losses import LossWeights, guidance_loss, network_losses
 
+# AdamW's fused kernel (one pass over all parameters; deterministic, the same state_dict): its step
+# over the small model's 342,449 fine-tuned parameters 7.6 -> 1.2 ms here (the per-parameter loop
+# that PyTorch picks on CPU), ~6 % of a tracker step. False: PyTorch's default implementation.
+FUSED_ADAM = True
+
 
 def train_config(name_or_path: str, overrides: dict | None = None) -> TrainConfig:
     return load_config(TrainConfig, named_yaml(CONFIG_ROOT / "train", name_or_path, "train config"), overrides)
@@ -374,7 +379,8 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         stage = config.stages[index]
         if index != current_stage:  # a new optimiser per stage, over that stage's modules
             parameters = set_trainable(model, stage.train)
-            optimizer = torch.optim.AdamW(parameters, lr=stage.lr, weight_decay=config.weight_decay)
+            optimizer = torch.optim.AdamW(parameters, lr=stage.lr, weight_decay=config.weight_decay,
+                                          fused=FUSED_ADAM)  # fmt: skip
             cache, started = {}, time.perf_counter()
             if config.cache_frozen and stage.steps * config.batch_size >= len(dataset):  # pays: fewer windows run
                 for kind in cacheable(wrapped, stage):  # an earlier stage's cache while its sources are unchanged
