@@ -5,7 +5,8 @@ baseline's stages (``livehps-baseline``'s schedule, ``livehps-small``), FLOPs pe
 ``train/flops.py``), achieved GFLOP/s and utilisation of the measured fp32 GEMM peak, peak memory.
 As the trainer runs: freed memory kept in the heap (``runtime.py``) and frozen modules' outputs
 cached where a stage draws at least as many windows as the training set holds (``--windows``, the
-shipped data's 2,324), the caching's time spread over the stage's steps. The fake frames hold as
+shipped data's 2,324), the caching's time spread over the stage's steps (a cache that an earlier
+stage built, and whose sources no stage since trained, taken free, as the trainer does). The fake frames hold as
 many distinct points as the training windows do (``NETWORK_DISTINCT``), tiled to 256.
 
 ``--baseline-ref GIT_REF`` also runs this same bench on the code of ``GIT_REF`` (a git worktree on
