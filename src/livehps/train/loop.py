@@ -382,6 +382,9 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             optimizer = torch.optim.AdamW(parameters, lr=stage.lr, weight_decay=config.weight_decay,
                                           fused=FUSED_ADAM)  # fmt: skip
             cache, started = {}, time.perf_counter()
+            # a stage that trains a cache's sources stales it for good: its memory is freed
+            stage_caches = {kind: kept for kind, kept in stage_caches.items()
+                            if not set(stage.train) & set(cache_sources(wrapped, kind))}  # fmt: skip
             if config.cache_frozen and stage.steps * config.batch_size >= len(dataset):  # pays: fewer windows run
                 for kind in cacheable(wrapped, stage):  # an earlier stage's cache while its sources are unchanged
                     digest = sources_digest(wrapped, kind)
