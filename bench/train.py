@@ -438,11 +438,14 @@ def compare_in_process(ref: str, schedule: str, models: tuple[str, ...], windows
             their_model = theirs.build_model("livehps++", theirs.model_config(name), body=their_body)
             stride = vertex_stride(name, config)
             reused = still_cached(model, config.stages, len(batch["points"]), windows)
+            theirs_prepare = partial(theirs.prepared_step, their_model, batch, vertex_stride=stride, windows=windows)
+            if hasattr(theirs, "still_cached"):  # code that reuses caches across stages: as its trainer does
+                their_reused = theirs.still_cached(their_model, their_config.stages, len(batch["points"]), windows)
+                theirs_prepare = partial(prepare_in_schedule, theirs_prepare, their_reused)
             variants = {
                 "ours": partial(prepare_in_schedule, partial(prepared_step, model, batch, vertex_stride=stride,
                                                              windows=windows), reused),
-                "ref": partial(by_name, partial(theirs.prepared_step, their_model, batch, vertex_stride=stride,
-                                                windows=windows), their_config.stages),
+                "ref": partial(by_name, theirs_prepare, their_config.stages),
             }  # fmt: skip
             stages = [stage for stage in config.stages if name != "paper" or stage.name == "finetune"]
             stages = [stage for stage in stages if not only or stage.name in only]

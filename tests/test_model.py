@@ -273,34 +273,47 @@ def tiled_frames(n_frames: int, n_points: int, channels: int = 3, seed: int = 0)
     return torch.gather(points, 1, order[..., None].expand(-1, -1, channels))
 
 
-def test_distinct_points_packs_each_frames_distinct_points_once():
+@pytest.mark.parametrize("dtype,channels", [(torch.float32, 3), (torch.float32, 5), (torch.float64, 3),
+                                            (torch.float16, 3), (torch.float32, 9)])  # fmt: skip
+def test_distinct_points_packs_each_frames_distinct_points_once(dtype, channels):
     """``distinct_points``: one packed row per distinct point of each frame (equal in every
-    channel), every point mapped to a row of its own frame holding its coordinates, copies counted."""
+    channel), every point mapped to a row of its own frame holding its coordinates, copies counted;
+    by the mixed 64-bit key (float32, float64, up to 8 channels) and by the lexsort (the rest)."""
     from livehps.models.layers import distinct_points
 
-    points = tiled_frames(9, 20, channels=5).float()
-    points[3, 5] = torch.nextafter(points[3, 6], torch.tensor(float("inf")))  # one ulp apart: distinct
+    points = tiled_frames(9, 20, channels=channels).to(dtype)
+    points[3, 5] = torch.nextafter(points[3, 6], torch.tensor(float("inf"), dtype=dtype))  # one ulp apart
+    points[4, 0], points[4, 1] = 0.0, -0.0  # equal as numbers; by the key (its bits) kept apart
+    by_bits = dtype in (torch.float32, torch.float64) and channels <= 8
     distinct = distinct_points(points)
-    expected = sum(len(torch.unique(frame, dim=0)) for frame in points)
+    expected = sum(len(torch.unique(frame, dim=0)) for frame in points) + by_bits
     assert len(distinct.index) == len(distinct.counts) == len(distinct.frame) == expected
-    flat = points.reshape(-1, 5)
-    assert torch.equal(flat[distinct.index][distinct.inverse], flat)  # every point is its row's copy
+    flat = points.reshape(-1, channels)
+    copies = flat[distinct.index][distinct.inverse]  # every point is its row's copy (bit for bit by the key)
+    assert torch.equal(copies.view(torch.uint8), flat.view(torch.uint8)) if by_bits else torch.equal(copies, flat)
     assert torch.equal(distinct.frame[distinct.inverse], torch.arange(9).repeat_interleave(20))
     assert float(distinct.counts.sum()) == 9 * 20
-    assert torch.equal(torch.bincount(distinct.inverse).float(), distinct.counts)
+    assert torch.equal(torch.bincount(distinct.inverse).to(dtype), distinct.counts)
 
 
-@pytest.mark.parametrize("training,transforms", [(True, False), (False, False), (True, True)])
-def test_pointnet_on_distinct_points_equals_every_point(training, transforms, monkeypatch):
+@pytest.mark.parametrize("training,transforms,colliding", [(True, False, False), (False, False, False),
+                                                            (True, True, False), (True, False, True)])  # fmt: skip
+def test_pointnet_on_distinct_points_equals_every_point(training, transforms, colliding, monkeypatch):
     """``PointNet.forward_distinct`` (each frame's per-point layers once per distinct point, the
     batch statistics weighted by the copies) gives what the PointNet gives on every point: per-point
     and pooled features, every parameter's gradient, the running statistics, in training and eval
     mode (the running statistics, gradients through them), channels with a negative BatchNorm scale
-    included (their min is pooled), with the paper's learned input and feature transforms too."""
+    included (their min is pooled), with the paper's learned input and feature transforms too; and
+    with every sort key equal (``colliding``: copies that another point separates get rows of
+    their own), which only packs fewer."""
     import copy
 
     from livehps.models import layers
 
+    if colliding:  # the frames' copies are interleaved (0, 1, 2, 0, 1, 2, ...): each gets its own row
+        true_rows = len(layers.distinct_points(tiled_frames(10, 24)).index)
+        monkeypatch.setattr(layers, "_KEY_MULTIPLIERS", (0,) * 8)
+        assert len(layers.distinct_points(tiled_frames(10, 24)).index) > 2 * true_rows
     torch.manual_seed(0)
     net = layers.PointNet((8, 16), 12, input_transforms=transforms).double().train(training)
     with torch.no_grad():

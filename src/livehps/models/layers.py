@@ -232,17 +232,55 @@ class PackedRows:
         return self.rows.index_select(0, self.distinct.inverse).view(*self.shape, -1)
 
 
+def _signed64(value: int) -> int:
+    """``value`` modulo 2^64 as a signed 64-bit integer (what torch's int64 arithmetic wraps to)."""
+    value %= 2**64
+    return value - 2**64 if value >= 2**63 else value
+
+
+# odd 64-bit multipliers (odd multiples of the golden ratio's) mixing a point's channel words into one key
+_KEY_MULTIPLIERS = tuple(_signed64(0x9E3779B97F4A7C15 * (2 * k + 1)) for k in range(8))
+
+
+def _point_keys(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """(bits (N, P, C) integer words of ``x``, keys (N, P) int64 mixing them), or None for a dtype
+    without a 32- or 64-bit word or more than 8 channels."""
+    if x.dtype == torch.float32:
+        bits = x.detach().contiguous().view(torch.int32)
+        words = bits.to(torch.int64) & 0xFFFFFFFF
+    elif x.dtype == torch.float64:
+        bits = words = x.detach().contiguous().view(torch.int64)
+    else:
+        return None
+    if x.shape[-1] > len(_KEY_MULTIPLIERS):
+        return None
+    key = torch.zeros(x.shape[:-1], dtype=torch.int64, device=x.device)
+    for channel in range(x.shape[-1]):
+        key = (key ^ (key >> 29)) + words[..., channel] * _KEY_MULTIPLIERS[channel]  # wraps around
+    return bits, key
+
+
 @torch.no_grad()
 def distinct_points(x: torch.Tensor) -> DistinctPoints:
-    """(N, P, C) -> its ``DistinctPoints``: equal means equal in every channel, bit for bit (one
-    stable sort per channel of each frame's points by their float bits: ~10 ms for 512 frames of
-    256 points on this CPU)."""
+    """(N, P, C) -> its ``DistinctPoints``: equal means equal in every channel, bit for bit.
+
+    Each frame's points are sorted once, stably, by a 64-bit key mixed from their bits, and a
+    point joins the row before it where every channel's bits agree. Equal points have equal keys,
+    so they sit together unless another point with the same key falls between them; then a copy
+    gets its own row, which computes the same features and keeps the counts (a packed PointNet is
+    exact either way, tested with every key equal). One sort instead of one per channel (the
+    lexsort below, kept for other dtypes): 12.8 -> 8.8 ms for 512 frames of 256 points here."""
     n, p, c = x.shape
-    bits = x.detach().contiguous().view(torch.int32) if x.dtype == torch.float32 else x.detach()
-    order = torch.arange(p, device=x.device).expand(n, p)
-    for channel in reversed(range(c)):  # least significant key first: stable sorts make a lexsort
-        keys = torch.gather(bits[..., channel], 1, order)
-        order = torch.gather(order, 1, torch.sort(keys, dim=1, stable=True).indices)
+    keyed = _point_keys(x)
+    if keyed is not None:
+        bits, key = keyed
+        order = torch.sort(key, dim=1, stable=True).indices
+    else:
+        bits = x.detach()
+        order = torch.arange(p, device=x.device).expand(n, p)
+        for channel in reversed(range(c)):  # least significant key first: stable sorts make a lexsort
+            keys = torch.gather(bits[..., channel], 1, order)
+            order = torch.gather(order, 1, torch.sort(keys, dim=1, stable=True).indices)
     ordered = torch.gather(bits, 1, order[..., None].expand(-1, -1, c))
     first = torch.ones(n, p, dtype=torch.bool, device=x.device)
     first[:, 1:] = (ordered[:, 1:] != ordered[:, :-1]).any(-1)
