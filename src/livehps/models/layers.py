@@ -238,7 +238,7 @@ def _signed64(value: int) -> int:
     return value - 2**64 if value >= 2**63 else value
 
 
-# odd 64-bit multipliers (odd multiples of the golden ratio's) mixing a point's channel words into one key
+# odd 64-bit multipliers (odd multiples of 2^64 / golden ratio) mixing a point's channel words into one key
 _KEY_MULTIPLIERS = tuple(_signed64(0x9E3779B97F4A7C15 * (2 * k + 1)) for k in range(8))
 
 
