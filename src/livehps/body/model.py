@@ -11,6 +11,7 @@ metres. A world frame with Z up (AMASS) is reached through the global orientatio
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,6 +112,20 @@ def shared_shape_skinning(weights: torch.Tensor, transforms: torch.Tensor, verti
 SHARED_SHAPE_SKINNING = True
 
 
+def forward_kinematics(rotations: torch.Tensor, rest_joints: torch.Tensor,
+                       parents: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """Local rotations (B, J, 3, 3) + rest joints (B, J, 3) over the tree ``parents`` (the root's
+    -1 first) -> global rotations (B, J, 3, 3), posed joints (B, J, 3) (the root at its rest joint)."""
+    global_rotations = [rotations[:, 0]]
+    posed_joints = [rest_joints[:, 0]]
+    for joint in range(1, len(parents)):
+        parent = parents[joint]
+        offset = rest_joints[:, joint] - rest_joints[:, parent]
+        global_rotations.append(global_rotations[parent] @ rotations[:, joint])
+        posed_joints.append(posed_joints[parent] + (global_rotations[parent] @ offset.unsqueeze(-1)).squeeze(-1))
+    return torch.stack(global_rotations, dim=1), torch.stack(posed_joints, dim=1)
+
+
 class BodyModel(nn.Module):
     """Batched, differentiable SMPL-format body model (float32/float64, CPU/CUDA)."""
 
@@ -187,14 +202,7 @@ class BodyModel(nn.Module):
         self, rotations: torch.Tensor, rest_joints: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Local rotations (B, J, 3, 3) + rest joints (B, J, 3) -> global rotations, posed joints."""
-        global_rotations = [rotations[:, 0]]
-        posed_joints = [rest_joints[:, 0]]
-        for joint in range(1, self.n_joints):
-            parent = self.parents[joint]
-            offset = rest_joints[:, joint] - rest_joints[:, parent]
-            global_rotations.append(global_rotations[parent] @ rotations[:, joint])
-            posed_joints.append(posed_joints[parent] + (global_rotations[parent] @ offset.unsqueeze(-1)).squeeze(-1))
-        return torch.stack(global_rotations, dim=1), torch.stack(posed_joints, dim=1)
+        return forward_kinematics(rotations, rest_joints, self.parents)
 
     def forward(
         self,

@@ -50,6 +50,14 @@ def rotate_root(rotmat: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
     return torch.cat([root[:, :, None], rotmat[:, :, 1:]], dim=2)
 
 
+def root_to_world(rot6d: torch.Tensor, rotmat: torch.Tensor,
+                  rotation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """(B, L, 24, 6) and (B, L, 24, 3, 3) rotations with the root's turned by (B, 3, 3) ``rotation``
+    (``rotate_root``; the 6D root taken from the turned matrix) -> (rot6d, rotmat)."""
+    rotmat = rotate_root(rotmat, rotation)
+    return torch.cat([matrix_to_rot6d(rotmat[:, :, :1]), rot6d[:, :, 1:]], dim=2), rotmat
+
+
 def torso_frame(joints_local: torch.Tensor, rest_local: torch.Tensor) -> torch.Tensor:
     """joints_local (..., 24, 3) pelvis-relative, rest_local (24, 3) pelvis-relative rest joints ->
     (..., 3, 3) the rotation R minimising sum_k |R rest_k - joint_k|^2 over the torso joints
@@ -89,8 +97,7 @@ def outputs_to_world(out: dict[str, torch.Tensor], rotation: torch.Tensor,
     if posed_in_world:
         return world
     if "rotmat" in out:
-        world["rotmat"] = rotate_root(out["rotmat"], rotation)
-        world["rot6d"] = torch.cat([matrix_to_rot6d(world["rotmat"][:, :, :1]), out["rot6d"][:, :, 1:]], dim=2)
+        world["rot6d"], world["rotmat"] = root_to_world(out["rot6d"], out["rotmat"], rotation)
     if "smpl_trans" in out:  # trans = T - J_pelvis(betas): the rest pelvis offset does not rotate
         pelvis_rest = out["smpl_joints"][:, :, 0] - out["smpl_trans"]
         world["smpl_trans"] = world["smpl_joints"][:, :, 0] - pelvis_rest

@@ -131,8 +131,7 @@ class BodyModelHead(nn.Module):
         batch, length = rot6d.shape[:2]
         rotmat = rot6d_to_matrix(rot6d)
         if to_world is not None:
-            rotmat = frames.rotate_root(rotmat, to_world)
-            rot6d = torch.cat([matrix_to_rot6d(rotmat[:, :, :1]), rot6d[:, :, 1:]], dim=2)
+            rot6d, rotmat = frames.root_to_world(rot6d, rotmat, to_world)
             translation = frames.rotate_points(translation, to_world)
         n_frames = batch * length
         pelvis_rest = self.body.rest_joints(betas.to(self.body.v_template.dtype))[:, 0]  # (B, 3)

@@ -18,6 +18,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from livehps.body import BodyModel
+from livehps.body.model import forward_kinematics
 from livehps.body.skeleton import PARENTS
 from livehps.motion.clip import MotionClip
 from livehps.rotations import axis_angle_to_matrix
@@ -435,18 +436,11 @@ def _bone_directions(local: list[torch.Tensor], smpl_rest: torch.Tensor,
                      bones: tuple) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """24 local rotations (n, 3, 3) -> (n, len(bones), 3) unit world directions of ``bones`` (joint,
     end), the end's position minus the joint's, and (n, 24, 3) the joints relative to the pelvis
-    (metres): forward kinematics of the rest offsets."""
-    world: list[torch.Tensor] = []
-    position: list[torch.Tensor] = []
-    for joint, parent in enumerate(PARENTS):
-        if parent < 0:
-            world.append(local[0])
-            position.append(torch.zeros_like(local[0][:, :, 0]))
-        else:
-            world.append(world[parent] @ local[joint])
-            position.append(position[parent] + world[parent] @ (smpl_rest[joint] - smpl_rest[parent]))
-    directions = torch.stack([position[end] - position[joint] for joint, end in bones], 1)
-    return directions / directions.norm(dim=-1, keepdim=True), torch.stack(position, 1)
+    (metres): the body model's forward kinematics of the rest offsets."""
+    rotations = torch.stack(local, 1)
+    _, posed = forward_kinematics(rotations, (smpl_rest - smpl_rest[0]).expand(len(rotations), -1, -1), PARENTS)
+    directions = torch.stack([posed[:, end] - posed[:, joint] for joint, end in bones], 1)
+    return directions / directions.norm(dim=-1, keepdim=True), posed
 
 
 def _cone_basis(axis: np.ndarray) -> np.ndarray:
@@ -457,13 +451,20 @@ def _cone_basis(axis: np.ndarray) -> np.ndarray:
     return np.stack([first, np.cross(axis, first)])
 
 
+def _cone_bounds() -> tuple[float, float]:
+    """The shoulder cone's (swing, twist) bounds in radians: ``limits.SHOULDER_SWING_TWIST_DEG``
+    less half a degree."""
+    from livehps.motion.limits import SHOULDER_SWING_TWIST_DEG
+
+    max_swing, max_twist = (np.radians(bound - 0.5) for bound in SHOULDER_SWING_TWIST_DEG)
+    return float(max_swing), float(max_twist)
+
+
 def _cone_matrix(parameters: torch.Tensor, axis: np.ndarray) -> torch.Tensor:
     """(n, 3) free parameters -> (n, 3, 3) swing * twist inside ``limits.SHOULDER_SWING_TWIST_DEG``
     (less half a degree): twist tanh(p0) x its bound about ``axis``, then a swing whose direction
     is (p1, p2) in the plane across ``axis`` and whose angle is tanh(|(p1, p2)|) x its bound."""
-    from livehps.motion.limits import SHOULDER_SWING_TWIST_DEG
-
-    max_swing, max_twist = (np.radians(bound - 0.5) for bound in SHOULDER_SWING_TWIST_DEG)
+    max_swing, max_twist = _cone_bounds()
     axis_t = torch.as_tensor(axis, dtype=parameters.dtype)
     basis = torch.as_tensor(_cone_basis(axis), dtype=parameters.dtype)
     twist = axis_angle_to_matrix((max_twist * torch.tanh(parameters[:, :1])) * axis_t)
@@ -476,9 +477,9 @@ def _cone_matrix(parameters: torch.Tensor, axis: np.ndarray) -> torch.Tensor:
 def _cone_start(rotvecs: np.ndarray, axis: np.ndarray) -> torch.Tensor:
     """(n, 3) shoulder rotations -> ``_cone_matrix``'s parameters of the nearest rotation inside the
     cone (swing and twist clipped to their bounds less a degree), as a leaf tensor to optimise."""
-    from livehps.motion.limits import SHOULDER_SWING_TWIST_DEG, swing_twist_deg
+    from livehps.motion.limits import swing_twist_deg
 
-    max_swing, max_twist = (np.radians(bound - 0.5) for bound in SHOULDER_SWING_TWIST_DEG)
+    max_swing, max_twist = _cone_bounds()
     swing_deg, twist_deg = swing_twist_deg(rotvecs, axis)
     twist = np.clip(np.radians(twist_deg), -(max_twist - 0.0087), max_twist - 0.0087)
     swung = Rotation.from_rotvec(rotvecs).apply(axis)  # where the swing takes the axis
