@@ -67,6 +67,24 @@ def test_import_version_of_shipped_configs_and_old_manifests(tmp_path):
     assert config_of(tmp_path).import_version == 4 and config_of(tmp_path).everyday_version == 4
 
 
+def test_new_motion_configs_change_only_the_motion_and_the_scenes():
+    """`noisemotion-motion5` / `clean-motion5` (part 24's training data) differ from the shipped
+    configs in the motion they draw and the scenes' seed only: the clip split, the ood groups and
+    every scene setting stay, so their val, test and ood clips are the shipped splits' and their
+    training scenes are new ones."""
+    from dataclasses import asdict
+
+    motion = {"import_version", "everyday_version", "grounding", "layered_clips", "arm_variants"}
+    for base in ("noisemotion", "clean"):
+        shipped, new = asdict(load_synth_config(base)), asdict(load_synth_config(f"{base}-motion5"))
+        changed = {key for key in shipped if shipped[key] != new[key]}
+        assert changed == motion | {"name", "seed"}, base
+        assert new["import_version"] == 8 and new["everyday_version"] == 5 and new["grounding"] == "contacts"
+        assert new["layered_clips"] > 0 and new["arm_variants"] > 0
+    seeds = {load_synth_config(name).seed for name in ("noisemotion", "clean", "noisemotion-motion5", "clean-motion5")}
+    assert len(seeds) == 4
+
+
 def test_sequence_is_deterministic_and_consistent(body32, clips):
     config = tiny_config()
     sensor = load_sensor(config.sensor)
