@@ -117,6 +117,42 @@ def test_refinement_pulls_a_perturbed_body_onto_its_joints_and_points(body):
     assert after < 0.5 * before, (before, after)
 
 
+def test_refinement_prior_keeps_the_rotations_that_the_data_leaves_open(body):
+    """From the true answer, with joints 3 cm off as the network's are: Adam's normalised steps move
+    every rotation by about lr a step, however weakly the joints and points hold it (twists above
+    all); the default prior (3.0) keeps the global rotations nearer the start than the earlier 0.1
+    (by ~11 % here; Ang Err -1.8 deg on val64) and the joints no further from the truth."""
+    from livehps.models.refine import Refinement, refine_window
+    from livehps.rotations import matrix_to_rot6d, rot6d_to_matrix
+
+    generator = torch.Generator().manual_seed(3)
+    batch, length = 1, 8
+    gt_pose = 0.25 * torch.randn(batch * length, 24, 3, generator=generator)
+    gt_betas = torch.zeros(batch, body.n_betas)
+    gt_pelvis = torch.tensor([6.0, -2.0, 1.0]).expand(batch * length, 3)
+    truth = body(gt_pose, gt_betas.expand(batch * length, -1), gt_pelvis - body.rest_joints(gt_betas)[:, 0])
+    points = truth.vertices[:, ::25].reshape(batch, length, -1, 3)
+    target = (truth.joints + 0.03 * torch.randn(truth.joints.shape, generator=generator)).view(batch, length, 24, 3)
+    start = matrix_to_rot6d(axis_angle_to_matrix(gt_pose)).view(batch, length, 24, 6)
+    pelvis = gt_pelvis.reshape(batch, length, 3)
+    gt_global = body(gt_pose, gt_betas.expand(batch * length, -1)).joint_rotations
+
+    def drift(config):
+        rot6d, betas, refined_pelvis = refine_window(body, start, gt_betas, pelvis, target, points, config)
+        frame_betas = betas.expand(batch * length, -1)
+        posed = body(rot6d_to_matrix(rot6d.reshape(-1, 24, 6)), frame_betas,
+                     refined_pelvis.reshape(-1, 3) - body.rest_joints(frame_betas)[:, 0])  # fmt: skip
+        relative = gt_global.transpose(-1, -2) @ posed.joint_rotations
+        cos = ((relative.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1)
+        return torch.rad2deg(torch.acos(cos)).mean().item(), (posed.joints - truth.joints).norm(dim=-1).mean().item()
+
+    assert Refinement().prior == 3.0
+    angle, joint_error = drift(Refinement())
+    earlier_angle, earlier_joint_error = drift(Refinement(prior=0.1))
+    assert angle < 0.92 * earlier_angle, (angle, earlier_angle)
+    assert joint_error < earlier_joint_error + 1e-3, (joint_error, earlier_joint_error)
+
+
 def test_nearest_vertex_term_has_the_dense_minimum_value_and_gradient():
     from livehps.models.refine import nearest_squared
 

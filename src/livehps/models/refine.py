@@ -32,7 +32,9 @@ REFINE_BY_DEFAULT = False
 @dataclass
 class Refinement:
     """Chosen on noisemotion/val (docs/model.md "Test-time refinement"): 32 Adam steps at 0.01 with
-    the nearest vertices searched every 4th step."""
+    the nearest vertices searched every 4th step; the prior's weight chosen on val64 and
+    noisemotion/val for the shipped network (part 23): 3.0 instead of 0.1 keeps the twists that
+    neither the joints nor the points hold where the network put them (Ang Err -1.8 deg, J Err equal)."""
 
     iterations: int = 32
     lr: float = 0.01  # Adam's step: ~0.01 per step on each 6D entry and metre of the pelvis
@@ -40,7 +42,7 @@ class Refinement:
     points: float = 0.3
     point_scale: float = 0.05  # m: the robust kernel's scale
     smooth: float = 1.0
-    prior: float = 0.1
+    prior: float = 3.0  # 0.1 until 2026-12-25
     vertex_stride: int = 8  # the point term's vertex subset
     match_every: int = 4  # steps between searches for the points' nearest vertices (ICP-style; 1: every step)
 
