@@ -368,3 +368,23 @@ done
 .venv/bin/python scripts/solver_pretrain.py --out "$D/runs/solver_pretrain_kpo/solver.pt" --clips "$CMU" --everyday 120 \
   --minutes 15 --noise-from "$D/d7/noisemotion/train.h5" --noise-windows 2000
 .venv/bin/python bench/error_budget.py "$D/val64/val.h5" --solver "$D/runs/solver_pretrain_kpo/solver.pt" --zero-feature
+
+# 23. the refinement's prior chosen again for the shipped network (docs/model.md "Test-time
+#     refinement"; ~100 s a variant on val64 + noisemotion/val), then the test splits with --refine (~1 min).
+.venv/bin/python bench/refine.py --data "$D/val64/val.h5,$EVAL" "prior=0.1" "prior=0.1,iterations=64" "prior=0.3" \
+  "prior=1.0" "prior=10" "prior=30" "prior=0.1,points=1.0" "prior=10,points=1.0" "iterations=48" "lr=0.02" \
+  "lr=0.005,iterations=48" "smooth=3.0"
+$L eval --refine --checkpoint "part 23 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part23_refine_prior3"
+
+# 24. part 24 on issue 16's motion (docs/model.md "Part 24 on issue 16's motion"; tried, not kept):
+#     2,000 new scenes (~19 min here) beside step 22's 1,200, the low-rate fine-tuning stage from the
+#     shipped part 23 (~22 min), chosen on the validation splits (~1 min).
+$L synth --config noisemotion-motion5 --everyday 360 --clips "$CMU" --sequences train=1500 \
+  --out "$D/m5/noisemotion" --workers 2
+$L synth --config clean-motion5 --everyday 360 --clips "$CMU" --sequences train=500 \
+  --out "$D/m5/clean" --workers 2
+$L train --config default-wide-mirror-finetune-low --init src/livehps/models/weights/livehps_pp_small.pt \
+  --out "$D/runs/livehps_pp_part24" --data "$D7TRAIN,$D/m5/noisemotion/train.h5,$D/m5/clean/train.h5" --val "$EVAL"
+$L eval --no-mirror --no-refine --checkpoint "part 24=$D/runs/livehps_pp_part24/checkpoint.pt,part 23=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part24_val"
