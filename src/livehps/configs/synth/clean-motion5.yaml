@@ -12,7 +12,7 @@ occluder_prob: 0.0
 train_only_clips: ["procedural_joints_*"]
 # CMU subjects 60 and 61 dance salsa together: the same trial of both partners shares a split
 same_split: ["cmu_6[01]_(\\d+)"]
-# The motion of issue 16 for the next part of the default (docs/model.md "Part 24"): BVH import
+# The motion of issue 16 (docs/model.md "Part 24 on issue 16's motion", tried, not kept): BVH import
 # version 8 (the excess past the joint limits spread over the neighbours), everyday generator
 # version 5, feet grounded on their contacts, and two train-only augmentations of the captured
 # training clips: 600 layered clips (one clip's legs, another's upper body) and 600 arm
