@@ -373,7 +373,7 @@ done
 #     refinement"; ~100 s a variant on val64 + noisemotion/val), then the test splits with --refine (~1 min).
 .venv/bin/python bench/refine.py --data "$D/val64/val.h5,$EVAL" "prior=0.1" "prior=0.1,iterations=64" "prior=0.3" \
   "prior=1.0" "prior=10" "prior=30" "prior=0.1,points=1.0" "prior=10,points=1.0" "iterations=48" "lr=0.02" \
-  "lr=0.005,iterations=48" "smooth=3.0"
+  "lr=0.005,iterations=48" "smooth=3.0" "joints=0.3" "joints=0.1" "joints=0.3,smooth=0.3"
 $L eval --refine --checkpoint "part 23 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$ETEST" --out "$D/table_part23_refine_prior3"
 
