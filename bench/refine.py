@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import fields, replace
 from pathlib import Path
+
+import yaml
 
 from livehps.body import BodyModel
 from livehps.capture import load_model
+from livehps.config import from_dict
 from livehps.eval.evaluate import evaluate_detailed
 from livehps.models.refine import Refinement
 from livehps.synth.storage import SynthSplit
@@ -24,15 +26,10 @@ COLUMNS = ("j_err_ps", "j_err_pst", "ang_err", "jitter")
 
 
 def variant(spec: str) -> Refinement:
-    """``"prior=3.0,iterations=48"`` -> ``Refinement`` with those fields changed."""
-    types = {field.name: type(getattr(Refinement(), field.name)) for field in fields(Refinement)}
-    changes = {}
-    for item in spec.split(","):
-        name, _, value = item.partition("=")
-        if name not in types:
-            raise SystemExit(f"{spec}: {name!r} is not a Refinement field ({', '.join(types)})")
-        changes[name] = types[name](value)
-    return replace(Refinement(), **changes)
+    """``"prior=3.0,iterations=48"`` -> ``Refinement`` with those fields changed (values read as
+    YAML scalars; an unknown field is named by ``config.from_dict``)."""
+    items = (item.partition("=") for item in spec.split(","))
+    return from_dict(Refinement, {name: yaml.safe_load(value) for name, _, value in items}, spec)
 
 
 def main() -> None:
