@@ -388,3 +388,17 @@ $L train --config default-wide-mirror-finetune-low --init src/livehps/models/wei
   --out "$D/runs/livehps_pp_part24" --data "$D7TRAIN,$D/m5/noisemotion/train.h5,$D/m5/clean/train.h5" --val "$EVAL"
 $L eval --no-mirror --no-refine --checkpoint "part 24=$D/runs/livehps_pp_part24/checkpoint.pt,part 23=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$D/val64/val.h5,$EVAL,$D/everyday/clean/val.h5" --out "$D/table_part24_val"
+
+# 25. the refinement made continuous in its input (docs/model.md "Continuous in its input"): rounding's
+#     effect on four validation sequences (~1 min a variant), the accuracy of each variant (~1 min
+#     each), then the test splits with --refine (~1 min) and the capture bench.
+for SEG in "" "--no-segment"; do
+  .venv/bin/python bench/refine.py --data "$EVAL" --continuity 0,3,6,9 $SEG "match_every=4,eps=1.0e-8,lr=0.01" \
+    "eps=1.0e-8,lr=0.01" "match_every=4"
+done
+.venv/bin/python bench/refine.py --data "$D/val64/val.h5,$EVAL" "match_every=4,eps=1.0e-8,lr=0.01" \
+  "eps=1.0e-8,lr=0.01" "eps=0.03,lr=0.01" "eps=0.1,lr=0.01" "eps=0.3,lr=0.01" "match_every=16,lr=0.01" \
+  "prior=1.0" "prior=10" "points=1.0" "iterations=48" "match_every=16,eps=0.03,lr=0.01"
+$L eval --refine --checkpoint "part 23 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$ETEST" --out "$D/table_part23_refine_continuous"
+.venv/bin/python bench/capture.py

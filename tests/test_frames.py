@@ -117,11 +117,13 @@ def test_refinement_pulls_a_perturbed_body_onto_its_joints_and_points(body):
     assert after < 0.5 * before, (before, after)
 
 
-def test_refinement_prior_keeps_the_rotations_that_the_data_leaves_open(body):
-    """From the true answer, with joints 3 cm off as the network's are: Adam's normalised steps move
-    every rotation by about lr a step, however weakly the joints and points hold it (twists above
-    all); the default prior (3.0) keeps the global rotations nearer the start than the earlier 0.1
-    (by ~11 % here; Ang Err -1.8 deg on val64) and the joints no further from the truth."""
+def test_refinement_keeps_the_rotations_that_the_data_leaves_open(body):
+    """From the true answer, with joints 3 cm off as the network's are (unrelated frames: no
+    smoothness term): Adam's normalised steps move every rotation by about lr a step, however weakly
+    the joints and points hold it (twists above all). The default eps (0.1) turns those steps into
+    plain gradient steps, which leave such rotations nearly where they were: the global rotations
+    drift ~half as far as with Adam's own 1e-8, the joints no further from the truth. With the
+    earlier optimiser settings, the prior 3.0 keeps them nearer than the earlier 0.1."""
     from livehps.models.refine import Refinement, refine_window
     from livehps.rotations import matrix_to_rot6d, rot6d_to_matrix
 
@@ -137,7 +139,8 @@ def test_refinement_prior_keeps_the_rotations_that_the_data_leaves_open(body):
     pelvis = gt_pelvis.reshape(batch, length, 3)
     gt_global = body(gt_pose, gt_betas.expand(batch * length, -1)).joint_rotations
 
-    def drift(config):
+    def drift(**fields):
+        config = Refinement(smooth=0.0, **fields)
         rot6d, betas, refined_pelvis = refine_window(body, start, gt_betas, pelvis, target, points, config)
         frame_betas = betas.expand(batch * length, -1)
         posed = body(rot6d_to_matrix(rot6d.reshape(-1, 24, 6)), frame_betas,
@@ -146,11 +149,54 @@ def test_refinement_prior_keeps_the_rotations_that_the_data_leaves_open(body):
         cos = ((relative.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1)
         return torch.rad2deg(torch.acos(cos)).mean().item(), (posed.joints - truth.joints).norm(dim=-1).mean().item()
 
-    assert Refinement().prior == 3.0
-    angle, joint_error = drift(Refinement())
-    earlier_angle, earlier_joint_error = drift(Refinement(prior=0.1))
-    assert angle < 0.92 * earlier_angle, (angle, earlier_angle)
-    assert joint_error < earlier_joint_error + 1e-3, (joint_error, earlier_joint_error)
+    assert Refinement().prior == 3.0 and Refinement().eps == 0.1
+    angle, joint_error = drift()
+    adam_angle, adam_joint_error = drift(eps=1e-8)
+    assert angle < 0.7 * adam_angle, (angle, adam_angle)
+    assert joint_error < adam_joint_error + 1e-4, (joint_error, adam_joint_error)
+    earlier = {"eps": 1e-8, "lr": 0.01, "match_every": 4}
+    earlier_angle, earlier_joint_error = drift(**earlier)
+    weak_prior_angle, weak_prior_joint_error = drift(**earlier, prior=0.1)
+    assert earlier_angle < 0.8 * weak_prior_angle, (earlier_angle, weak_prior_angle)
+    assert earlier_joint_error < weak_prior_joint_error + 1e-4, (earlier_joint_error, weak_prior_joint_error)
+
+
+def test_refinement_is_continuous_in_its_points(body):
+    """Points rounded by 5 um (a text export, float32 against float64) change the refined joints by
+    under 0.1 mm with the defaults (the points matched once, at the start); searching the matches
+    again every 4th step, as before 2026-12-25, changes them by centimetres from the same start."""
+    from livehps.models.refine import Refinement, refine_window
+    from livehps.rotations import matrix_to_rot6d
+
+    generator = torch.Generator().manual_seed(5)
+    length = 24
+    keys = 0.3 * torch.randn(2, 24, 3, generator=generator)  # a smooth motion between two poses
+    gt_pose = torch.lerp(keys[0], keys[1], torch.linspace(0, 1, length)[:, None, None])
+    betas = torch.zeros(1, body.n_betas)
+    gt_pelvis = torch.stack([torch.linspace(8.0, 9.0, length), torch.full((length,), 3.0),
+                             torch.full((length,), 1.0)], 1)  # fmt: skip
+    truth = body(gt_pose, betas.expand(length, -1), gt_pelvis - body.rest_joints(betas)[:, 0])
+    hits = torch.randint(0, body.n_vertices, (length, 24), generator=generator)  # 24 points a frame
+    points = torch.gather(truth.vertices, 1, hits[..., None].expand(-1, -1, 3))
+    points = points + 0.01 * torch.randn(points.shape, generator=generator)
+    points = torch.cat([points, points[:, :6] + torch.tensor([0.6, 0.0, 0.0])], 1)[None]  # and an object
+    rounded = (torch.round(points.double() / 5e-6) * 5e-6).float()
+    noisy_pose = gt_pose + 0.1 * torch.randn(gt_pose.shape, generator=generator)
+    start = matrix_to_rot6d(axis_angle_to_matrix(noisy_pose))[None]
+    target = (truth.joints + 0.03 * torch.randn(truth.joints.shape, generator=generator))[None]
+    pelvis = (gt_pelvis + 0.03)[None]
+
+    def joints(config, frame_points):
+        rot6d, refined_betas, refined_pelvis = refine_window(body, start, betas, pelvis, target, frame_points, config)
+        frame_betas = refined_betas.expand(length, -1)
+        return body(rot6d[0], frame_betas, refined_pelvis[0] - body.rest_joints(frame_betas)[:, 0]).joints
+
+    start_error = (joints(Refinement(iterations=0), points) - truth.joints).norm(dim=-1).mean()
+    refined = joints(Refinement(), points)
+    assert (refined - truth.joints).norm(dim=-1).mean() < 0.7 * start_error
+    assert (refined - joints(Refinement(), rounded)).norm(dim=-1).max() < 1e-4
+    rematched = Refinement(match_every=4)
+    assert (joints(rematched, points) - joints(rematched, rounded)).norm(dim=-1).max() > 1e-3
 
 
 def test_nearest_vertex_term_has_the_dense_minimum_value_and_gradient():

@@ -10,7 +10,13 @@ is fitted once and the smoothness term spans the window seams. Objective over th
   and pull nothing. This term gives the gain (docs/model.md "Test-time refinement");
 - smoothness: squared second difference of the joints over time;
 - prior: squared change of the 6D pose and betas from the network's answer (stay near it).
-Adam, ``iterations`` steps, the network untouched; gradients only flow into the fitted values.
+Each term is a mean per frame, summed over the frames (a frame weighs the same in a short and a long
+sequence). Adam, ``iterations`` steps, the network untouched; gradients only flow into the fitted
+values. Its ``eps`` is large on purpose: a value whose gradient is far below it takes a plain
+gradient step (continuous in the input) instead of Adam's step of about lr whatever the size, whose
+sign flips where the gradient is near zero; and the points are matched to their nearest vertices
+once, at the network's answer. With both, an input changed by rounding changes the answer only
+about the frames where the network's own answer changed (docs/model.md "Test-time refinement").
 """
 
 from __future__ import annotations
@@ -24,27 +30,31 @@ from livehps.body import BodyModel
 from livehps.rotations import matrix_to_rot6d, rot6d_to_matrix
 
 # capture and eval without --refine / --no-refine: off. The refinement is more accurate on average
-# (docs/model.md "Test-time refinement") but not smooth in its input: points that differ by rounding
-# (a text export at 1e-6 m, float32 vs float64) can move a sparse frame's answer by more than 1 cm.
+# (docs/model.md "Test-time refinement"), but offline capture runs at a third of its speed with it,
+# and where the network's own answer changes with rounding (other points sampled) it grows the change.
 REFINE_BY_DEFAULT = False
 
 
 @dataclass
 class Refinement:
-    """Chosen on noisemotion/val (docs/model.md "Test-time refinement"): 32 Adam steps at 0.01 with
-    the nearest vertices searched every 4th step; the prior's weight chosen on val64 and
-    noisemotion/val for the shipped network (part 23): 3.0 instead of 0.1 keeps the twists that
-    neither the joints nor the points hold where the network put them (Ang Err -1.8 deg, J Err equal)."""
+    """Chosen on noisemotion/val and val64 (docs/model.md "Test-time refinement"): 32 Adam steps;
+    the prior's weight 3.0 (part 23: keeps the twists that neither the joints nor the points hold
+    where the network put them); since 2026-12-25 (sixth session) ``eps`` 0.1, lr 0.02 and the
+    points matched once. Adam's own 1e-8, lr 0.01 and a search every 4th step changed the answer by
+    up to 4.7 cm, in up to 47 frames of a 320-frame sequence, when the points were rounded by 5 um;
+    now the frames it changes are those where the network's own answer changed (and two beside
+    them). The cost: 2.1-2.2 mm of J Err (PS) on validation."""
 
     iterations: int = 32
-    lr: float = 0.01  # Adam's step: ~0.01 per step on each 6D entry and metre of the pelvis
+    lr: float = 0.02  # Adam's largest step: ~0.02 per step on each 6D entry and metre of the pelvis
     joints: float = 1.0
     points: float = 0.3
     point_scale: float = 0.05  # m: the robust kernel's scale
     smooth: float = 1.0
     prior: float = 3.0  # 0.1 until 2026-12-25
     vertex_stride: int = 8  # the point term's vertex subset
-    match_every: int = 4  # steps between searches for the points' nearest vertices (ICP-style; 1: every step)
+    match_every: int = 0  # steps between the points' nearest-vertex searches (ICP-style); 0: once, at the start
+    eps: float = 0.1  # Adam's eps on the frame-summed objective (1e-8: Adam's own; the earlier default)
 
 
 def nearest_vertices(points: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
@@ -101,7 +111,7 @@ def refine_window(body: BodyModel, rot6d: torch.Tensor, betas: torch.Tensor, tra
     observed = (points - points[:, :1]).abs().amax(dim=(1, 2)) > 0
     distinct = distinct_points(points[observed]).to(dtype)
     vertex_ids = torch.arange(0, body.n_vertices, config.vertex_stride)
-    optimiser = torch.optim.Adam([pose, shape, pelvis], lr=config.lr)
+    optimiser = torch.optim.Adam([pose, shape, pelvis], lr=config.lr, eps=config.eps)
     nearest = None
     with torch.enable_grad():
         for step in range(config.iterations):
@@ -112,7 +122,7 @@ def refine_window(body: BodyModel, rot6d: torch.Tensor, betas: torch.Tensor, tra
             joints = posed.joints.view(batch, length, 24, 3)
             loss = config.joints * (joints - target).square().sum(-1).mean()
             if config.points and observed.any():
-                if step % config.match_every == 0:
+                if nearest is None or (config.match_every and step % config.match_every == 0):
                     nearest = nearest_vertices(points[observed], posed.vertices[observed])
                 squared = nearest_squared(points[observed], posed.vertices[observed], nearest)
                 robust = squared / (squared + config.point_scale**2)
@@ -124,7 +134,7 @@ def refine_window(body: BodyModel, rot6d: torch.Tensor, betas: torch.Tensor, tra
                 change = (pose - start_pose).square().mean() + (shape - start_betas).square().mean()
                 loss = loss + config.prior * change
             optimiser.zero_grad(set_to_none=True)
-            loss.backward()
+            (loss * frames).backward()  # the terms' means per frame, summed over the frames
             optimiser.step()
     return pose.detach().float(), shape.detach().float(), pelvis.detach().float()
 
