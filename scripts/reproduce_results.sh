@@ -398,7 +398,8 @@ for SEG in "" "--no-segment"; do
 done
 .venv/bin/python bench/refine.py --data "$D/val64/val.h5,$EVAL" "match_every=4,eps=1.0e-8,lr=0.01" \
   "eps=1.0e-8,lr=0.01" "eps=0.03,lr=0.01" "eps=0.1,lr=0.01" "eps=0.3,lr=0.01" "match_every=16,lr=0.01" \
-  "prior=1.0" "prior=10" "points=1.0" "iterations=48" "match_every=16,eps=0.03,lr=0.01"
+  "prior=1.0" "prior=10" "points=1.0" "iterations=48" "match_every=16,eps=0.03,lr=0.01" "points=0.5" \
+  "vertex_stride=4" "point_scale=0.03"
 $L eval --refine --checkpoint "part 23 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$ETEST" --out "$D/table_part23_refine_continuous"
 .venv/bin/python bench/capture.py

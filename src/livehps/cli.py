@@ -34,8 +34,8 @@ RefineOption = Annotated[
     bool,
     typer.Option(
         help="Test-time refinement: fit pose, shape and translation of the whole sequence to the "
-        "network's joints and the points (models/refine.py; more accurate and smoother on average, "
-        "~5x slower, and not smooth in its input: off by default)."
+        "network's joints and the points (models/refine.py; more accurate on average, ~3x slower "
+        "offline: off by default)."
     ),  # fmt: skip
 ]
 
