@@ -1,5 +1,5 @@
 """Training speed on this CPU: small windows/s per stage of a schedule (``--schedule``, default
-``default-scratch``: the paper's five stages, at the schedule's batch size) and over it, the paper
+``default-scratch``: the paper's five stages, each at its batch size) and over it, the paper
 model's step time at batch 8 (fine-tuning, every loss), with ``--models ...,livehps`` the LiveHPS
 baseline's stages (``livehps-baseline``'s schedule, ``livehps-small``), FLOPs per window (PyTorch's counter,
 ``train/flops.py``), achieved GFLOP/s and utilisation of the measured fp32 GEMM peak, peak memory.
@@ -14,7 +14,9 @@ many distinct points as the training windows do (``NETWORK_DISTINCT``), tiled to
 this machine's speed swings between runs, a ratio measured side by side does not. Code from before
 a feature runs without it (this script asks for what it finds). With ``--same-process PAIRS`` the
 two run in this one process instead, one step of each in turn (``compare_in_process``: ``GIT_REF``'s
-package imported beside this one as ``livehps_ref``), on the same fake batch: the steadier ratio.
+package imported beside this one as ``livehps_ref``), on fake batches of the same seed: the steadier
+ratio. Each version reads its own copy of the schedule's file where it has one (``their_schedule``:
+its batch sizes and vertex subset), so a ratio covers a schedule's change as well as the code's.
 ``--paths N``: this code's speed paths on and off (``compare_paths``; ``--switch pack,short,keys,covariance,skinning``
 picks which, ``SPEED_PATHS``), alternated N times in one process.
 
@@ -152,9 +154,16 @@ def prepared_step(model, batch, stage: Stage, vertex_stride: int = 1, windows: i
     return step, cache_seconds
 
 
+def stage_size(stage: Stage, batch_size: int) -> int:
+    """The windows a step of ``stage`` draws: its own batch size (code without one: ``batch_size``)."""
+    return getattr(stage, "batch_size", 0) or batch_size
+
+
 def caches(model, stage: Stage, batch_size: int, windows: int) -> bool:
-    """Whether the trainer caches frozen outputs for ``stage`` (it draws at least ``windows``)."""
-    return cacheable is not None and stage.steps * batch_size >= windows and bool(cacheable(model, stage))
+    """Whether the trainer caches frozen outputs for ``stage`` (it draws at least ``windows``;
+    ``batch_size``: the train config's, a stage's own taken first)."""
+    size = stage_size(stage, batch_size)
+    return cacheable is not None and stage.steps * size >= windows and bool(cacheable(model, stage))
 
 
 def still_cached(model, stages: list[Stage], batch_size: int, windows: int) -> dict[str, frozenset[str]]:
@@ -209,22 +218,25 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
             stride = vertex_stride(name, config)
             model_stages = stages
             batch_size = PAPER_BATCH if name == "paper" else config.batch_size
-        batch = fake_batch(body, batch_size)
         rows = figures[name] = {"parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "stages": {},
                                 "batch": batch_size}  # fmt: skip
-        total_steps = total_seconds = total_flops = 0.0
+        total_windows = total_seconds = total_flops = 0.0
         reused = still_cached(model, list(model_stages.values()), batch_size, windows)
+        batches: dict[int, dict] = {}
         for label, stage in model_stages.items():
             if name == "paper" and label != "finetune":
                 continue
+            size = batch_size if name == "paper" else stage_size(stage, batch_size)
+            batch = batches[size] = batches.get(size) or fake_batch(body, size)
             seconds, flops = step_time(model, batch, stage, stride, 1 if name == "paper" else 5, windows,
                                        reused[label])  # fmt: skip
-            total_steps, total_seconds, total_flops = (total_steps + stage.steps, total_seconds + stage.steps * seconds,
-                                                       total_flops + stage.steps * flops)  # fmt: skip
-            rows["stages"][label] = {"seconds": seconds, "windows_per_s": batch_size / seconds,
-                                     "gflop_per_window": flops / batch_size / 1e9, "gflops": flops / seconds / 1e9,
+            total_windows, total_seconds, total_flops = (total_windows + stage.steps * size,
+                                                         total_seconds + stage.steps * seconds,
+                                                         total_flops + stage.steps * flops)  # fmt: skip
+            rows["stages"][label] = {"seconds": seconds, "windows_per_s": size / seconds, "batch": size,
+                                     "gflop_per_window": flops / size / 1e9, "gflops": flops / seconds / 1e9,
                                      "utilisation": flops / seconds / peak}  # fmt: skip
-        rows["schedule_windows_per_s"] = batch_size * total_steps / total_seconds
+        rows["schedule_windows_per_s"] = total_windows / total_seconds
         rows["schedule_utilisation"] = total_flops / total_seconds / peak
     figures["max_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return figures
@@ -239,11 +251,11 @@ def report(figures: dict, schedule: str) -> None:
         print(f"{name}: {rows['parameters_m']:.1f} M parameters (guidance included), "
               f"schedule {BASELINE_SCHEDULE if name == 'livehps' else schedule}")  # fmt: skip
         for label, row in rows["stages"].items():
-            print(f"  train step, batch {rows['batch']}, stage {label:9s}: {row['seconds']:6.2f} s -> "
+            print(f"  train step, batch {row['batch']}, stage {label:9s}: {row['seconds']:6.2f} s -> "
                   f"{row['windows_per_s']:5.1f} w/s, {row['gflop_per_window']:6.2f} GFLOP/window, "
                   f"{row['gflops']:6.1f} GFLOP/s, utilisation {100 * row['utilisation']:4.1f} %")  # fmt: skip
         if name != "paper":
-            print(f"  over the schedule's stages (step-weighted): {rows['schedule_windows_per_s']:5.1f} windows/s, "
+            print(f"  over the schedule's stages (window-weighted): {rows['schedule_windows_per_s']:5.1f} windows/s, "
                   f"utilisation {100 * rows['schedule_utilisation']:4.1f} %")  # fmt: skip
     print(f"peak memory (max RSS): {figures['max_rss_mb']:.0f} MB")
 
@@ -264,16 +276,17 @@ def compare(ref: str, schedule: str, models: str, windows: int) -> None:
     from livehps.config import CONFIG_ROOT, named_yaml
 
     root = Path(__file__).resolve().parents[1]
-    schedule = str(named_yaml(CONFIG_ROOT / "train", schedule, "train config").resolve())  # the same stages for both
+    path = named_yaml(CONFIG_ROOT / "train", schedule, "train config").resolve()
     with tempfile.TemporaryDirectory() as folder:
         tree = Path(folder) / "ref"
         subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", str(tree), ref], check=True,
                        capture_output=True)  # fmt: skip
+        theirs = their_schedule(path, tree / "src" / "livehps")  # each version its own schedule file
         try:
             runs = {"ours": [], "ref": []}
             for _ in range(2):
-                runs["ours"].append(run_elsewhere(None, schedule, models, windows))
-                runs["ref"].append(run_elsewhere(tree / "src", schedule, models, windows))
+                runs["ours"].append(run_elsewhere(None, str(path), models, windows))
+                runs["ref"].append(run_elsewhere(tree / "src", str(theirs), models, windows))
         finally:
             subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(tree)], capture_output=True)
     print(f"\nside by side with {ref} (best of 2 alternated runs each; ratio = ours / {ref}):")
@@ -317,39 +330,61 @@ def current_paths(names: tuple[str, ...]) -> dict[str, object]:
     return {name: getattr(*_path_owner(name)) for name in names}
 
 
-def alternated(stages: list[Stage], variants: dict[str, Callable[[Stage], tuple[Callable[[], None], float]]],
+def alternated(stages: list[Stage], variants: dict[str, Callable[[Stage], tuple[Callable[[], None], float, int]]],
                pairs: int) -> dict[str, list[float]]:  # fmt: skip
-    """Seconds per step of each variant at each stage: ``variants[label](stage)`` prepares a step
-    (and the caching seconds it carries, ``prepared_step``); one step of each in turn, ``pairs``
-    times, in this one process, so the machine's swings hit every variant alike; medians."""
+    """Seconds per window of each variant at each stage: ``variants[label](stage)`` prepares a step
+    (the caching seconds it carries, ``prepared_step``, and its windows); one step of each in turn,
+    ``pairs`` times, in this one process, so the machine's swings hit every variant alike; medians."""
     seconds: dict[str, list[float]] = {label: [] for label in variants}
     for stage in stages:
         steps = {label: prepare(stage) for label, prepare in variants.items()}
         times: dict[str, list[float]] = {label: [] for label in steps}
-        for step, _ in steps.values():
+        for step, _, _ in steps.values():
             step()  # warm-up
         for _ in range(pairs):
-            for label, (step, _) in steps.items():
+            for label, (step, _, _) in steps.items():
                 started = time.perf_counter()
                 step()
                 times[label].append(time.perf_counter() - started)
-        for label, (_, cache_seconds) in steps.items():
-            seconds[label].append(statistics.median(times[label]) + cache_seconds)
+        for label, (_, cache_seconds, size) in steps.items():
+            seconds[label].append((statistics.median(times[label]) + cache_seconds) / size)
     return seconds
 
 
-def print_ratios(stages: list[Stage], seconds: dict[str, list[float]], size: int, ours: str, theirs: str) -> None:
-    """Each stage's and the schedule's windows/s of ``ours`` and ``theirs`` and their ratio."""
+def print_ratios(stages: list[Stage], seconds: dict[str, list[float]], sizes: list[int], ours: str,
+                 theirs: str) -> None:  # fmt: skip
+    """Each stage's and the schedule's windows/s of ``ours`` and ``theirs`` (seconds per window,
+    ``alternated``) and their ratio; the schedule weighs a stage by its windows (steps x ``sizes``)."""
     for stage, mine, other in zip(stages, seconds[ours], seconds[theirs], strict=True):
-        print(f"  {stage.name:9s}: {size / mine:6.1f} vs {size / other:6.1f} windows/s, ratio {other / mine:5.2f}")
-    count = sum(stage.steps for stage in stages)
-    mine, other = (sum(stage.steps * t for stage, t in zip(stages, seconds[k], strict=True)) for k in (ours, theirs))
-    print(f"  schedule : {size * count / mine:6.1f} vs {size * count / other:6.1f} windows/s, "
+        print(f"  {stage.name:9s}: {1 / mine:6.1f} vs {1 / other:6.1f} windows/s, ratio {other / mine:5.2f}")
+    windows = [stage.steps * size for stage, size in zip(stages, sizes, strict=True)]
+    mine, other = (sum(w * t for w, t in zip(windows, seconds[k], strict=True)) for k in (ours, theirs))
+    print(f"  schedule : {sum(windows) / mine:6.1f} vs {sum(windows) / other:6.1f} windows/s, "
           f"ratio {other / mine:5.2f}")  # fmt: skip
 
 
-def prepare_on_path(values: dict[str, object], model, batch, stride: int, windows: int,
-                    stage: Stage) -> tuple[Callable[[], None], float]:  # fmt: skip
+class FakeBatches:
+    """One fake batch per batch size (``fake_batch``), built on first use."""
+
+    def __init__(self, body, default: int, fixed: bool = False):
+        self.body, self.default, self.fixed, self.made = body, default, fixed, {}
+
+    def __call__(self, stage: Stage) -> dict[str, torch.Tensor]:
+        size = self.default if self.fixed else stage_size(stage, self.default)
+        if size not in self.made:
+            self.made[size] = fake_batch(self.body, size)
+        return self.made[size]
+
+
+def sized(prepare: Callable, batches: FakeBatches, stage: Stage) -> tuple[Callable[[], None], float, int]:
+    """``prepare(stage, batch)`` on ``stage``'s fake batch, with the batch's windows."""
+    batch = batches(stage)
+    step, cache_seconds = prepare(stage, batch)
+    return step, cache_seconds, len(batch["points"])
+
+
+def prepare_on_path(values: dict[str, object], model, stride: int, windows: int, stage: Stage,
+                    batch) -> tuple[Callable[[], None], float]:  # fmt: skip
     """``prepared_step`` with the speed paths set to ``values`` (its cache built on them), and a
     step that sets them before it runs."""
     set_paths(values)
@@ -362,13 +397,15 @@ def run_on_path(values: dict[str, object], step: Callable[[], None]) -> None:
     step()
 
 
-def prepare_in_schedule(prepare: Callable, reused: dict[str, frozenset[str]],
-                        stage: Stage) -> tuple[Callable[[], None], float]:  # fmt: skip
-    """``prepare`` (``prepared_step``) with the kinds ``stage`` takes from an earlier stage's cache."""
-    return prepare(stage, reused=reused[stage.name])
+def prepare_in_schedule(prepared: Callable, model, stride: int, windows: int, reused: dict[str, frozenset[str]],
+                        stage: Stage, batch) -> tuple[Callable[[], None], float]:  # fmt: skip
+    """``prepared`` (a ``prepared_step``) with the kinds ``stage`` takes from an earlier stage's cache
+    (``reused``: None for code without)."""
+    options = {} if reused is None else {"reused": reused[stage.name]}
+    return prepared(model, batch, stage, vertex_stride=stride, windows=windows, **options)
 
 
-def by_name(prepare: Callable, stages: list, stage: Stage) -> tuple[Callable[[], None], float]:
+def by_name(prepare: Callable, stages: list, stage: Stage) -> tuple[Callable[[], None], float, int]:
     """``prepare`` on the stage of ``stages`` (another version's ``Stage`` objects) named as ``stage``."""
     return prepare({other.name: other for other in stages}[stage.name])
 
@@ -382,14 +419,15 @@ def compare_paths(schedule: str, models: tuple[str, ...], windows: int, pairs: i
     config = train_config(schedule)
     for name in models:
         model = build_model("livehps++", model_config(name), body=body)
-        batch = fake_batch(body, PAPER_BATCH if name == "paper" else config.batch_size)
-        variants = {label: partial(prepare_on_path, values, model, batch, vertex_stride(name, config), windows)
-                    for label, values in settings.items()}  # fmt: skip
-        stages = [stage for stage in config.stages if name != "paper" or stage.name == "finetune"]
+        paper = name == "paper"
+        batches = FakeBatches(body, PAPER_BATCH if paper else config.batch_size, fixed=paper)
+        variants = {label: partial(sized, partial(prepare_on_path, values, model, vertex_stride(name, config), windows),
+                                   batches) for label, values in settings.items()}  # fmt: skip
+        stages = [stage for stage in config.stages if not paper or stage.name == "finetune"]
         print(f"\n{name}: paths {','.join(names)} on vs off, one step each in turn x {pairs} (medians):")
         seconds = alternated(stages, variants, pairs)
         set_paths(settings["on"])
-        print_ratios(stages, seconds, len(batch["points"]), "on", "off")
+        print_ratios(stages, seconds, [len(batches(stage)["points"]) for stage in stages], "on", "off")
 
 
 def reference_bench(ref: str, folder: Path) -> ModuleType:
@@ -417,40 +455,57 @@ def reference_bench(ref: str, folder: Path) -> ModuleType:
     return module
 
 
+def their_schedule(path: Path, package: Path) -> Path:
+    """Train config ``path`` (ours) as another version's package under ``package`` has it (its own
+    batch sizes and vertex subset; the same stages by name); ``path`` itself where it is not one of
+    the packaged configs or that version has none."""
+    from livehps.config import CONFIG_ROOT
+
+    root = CONFIG_ROOT.resolve().parent
+    if not path.is_relative_to(root):
+        return path
+    theirs = package / path.relative_to(root)
+    return theirs if theirs.exists() else path
+
+
 def compare_in_process(ref: str, schedule: str, models: tuple[str, ...], windows: int, pairs: int,
                        only: tuple[str, ...] = ()) -> None:  # fmt: skip
     """Each stage's step on this code and on ``ref``'s (``reference_bench``), alternated in this one
-    process (``alternated``) on the same fake batch, each on its own model of the same seed
-    (``only``: those stages)."""
+    process (``alternated``), each on its own model of the same seed and its own version of the
+    schedule (``their_schedule``), on fake batches of the same seed (``only``: those stages)."""
     from livehps.config import CONFIG_ROOT, named_yaml
 
-    schedule = str(named_yaml(CONFIG_ROOT / "train", schedule, "train config").resolve())  # the same stages for both
-    config = train_config(schedule)
+    path = named_yaml(CONFIG_ROOT / "train", schedule, "train config").resolve()
+    config = train_config(str(path))
     with tempfile.TemporaryDirectory() as folder:
         theirs = reference_bench(ref, Path(folder))
-        their_config = theirs.train_config(schedule)
+        their_config = theirs.train_config(str(their_schedule(path, Path(folder) / "livehps_ref")))
         for name in models:
             body, their_body = BodyModel(), theirs.BodyModel()
-            batch = fake_batch(body, PAPER_BATCH if name == "paper" else config.batch_size)
+            paper = name == "paper"
+            batches = FakeBatches(body, PAPER_BATCH if paper else config.batch_size, fixed=paper)
+            their_batches = FakeBatches(body, PAPER_BATCH if paper else their_config.batch_size, fixed=paper)
             torch.manual_seed(0)
             model = build_model("livehps++", model_config(name), body=body)
             torch.manual_seed(0)
             their_model = theirs.build_model("livehps++", theirs.model_config(name), body=their_body)
-            stride = vertex_stride(name, config)
-            reused = still_cached(model, config.stages, len(batch["points"]), windows)
-            theirs_prepare = partial(theirs.prepared_step, their_model, batch, vertex_stride=stride, windows=windows)
+            reused = still_cached(model, config.stages, config.batch_size, windows)
+            their_reused = None
             if hasattr(theirs, "still_cached"):  # code that reuses caches across stages: as its trainer does
-                their_reused = theirs.still_cached(their_model, their_config.stages, len(batch["points"]), windows)
-                theirs_prepare = partial(prepare_in_schedule, theirs_prepare, their_reused)
+                their_reused = theirs.still_cached(their_model, their_config.stages, their_config.batch_size, windows)
+            ours_prepare = partial(prepare_in_schedule, prepared_step, model, vertex_stride(name, config), windows,
+                                   reused)  # fmt: skip
+            theirs_prepare = partial(prepare_in_schedule, theirs.prepared_step, their_model,
+                                     vertex_stride(name, their_config), windows, their_reused)  # fmt: skip
             variants = {
-                "ours": partial(prepare_in_schedule, partial(prepared_step, model, batch, vertex_stride=stride,
-                                                             windows=windows), reused),
-                "ref": partial(by_name, theirs_prepare, their_config.stages),
-            }  # fmt: skip
-            stages = [stage for stage in config.stages if name != "paper" or stage.name == "finetune"]
+                "ours": partial(sized, ours_prepare, batches),
+                "ref": partial(by_name, partial(sized, theirs_prepare, their_batches), their_config.stages),
+            }
+            stages = [stage for stage in config.stages if not paper or stage.name == "finetune"]
             stages = [stage for stage in stages if not only or stage.name in only]
             print(f"\n{name}: this code vs {ref}, in one process, one step each in turn x {pairs} (medians):")
-            print_ratios(stages, alternated(stages, variants, pairs), len(batch["points"]), "ours", "ref")
+            sizes = [len(batches(stage)["points"]) for stage in stages]
+            print_ratios(stages, alternated(stages, variants, pairs), sizes, "ours", "ref")
 
 
 def main() -> None:

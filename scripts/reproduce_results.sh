@@ -403,3 +403,16 @@ done
 $L eval --refine --checkpoint "part 23 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$ETEST" --out "$D/table_part23_refine_continuous"
 .venv/bin/python bench/capture.py
+
+# 26. issue 15: fine-tuning at batch 32 on every 16th vertex (docs/model.md "Fine-tuning at batch 32 on
+#     every 16th vertex"): the learning curve before and after (~8 min, side by side with one thread
+#     each; the "before" file is git show 7575e26:src/livehps/configs/train/default-scratch-quarter.yaml),
+#     then the speed against the commit before, in one process (~3 min).
+git show 7575e26:src/livehps/configs/train/default-scratch-quarter.yaml > "$D/quarter_before.yaml"
+$L train --config "$D/quarter_before.yaml" --out "$D/runs/lc16_before" --data "$D7TRAIN" --val "$EVAL" &
+$L train --config default-scratch-quarter --out "$D/runs/lc16_after" --data "$D7TRAIN" --val "$EVAL"
+wait
+$L curves "before - stride 8 - fine-tuning 50 x 16=$D/runs/lc16_before,after - stride 16 - fine-tuning 25 x 32=$D/runs/lc16_after" \
+  --out docs/results/finetune_batch32_learning_curve.png
+.venv/bin/python bench/train.py --models small --baseline-ref 7575e26 --same-process 7
+.venv/bin/python bench/train.py --models small --baseline-ref 7575e26 --same-process 11 --stages solver,finetune

@@ -799,7 +799,8 @@ def test_mirror_augmentation_adds_the_mirrored_scene_with_matching_targets(tmp_p
 
 def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
     """The FLOP counter agrees with the analytic count of a Linear layer (forward 2NIO, backward
-    twice that); a training run writes FLOPs per window, GFLOP/s and utilisation per stage."""
+    twice that); a training run writes FLOPs per window, GFLOP/s and utilisation per stage; a stage
+    with its own batch size draws that many windows a step (the others the config's)."""
     import json
 
     from livehps.train.flops import count_flops, peak_flops
@@ -811,6 +812,9 @@ def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
     assert 1e8 < peak_flops(torch.float32, tmp_path / "peak.json") < 1e14
     assert (tmp_path / "peak.json").exists()
     config = tiny_train_yaml(tmp_path, make_split(tmp_path, sequences), steps=(2, 2))
+    fields = yaml.safe_load(Path(config).read_text())
+    fields["stages"][1]["batch_size"] = 3
+    Path(config).write_text(yaml.safe_dump(fields))
     from typer.testing import CliRunner
 
     from livehps.cli import app
@@ -820,7 +824,8 @@ def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())["throughput"]
     assert set(summary) == {"guidance", "all", "schedule"}
     assert summary["all"]["gflop_per_window"] > summary["guidance"]["gflop_per_window"] > 0
-    assert 0 < summary["schedule"]["utilisation"] < 2 and summary["schedule"]["windows"] == 8
+    assert summary["guidance"]["windows"] == 2 * 2 and summary["all"]["windows"] == 2 * 3
+    assert 0 < summary["schedule"]["utilisation"] < 2 and summary["schedule"]["windows"] == 10
 
 
 def test_cli_stop_after_leaves_a_checkpoint_there_and_resume_finishes(tmp_path, sequences):

@@ -9,13 +9,15 @@ LOSS_GROUPS = ("guidance", "distill", "tbt", "nvp", "kpo", "smpl")
 
 @dataclass
 class Stage:
-    """``steps`` optimiser steps on the ``losses`` groups, updating only the ``train`` modules."""
+    """``steps`` optimiser steps of ``batch_size`` windows on the ``losses`` groups, updating only the
+    ``train`` modules."""
 
     name: str
     steps: int
     losses: list[str]
     train: list[str]
     lr: float = 1e-3
+    batch_size: int = 0  # windows a step; 0: the train config's ``batch_size``
 
     def __post_init__(self) -> None:
         for loss in self.losses:

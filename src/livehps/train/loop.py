@@ -110,10 +110,17 @@ def collate(dataset: WindowDataset, indices: list[int]) -> dict[str, torch.Tenso
     return {key: torch.stack([item[key] for item in items]) for key in items[0]} | {"index": torch.tensor(indices)}
 
 
-def sample_batch(dataset: WindowDataset, config: TrainConfig, step: int, rank: int) -> dict[str, torch.Tensor]:
+def stage_batch_size(config: TrainConfig, stage: Stage) -> int:
+    """Windows a step of ``stage`` draws: its own ``batch_size``, else the train config's."""
+    return stage.batch_size or config.batch_size
+
+
+def sample_batch(dataset: WindowDataset, config: TrainConfig, step: int, rank: int,
+                 batch_size: int | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
     # a pure function of (seed, step, rank): resumed and distributed runs draw the same windows
     generator = torch.Generator().manual_seed((config.seed * 1_000_003 + step) * 1_009 + rank)
-    return collate(dataset, torch.randint(len(dataset), (config.batch_size,), generator=generator).tolist())
+    count = batch_size or config.batch_size
+    return collate(dataset, torch.randint(len(dataset), (count,), generator=generator).tolist())
 
 
 def cacheable(model: nn.Module, stage: Stage) -> set[str]:
@@ -385,7 +392,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             # a stage that trains a cache's sources stales it for good: its memory is freed
             stage_caches = {kind: kept for kind, kept in stage_caches.items()
                             if not set(stage.train) & set(cache_sources(wrapped, kind))}  # fmt: skip
-            if config.cache_frozen and stage.steps * config.batch_size >= len(dataset):  # pays: fewer windows run
+            if config.cache_frozen and stage.steps * stage_batch_size(config, stage) >= len(dataset):  # pays
                 for kind in cacheable(wrapped, stage):  # an earlier stage's cache while its sources are unchanged
                     digest = sources_digest(wrapped, kind)
                     if kind not in stage_caches or stage_caches[kind][0] != digest:
@@ -399,7 +406,8 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
         for group in optimizer.param_groups:
             group["lr"] = lr_at(stage, local_step, config.warmup_steps)
         started = time.perf_counter()
-        batch = sample_batch(dataset, config, step, rank)
+        batch_size = stage_batch_size(config, stage)
+        batch = sample_batch(dataset, config, step, rank, batch_size)
 
         def forward_backward(batch=batch, stage=stage, optimizer=optimizer, cache=cache) -> tuple[dict, torch.Tensor]:
             device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -412,7 +420,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
 
         if stage.name not in throughput.flops_per_window:  # counted once per stage, on the step itself
             (losses, loss), flops = count_flops(forward_backward)
-            throughput.flops_per_window[stage.name] = flops / config.batch_size
+            throughput.flops_per_window[stage.name] = flops / batch_size
         else:
             losses, loss = forward_backward()
         norm = torch.nn.utils.clip_grad_norm_(
@@ -424,7 +432,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False, body: BodyModel 
             raise TrainingError(f"step {step + 1} ({stage.name}): non-finite loss or gradient ({terms}); {kept}")
         optimizer.step()
         step += 1
-        speed = throughput.record(stage.name, config.batch_size * world_size, time.perf_counter() - started)
+        speed = throughput.record(stage.name, batch_size * world_size, time.perf_counter() - started)
         last = {name: float(value.detach()) for name, value in losses.items()} | {"loss": float(loss.detach())}
         if writer is not None:
             for name, value in last.items():

@@ -1,10 +1,12 @@
 # The LiveHPS baseline at the default model's budget (4,800 steps x batch 16 = 76,800 windows, as
 # configs/train/default.yaml; in the same sensor-relative and torso frames, configs/model/livehps-small.yaml):
 # tracker -> refinement + translation -> solver -> end-to-end.
+# Since 2026-12-25, as default-scratch (the same recipe): the vertex loss on every 16th vertex and
+# fine-tuning at batch 32 with half the steps (was 200 x 16: the same windows).
 architecture: livehps
 model: livehps-small
 batch_size: 16
-vertex_stride: 8
+vertex_stride: 16
 warmup_steps: 100
 checkpoint_every: 200
 keep_every: 800
@@ -15,4 +17,4 @@ stages:
   - {name: tracker, steps: 3000, losses: [tbt], train: [tracker], lr: 0.001}
   - {name: refine, steps: 600, losses: [kpo], train: [optimizer, translation], lr: 0.001}
   - {name: solver, steps: 1000, losses: [smpl], train: [rotation, shape], lr: 0.001}
-  - {name: finetune, steps: 200, losses: [tbt, kpo, smpl], train: [tracker, optimizer, translation, rotation, shape], lr: 0.0002}
+  - {name: finetune, steps: 100, batch_size: 32, losses: [tbt, kpo, smpl], train: [tracker, optimizer, translation, rotation, shape], lr: 0.0002}
