@@ -416,3 +416,4 @@ $L curves "before - stride 8 - fine-tuning 50 x 16=$D/runs/lc16_before,after - s
   --out docs/results/finetune_batch32_learning_curve.png
 .venv/bin/python bench/train.py --models small --baseline-ref 7575e26 --same-process 7
 .venv/bin/python bench/train.py --models small --baseline-ref 7575e26 --same-process 11 --stages solver,finetune
+.venv/bin/python bench/train.py --models small --baseline-ref 7575e26  # separate processes, best of 2 each
