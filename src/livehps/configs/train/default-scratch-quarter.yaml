@@ -1,6 +1,5 @@
-# default-scratch at a quarter of its budget (19,200 windows: 1,150 steps x 16
-# and fine-tuning's 25 x 32, ~12 min on
-# this 2-core CPU): the LiveHPS++ side of the equal-budget comparison with livehps-baseline-quarter
+# default-scratch at a quarter of its budget (19,200 windows: 1,150 steps x 16 and fine-tuning's
+# 25 x 32, ~12 min on this 2-core CPU): the LiveHPS++ side of the equal-budget comparison with livehps-baseline-quarter
 # that fits one session here (docs/results.md).
 # Since 2026-12-25 (issue 15; docs/model.md "Fine-tuning at batch 32 on every 16th vertex"): the
 # vertex loss on every 16th vertex (was 8th) and the fine-tuning stage at batch 32 with half the

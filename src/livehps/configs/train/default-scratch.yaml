@@ -1,6 +1,6 @@
 # The paper's five stages from scratch at the earlier default's budget (76,800 windows: 4,600
-# steps x batch 16 and fine-tuning's 100 x 32; ~90 min on this 2-core CPU): how the earlier default was trained, and the
-# recipe the LiveHPS baseline's schedule matches.
+# steps x batch 16 and fine-tuning's 100 x 32; ~90 min on this 2-core CPU): how the earlier default
+# was trained, and the recipe the LiveHPS baseline's schedule matches.
 # Learning rate: the earlier 1e-3 at batch 8 kept for batch 16 (Adam; no linear or sqrt scaling; the loss
 # curves in TensorBoard show no instability). Validation: every 400 steps on 48 noisemotion val windows.
 # Since 2026-12-25 (issue 15; docs/model.md "Fine-tuning at batch 32 on every 16th vertex"): the

@@ -1,5 +1,6 @@
-# livehps-baseline at a quarter of its budget (1,200 steps x batch 16 = 19,200 windows), the
-# LiveHPS side of the equal-budget comparison with default-scratch-quarter (docs/results.md).
+# livehps-baseline at a quarter of its budget (19,200 windows: 1,150 steps x 16 and fine-tuning's
+# 25 x 32), the LiveHPS side of the equal-budget comparison with default-scratch-quarter
+# (docs/results.md).
 # Since 2026-12-25, as default-scratch (the same recipe): the vertex loss on every 16th vertex and
 # fine-tuning at batch 32 with half the steps (was 50 x 16: the same windows).
 architecture: livehps

@@ -1,4 +1,4 @@
-# The LiveHPS baseline at the default model's budget (4,800 steps x batch 16 = 76,800 windows, as
+# The LiveHPS baseline at the default model's budget (76,800 windows: 4,600 steps x 16 and fine-tuning's 100 x 32, as
 # configs/train/default.yaml; in the same sensor-relative and torso frames, configs/model/livehps-small.yaml):
 # tracker -> refinement + translation -> solver -> end-to-end.
 # Since 2026-12-25, as default-scratch (the same recipe): the vertex loss on every 16th vertex and
