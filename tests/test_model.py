@@ -826,6 +826,10 @@ def test_training_reports_its_flops_and_utilisation(tmp_path, sequences):
     assert summary["all"]["gflop_per_window"] > summary["guidance"]["gflop_per_window"] > 0
     assert summary["guidance"]["windows"] == 2 * 2 and summary["all"]["windows"] == 2 * 3
     assert 0 < summary["schedule"]["utilisation"] < 2 and summary["schedule"]["windows"] == 10
+    fields["stages"][1]["batch_size"] = -1
+    Path(config).write_text(yaml.safe_dump(fields))
+    result = CliRunner().invoke(app, ["train", "--config", config, "--out", str(tmp_path / "bad")])
+    assert result.exit_code != 0 and "stage all: batch_size -1" in result.output, result.output
 
 
 def test_cli_stop_after_leaves_a_checkpoint_there_and_resume_finishes(tmp_path, sequences):

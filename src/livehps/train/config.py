@@ -23,6 +23,10 @@ class Stage:
         for loss in self.losses:
             if loss not in LOSS_GROUPS:
                 raise ValueError(f"stage {self.name}: unknown loss group {loss!r}; known: {LOSS_GROUPS}")
+        if self.batch_size < 0:
+            raise ValueError(
+                f"stage {self.name}: batch_size {self.batch_size}; give a positive count, or 0 for the config's"
+            )
 
 
 def paper_stages(scale: float = 1.0) -> list[Stage]:
