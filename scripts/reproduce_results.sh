@@ -402,6 +402,8 @@ done
   "vertex_stride=4" "point_scale=0.03"
 $L eval --refine --checkpoint "part 23 --refine=src/livehps/models/weights/livehps_pp_small.pt" \
   --data "$ETEST" --out "$D/table_part23_refine_continuous"
+$L eval --refine --gate --checkpoint "part 23 --refine --gate=src/livehps/models/weights/livehps_pp_small.pt" \
+  --data "$D/val64/val.h5,$EVAL" --out "$D/table_part23_refine_continuous_gate_val"
 .venv/bin/python bench/capture.py
 
 # 26. issue 15: fine-tuning at batch 32 on every 16th vertex (docs/model.md "Fine-tuning at batch 32 on
