@@ -83,6 +83,14 @@ def test_sensor_yaw_puts_the_person_on_the_x_axis():
     assert torch.allclose(centred[:, 1], torch.zeros(2), atol=1e-5) and (centred[:, 0] > 0).all()
 
 
+def refined_body(body: BodyModel, rot6d: torch.Tensor, betas: torch.Tensor, pelvis: torch.Tensor):
+    """``refine_window``'s answer posed: rot6d (B, L, 24, 6), betas (B, S), pelvis (B, L, 3) -> the
+    body's output for the B x L frames (each window's frames on its betas, the pelvis joint placed)."""
+    length = rot6d.shape[1]
+    frame_betas = betas.repeat_interleave(length, 0)
+    return body(rot6d.reshape(-1, 24, 6), frame_betas, pelvis.reshape(-1, 3) - body.rest_joints(frame_betas)[:, 0])
+
+
 def test_refinement_pulls_a_perturbed_body_onto_its_joints_and_points(body):
     """Test-time refinement from a perturbed answer: the joint error falls, outlier points (an
     object 1 m away) do not stop it, and the network's answer is the start (0 steps = no change)."""
@@ -104,9 +112,7 @@ def test_refinement_pulls_a_perturbed_body_onto_its_joints_and_points(body):
     target = truth.joints.view(batch, length, 24, 3)
 
     def joint_error(rot6d, betas, pelvis):
-        frame_betas = betas.expand(batch * length, -1)
-        posed = body(rot6d.reshape(-1, 24, 6), frame_betas, pelvis.reshape(-1, 3) - body.rest_joints(frame_betas)[:, 0])
-        return (posed.joints - truth.joints).norm(dim=-1).mean().item()
+        return (refined_body(body, rot6d, betas, pelvis).joints - truth.joints).norm(dim=-1).mean().item()
 
     before = joint_error(start, gt_betas, start_pelvis)
     unchanged = refine_window(body, start, gt_betas, start_pelvis, target, points, Refinement(iterations=0))
@@ -125,7 +131,7 @@ def test_refinement_keeps_the_rotations_that_the_data_leaves_open(body):
     drift ~half as far as with Adam's own 1e-8, the joints no further from the truth. With the
     earlier optimiser settings, the prior 3.0 keeps them nearer than the earlier 0.1."""
     from livehps.models.refine import Refinement, refine_window
-    from livehps.rotations import matrix_to_rot6d, rot6d_to_matrix
+    from livehps.rotations import matrix_to_rot6d
 
     generator = torch.Generator().manual_seed(3)
     batch, length = 1, 8
@@ -141,10 +147,7 @@ def test_refinement_keeps_the_rotations_that_the_data_leaves_open(body):
 
     def drift(**fields):
         config = Refinement(smooth=0.0, **fields)
-        rot6d, betas, refined_pelvis = refine_window(body, start, gt_betas, pelvis, target, points, config)
-        frame_betas = betas.expand(batch * length, -1)
-        posed = body(rot6d_to_matrix(rot6d.reshape(-1, 24, 6)), frame_betas,
-                     refined_pelvis.reshape(-1, 3) - body.rest_joints(frame_betas)[:, 0])  # fmt: skip
+        posed = refined_body(body, *refine_window(body, start, gt_betas, pelvis, target, points, config))
         relative = gt_global.transpose(-1, -2) @ posed.joint_rotations
         cos = ((relative.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1)
         return torch.rad2deg(torch.acos(cos)).mean().item(), (posed.joints - truth.joints).norm(dim=-1).mean().item()
@@ -187,9 +190,7 @@ def test_refinement_is_continuous_in_its_points(body):
     pelvis = (gt_pelvis + 0.03)[None]
 
     def joints(config, frame_points):
-        rot6d, refined_betas, refined_pelvis = refine_window(body, start, betas, pelvis, target, frame_points, config)
-        frame_betas = refined_betas.expand(length, -1)
-        return body(rot6d[0], frame_betas, refined_pelvis[0] - body.rest_joints(frame_betas)[:, 0]).joints
+        return refined_body(body, *refine_window(body, start, betas, pelvis, target, frame_points, config)).joints
 
     start_error = (joints(Refinement(iterations=0), points) - truth.joints).norm(dim=-1).mean()
     refined = joints(Refinement(), points)
