@@ -35,26 +35,25 @@ COLUMNS = ("j_err_ps", "j_err_pst", "ang_err", "jitter")
 ROUNDING = 5e-6  # m: the grid of a text export at 1e-6 m's precision, 5x coarser
 
 
-def raw_sequence(split: SynthSplit, sequence: int, grid: float = 0.0) -> PointSequence:
-    """One synthesised sequence's raw cropped points as a capture input, rounded to ``grid`` (m)."""
+def raw_and_rounded(split: SynthSplit, sequence: int) -> tuple[PointSequence, PointSequence]:
+    """One synthesised sequence's raw cropped points as a capture input, and the same rounded to
+    ``ROUNDING``."""
     frames = [
         np.asarray(split.raw_frame(sequence, t)[0], dtype=np.float64) for t in range(split.sequence_length(sequence))
     ]
-    if grid:
-        frames = [np.round(frame / grid) * grid for frame in frames]
     fps = float(split.seq_fps[sequence])
-    sources = [f"sequence {sequence} frame {t}" for t in range(len(frames))]
-    return PointSequence(frames, np.arange(len(frames)) / fps, sources, fps)
+    times, sources = np.arange(len(frames)) / fps, [f"sequence {sequence} frame {t}" for t in range(len(frames))]
+    rounded = [np.round(frame / ROUNDING) * ROUNDING for frame in frames]
+    return PointSequence(frames, times, sources, fps), PointSequence(rounded, times, sources, fps)
 
 
-def continuity(model, split: SynthSplit, sequences: list[int]) -> str:
-    """Per sequence: the largest joint change (mm) between the raw and the rounded points' capture,
-    and the frames with a joint moved by more than 1 mm."""
+def continuity(model, pairs: list[tuple[PointSequence, PointSequence]]) -> str:
+    """Per (raw, rounded) pair (``raw_and_rounded``): the largest joint change (mm) between their
+    captures, and the frames with a joint moved by more than 1 mm."""
     cells = []
-    for sequence in sequences:
-        raw = capture_sequence(model, raw_sequence(split, sequence)).joints
-        rounded = capture_sequence(model, raw_sequence(split, sequence, ROUNDING)).joints
-        change = 1000 * np.linalg.norm(raw - rounded, axis=-1).max(axis=-1)
+    for raw, rounded in pairs:
+        change = capture_sequence(model, raw).joints - capture_sequence(model, rounded).joints
+        change = 1000 * np.linalg.norm(change, axis=-1).max(axis=-1)
         cells.append(f"{change.max():.3f} mm, {int((change > 1).sum())} frames")
     return " | ".join(cells)
 
@@ -80,11 +79,12 @@ def main() -> None:
     model = load_model(args.checkpoint, BodyModel(), segment=not args.no_segment)
     paths = [Path(path) for path in args.data.split(",") if path]
     sequences = [int(index) for index in args.continuity.split(",") if index]
+    pairs = [raw_and_rounded(SynthSplit(paths[0]), sequence) for sequence in sequences]  # read once
     for name, refinement in rows.items():
         model.refinement = refinement
         started = time.perf_counter()
-        if sequences:
-            line = continuity(model, SynthSplit(paths[0]), sequences)
+        if pairs:
+            line = continuity(model, pairs)
         else:
             cells = []
             for path in paths:
