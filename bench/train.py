@@ -222,12 +222,12 @@ def measure(schedule: str, models: tuple[str, ...], windows: int) -> dict:
                                 "batch": batch_size}  # fmt: skip
         total_windows = total_seconds = total_flops = 0.0
         reused = still_cached(model, list(model_stages.values()), batch_size, windows)
-        batches: dict[int, dict] = {}
+        batches = FakeBatches(body, batch_size, fixed=name == "paper")
         for label, stage in model_stages.items():
             if name == "paper" and label != "finetune":
                 continue
-            size = batch_size if name == "paper" else stage_size(stage, batch_size)
-            batch = batches[size] = batches.get(size) or fake_batch(body, size)
+            batch = batches(stage)
+            size = len(batch["points"])
             seconds, flops = step_time(model, batch, stage, stride, 1 if name == "paper" else 5, windows,
                                        reused[label])  # fmt: skip
             total_windows, total_seconds, total_flops = (total_windows + stage.steps * size,
